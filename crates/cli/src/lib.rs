@@ -1,0 +1,90 @@
+//! `zonal-cli`: what every stage binary shares: the exit-code convention, error printing,
+//! logging to stderr, progress bars, and the "already up to date" check.
+//!
+//! Exit codes: 0 success, 1 the stage ran but did not reach its goal (e.g. a solver missed its
+//! tolerance), 2 error (bad input, refused artifact, I/O). Errors print as
+//! `zonal-STAGE: error: CHAIN` on stderr, causes joined by `: `.
+#![deny(missing_docs)]
+
+use std::process::ExitCode;
+
+/// A failure that is not an input error: the stage ran and says why it fell short (exit code 1).
+#[derive(Debug)]
+pub struct Shortfall(pub String);
+
+impl std::fmt::Display for Shortfall {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+impl std::error::Error for Shortfall {}
+
+/// Runs a stage's main function and maps its result to an exit code, printing the error chain.
+pub fn main_wrapper(tool: &str, f: impl FnOnce() -> anyhow::Result<()>) -> ExitCode {
+    init_logging();
+    match f() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // A closed stdout (e.g. piping into `head`) is not an error.
+            if let Some(io) = e.downcast_ref::<std::io::Error>() {
+                if io.kind() == std::io::ErrorKind::BrokenPipe {
+                    return ExitCode::SUCCESS;
+                }
+            }
+            eprintln!("{tool}: error: {e:#}");
+            if e.downcast_ref::<Shortfall>().is_some() {
+                ExitCode::from(1)
+            } else {
+                ExitCode::from(2)
+            }
+        }
+    }
+}
+
+struct StderrLogger(log::LevelFilter);
+
+impl log::Log for StderrLogger {
+    fn enabled(&self, m: &log::Metadata) -> bool {
+        m.level() <= self.0
+    }
+    fn log(&self, r: &log::Record) {
+        if self.enabled(r.metadata()) {
+            eprintln!("[{}] {}", r.level().as_str().to_lowercase(), r.args());
+        }
+    }
+    fn flush(&self) {}
+}
+
+/// Logs to stderr; the level comes from `ZONAL_LOG` (error, warn, info, debug, trace; default info).
+pub fn init_logging() {
+    let level = std::env::var("ZONAL_LOG").ok().and_then(|s| s.parse().ok()).unwrap_or(log::LevelFilter::Info);
+    let _ = log::set_boxed_logger(Box::new(StderrLogger(level))).map(|()| log::set_max_level(level));
+}
+
+/// A progress bar on stderr over `len` work units; hidden when stderr is not a terminal or when
+/// `quiet` is set.
+pub fn progress(len: u64, what: &str, quiet: bool) -> indicatif::ProgressBar {
+    use std::io::IsTerminal;
+    if quiet || !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let pb = indicatif::ProgressBar::new(len);
+    pb.set_style(
+        indicatif::ProgressStyle::with_template("{msg:>12} [{elapsed_precise}] {wide_bar} {pos}/{len} ({eta} left)")
+            .expect("valid template"),
+    );
+    pb.set_message(what.to_string());
+    pb
+}
+
+/// Sets a file's modification time to now (used when a stage finds its output current: Make then
+/// sees it as fresh, and later stages recheck their own input hashes).
+pub fn touch(path: &std::path::Path) -> std::io::Result<()> {
+    let f = std::fs::OpenOptions::new().append(true).open(path)?;
+    f.set_modified(std::time::SystemTime::now())
+}
+
+/// The writer string stored in artifacts: `TOOL VERSION`.
+pub fn writer(tool: &str) -> String {
+    format!("{tool} {}", env!("CARGO_PKG_VERSION"))
+}

@@ -1,0 +1,12 @@
+//! "Is this artifact already current?" — the check behind every stage's skip.
+
+use crate::container::{Artifact, Kind};
+use crate::hash::InputHash;
+use std::path::Path;
+
+/// True when `path` is a valid artifact of `kind` made from inputs hashing to `hash` (and its
+/// report exists). A stage that finds its output current does no work; it refreshes the file's
+/// time so that Make takes it as fresh.
+pub fn is_current(path: &Path, kind: Kind, hash: &InputHash) -> bool {
+    Artifact::open_current(path, kind, hash).is_ok() && crate::report::report_path(path).exists()
+}

@@ -1,0 +1,167 @@
+//! The `ELEMENTS` artifact (zonal-voxelize): patches and zones. Byte table: `schemas/elements.md`.
+
+use crate::container::{Artifact, ArtifactWriter, Data, Kind};
+use crate::error::FormatError;
+use crate::hash::InputHash;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use zonal_core::{Elements, ZoneGrid};
+
+/// The kind-specific metadata of an `ELEMENTS` file.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct ElementsInfo {
+    /// Number of patches P.
+    pub patches: u64,
+    /// Number of zones Z.
+    pub zones: u64,
+    /// Number of vertices V.
+    pub vertices: u64,
+    /// The zone grid, or null without media.
+    pub grid: Option<ZoneGrid>,
+    /// SHA-256 (hex) of exactly what the exchange factors depend on: patch geometry, zone geometry
+    /// and Kt. zonal-formfactors keys its output on this, so that a change of reflectance, albedo
+    /// or emission does not recompute factors.
+    pub geometry_hash: String,
+}
+
+/// The hash of what the exchange factors of `e` depend on (geometry and Kt, not reflectance,
+/// albedo or emission).
+pub fn geometry_hash(e: &Elements) -> InputHash {
+    let mut h = crate::hash::Hasher::new("zonal elements geometry v1");
+    h.u64(e.bands.len() as u64);
+    h.f64s(&e.vertices.iter().flatten().copied().collect::<Vec<_>>());
+    h.bytes(&e.patch_vertices.iter().flatten().flat_map(|v| v.to_le_bytes()).collect::<Vec<_>>());
+    h.f64s(&e.patch_area).f64s(&e.patch_normal.iter().flatten().copied().collect::<Vec<_>>());
+    h.json(&e.grid).bytes(&e.zone_cell.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<_>>());
+    h.f64s(&e.zone_kt).f64s(&e.zone_volume);
+    h.finish()
+}
+
+/// Writes `e` to `path`.
+pub fn write(path: &Path, writer: &str, input_hash: InputHash, e: &Elements) -> Result<(), FormatError> {
+    e.check_shapes().map_err(|d| FormatError::new(path, crate::FormatErrorKind::Corrupt { kind: Kind::Elements, detail: d }))?;
+    let nb = e.band_count() as u64;
+    let p = e.patch_count() as u64;
+    let z = e.zone_count() as u64;
+    let verts: Vec<f64> = e.vertices.iter().flatten().copied().collect();
+    let pv: Vec<u32> = e.patch_vertices.iter().flatten().copied().collect();
+    let normals: Vec<f64> = e.patch_normal.iter().flatten().copied().collect();
+    let centroids: Vec<f64> = e.patch_centroid.iter().flatten().copied().collect();
+    let info = ElementsInfo { patches: p, zones: z, vertices: e.vertices.len() as u64, grid: e.grid, geometry_hash: geometry_hash(e).hex() };
+    let mut w = ArtifactWriter::new(Kind::Elements, writer, input_hash, &e.bands);
+    w.info(serde_json::to_value(&info).expect("plain data"));
+    w.section("vertices", &[e.vertices.len() as u64, 3], Data::F64(&verts))
+        .section("patch_vertices", &[p, 4], Data::U32(&pv))
+        .section("patch_area", &[p], Data::F64(&e.patch_area))
+        .section("patch_normal", &[p, 3], Data::F64(&normals))
+        .section("patch_centroid", &[p, 3], Data::F64(&centroids))
+        .section("patch_surface", &[p], Data::U32(&e.patch_surface))
+        .section("patch_reflectance", &[p, nb], Data::F64(&e.patch_reflectance))
+        .section("patch_emission", &[p, nb], Data::F64(&e.patch_emission))
+        .section("zone_cell", &[z], Data::U32(&e.zone_cell))
+        .section("zone_kt", &[z, nb], Data::F64(&e.zone_kt))
+        .section("zone_albedo", &[z, nb], Data::F64(&e.zone_albedo))
+        .section("zone_emission", &[z, nb], Data::F64(&e.zone_emission))
+        .section("zone_volume", &[z], Data::F64(&e.zone_volume))
+        .section("cell_zone", &[e.cell_zone.len() as u64], Data::U32(&e.cell_zone));
+    w.write(path)
+}
+
+/// An opened `ELEMENTS` file.
+pub struct ElementsFile {
+    /// The container.
+    pub artifact: Artifact,
+    /// Its metadata.
+    pub info: ElementsInfo,
+    /// The elements, copied out of the mapping (they are small next to the factors).
+    pub elements: Elements,
+}
+
+fn triples(v: &[f64]) -> Vec<[f64; 3]> {
+    v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
+}
+
+/// Opens `path`; when `expected` is given, refuses a file made from other inputs.
+pub fn read(path: &Path, expected: Option<&InputHash>) -> Result<ElementsFile, FormatError> {
+    let a = Artifact::open(path, Some(Kind::Elements))?;
+    if let Some(h) = expected {
+        a.check_hash(h)?;
+    }
+    let info: ElementsInfo = serde_json::from_value(a.meta().info.clone())
+        .map_err(|err| FormatError::new(path, crate::FormatErrorKind::Corrupt { kind: Kind::Elements, detail: format!("metadata info: {err}") }))?;
+    let nb = a.meta().bands.len() as u64;
+    let (p, z, v) = (info.patches, info.zones, info.vertices);
+    let cells = info.grid.map_or(0, |g| g.cell_count() as u64);
+    let e = Elements {
+        bands: a.meta().bands.clone(),
+        vertices: triples(a.f64s("vertices", Some(&[v, 3]))?),
+        patch_vertices: a.u32s("patch_vertices", Some(&[p, 4]))?.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect(),
+        patch_area: a.f64s("patch_area", Some(&[p]))?.to_vec(),
+        patch_normal: triples(a.f64s("patch_normal", Some(&[p, 3]))?),
+        patch_centroid: triples(a.f64s("patch_centroid", Some(&[p, 3]))?),
+        patch_surface: a.u32s("patch_surface", Some(&[p]))?.to_vec(),
+        patch_reflectance: a.f64s("patch_reflectance", Some(&[p, nb]))?.to_vec(),
+        patch_emission: a.f64s("patch_emission", Some(&[p, nb]))?.to_vec(),
+        grid: info.grid,
+        zone_cell: a.u32s("zone_cell", Some(&[z]))?.to_vec(),
+        zone_kt: a.f64s("zone_kt", Some(&[z, nb]))?.to_vec(),
+        zone_albedo: a.f64s("zone_albedo", Some(&[z, nb]))?.to_vec(),
+        zone_emission: a.f64s("zone_emission", Some(&[z, nb]))?.to_vec(),
+        zone_volume: a.f64s("zone_volume", Some(&[z]))?.to_vec(),
+        cell_zone: a.u32s("cell_zone", Some(&[cells]))?.to_vec(),
+    };
+    e.check_shapes().map_err(|d| FormatError::new(path, crate::FormatErrorKind::Corrupt { kind: Kind::Elements, detail: d }))?;
+    Ok(ElementsFile { artifact: a, info, elements: e })
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use zonal_core::{NO_VERTEX, VACUUM};
+
+    /// One quad patch and one zone in a 2-cell grid.
+    pub(crate) fn tiny() -> Elements {
+        Elements {
+            bands: vec!["R".into(), "G".into()],
+            vertices: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 0.0, 1.0], [0.0, 0.0, 1.0]],
+            patch_vertices: vec![[0, 3, 2, 1]],
+            patch_area: vec![1.0],
+            patch_normal: vec![[0.0, 1.0, 0.0]],
+            patch_centroid: vec![[0.5, 0.0, 0.5]],
+            patch_surface: vec![0],
+            patch_reflectance: vec![0.5, 0.6],
+            patch_emission: vec![0.0, 1.0],
+            grid: Some(ZoneGrid { origin: [0.0; 3], cell: [0.5, 1.0, 1.0], dims: [2, 1, 1] }),
+            zone_cell: vec![1],
+            zone_kt: vec![1.5, 1.5],
+            zone_albedo: vec![0.8, 0.8],
+            zone_emission: vec![0.0, 0.0],
+            zone_volume: vec![0.5],
+            cell_zone: vec![VACUUM, 0],
+        }
+    }
+
+    #[test]
+    fn round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("e.zel");
+        let e = tiny();
+        assert_ne!(e.patch_vertices[0][3], NO_VERTEX);
+        let h = crate::Hasher::new("t").finish();
+        write(&p, "test", h, &e).unwrap();
+        let f = read(&p, Some(&h)).unwrap();
+        assert_eq!(f.elements, e);
+        assert_eq!(f.info.geometry_hash, geometry_hash(&e).hex());
+    }
+
+    #[test]
+    fn geometry_hash_ignores_materials_but_not_kt() {
+        let e = tiny();
+        let mut m = e.clone();
+        m.patch_reflectance[0] = 0.9;
+        m.zone_albedo[0] = 0.1;
+        assert_eq!(geometry_hash(&e), geometry_hash(&m));
+        m.zone_kt[1] = 2.0;
+        assert_ne!(geometry_hash(&e), geometry_hash(&m));
+    }
+}

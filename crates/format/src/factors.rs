@@ -1,0 +1,141 @@
+//! The `FACTORS` artifact (zonal-formfactors): exchange areas. Byte table: `schemas/factors.md`.
+//!
+//! N = P + Z elements (patches first). For each of M matrices (one when the media are grey, else
+//! one per distinct set of Kt across bands):
+//! - `g`: f32 [M, N, N], the symmetric matrix G of direct exchange areas (m^2), full rows;
+//! - `weight`: f64 [M, N], `A_i` or `4 Kt V` (m^2);
+//! - `escape`: f64 [M, N], the part of each row's weight that reaches no element (openings, black
+//!   back faces), in m^2, so that `sum_j G_ij + escape_i = weight_i` up to the estimator's
+//!   conservation; the solver uses it to restore the summation rule in f64.
+//! `band_matrix` in the metadata maps each band to its matrix.
+
+use crate::container::{Artifact, ArtifactWriter, Data, Kind};
+use crate::error::{FormatError, FormatErrorKind};
+use crate::hash::InputHash;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The kind-specific metadata of a `FACTORS` file.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct FactorsInfo {
+    /// Estimator: `rays` or `hemicube`.
+    pub method: String,
+    /// Number of patches P.
+    pub patches: u64,
+    /// Number of zones Z.
+    pub zones: u64,
+    /// Number of matrices M.
+    pub matrices: u64,
+    /// For each band, the index of its matrix.
+    pub band_matrix: Vec<u32>,
+    /// Rows `row_start..row_end` are present (a shard holds a sub-range; a full file 0..N).
+    pub row_start: u64,
+    /// End of the row range (exclusive).
+    pub row_end: u64,
+    /// The `geometry_hash` of the ELEMENTS file these factors were computed from.
+    pub elements_geometry_hash: String,
+}
+
+impl FactorsInfo {
+    /// N = P + Z.
+    pub fn n(&self) -> u64 {
+        self.patches + self.zones
+    }
+    /// Rows held.
+    pub fn rows(&self) -> u64 {
+        self.row_end - self.row_start
+    }
+}
+
+/// Writes a factors file: `g` is [M, rows, N], `weight` and `escape` are [M, rows], for rows
+/// `info.row_start..info.row_end`.
+pub fn write(path: &Path, writer: &str, input_hash: InputHash, bands: &[String], info: &FactorsInfo, g: &[f32], weight: &[f64], escape: &[f64]) -> Result<(), FormatError> {
+    let (m, r, n) = (info.matrices, info.rows(), info.n());
+    let mut w = ArtifactWriter::new(Kind::Factors, writer, input_hash, bands);
+    w.info(serde_json::to_value(info).expect("plain data"));
+    w.section("weight", &[m, r], Data::F64(weight)).section("escape", &[m, r], Data::F64(escape)).section("g", &[m, r, n], Data::F32(g));
+    w.write(path)
+}
+
+/// An opened `FACTORS` file; the matrices stay memory-mapped.
+pub struct Factors {
+    /// The container.
+    pub artifact: Artifact,
+    /// Its metadata.
+    pub info: FactorsInfo,
+}
+
+impl Factors {
+    /// Opens `path`; when `expected` is given, refuses a file made from other inputs.
+    pub fn open(path: &Path, expected: Option<&InputHash>) -> Result<Factors, FormatError> {
+        let a = Artifact::open(path, Some(Kind::Factors))?;
+        if let Some(h) = expected {
+            a.check_hash(h)?;
+        }
+        let info: FactorsInfo = a.info_field_all()?;
+        let corrupt = |d: String| FormatError::new(path, FormatErrorKind::Corrupt { kind: Kind::Factors, detail: d });
+        if info.band_matrix.len() != a.meta().bands.len() || info.band_matrix.iter().any(|&m| m as u64 >= info.matrices) || info.row_start > info.row_end || info.row_end > info.n() {
+            return Err(corrupt("band_matrix or row range inconsistent with the counts".into()));
+        }
+        let f = Factors { artifact: a, info };
+        let (m, r, n) = (f.info.matrices, f.info.rows(), f.info.n());
+        f.artifact.f32s("g", Some(&[m, r, n]))?;
+        f.artifact.f64s("weight", Some(&[m, r]))?;
+        f.artifact.f64s("escape", Some(&[m, r]))?;
+        Ok(f)
+    }
+    /// N.
+    pub fn n(&self) -> usize {
+        self.info.n() as usize
+    }
+    /// Matrix index used by band `b`.
+    pub fn matrix_of_band(&self, b: usize) -> usize {
+        self.info.band_matrix[b] as usize
+    }
+    /// Matrix `m` as [rows, N] f32, row-major.
+    pub fn g(&self, m: usize) -> &[f32] {
+        let all = self.artifact.f32s("g", None).expect("checked in open");
+        let len = self.info.rows() as usize * self.n();
+        &all[m * len..(m + 1) * len]
+    }
+    /// Weights of matrix `m`'s rows.
+    pub fn weight(&self, m: usize) -> &[f64] {
+        let all = self.artifact.f64s("weight", None).expect("checked in open");
+        let r = self.info.rows() as usize;
+        &all[m * r..(m + 1) * r]
+    }
+    /// Escape exchange areas of matrix `m`'s rows.
+    pub fn escape(&self, m: usize) -> &[f64] {
+        let all = self.artifact.f64s("escape", None).expect("checked in open");
+        let r = self.info.rows() as usize;
+        &all[m * r..(m + 1) * r]
+    }
+}
+
+impl Artifact {
+    /// The whole kind-specific metadata, deserialised.
+    pub fn info_field_all<T: serde::de::DeserializeOwned>(&self) -> Result<T, FormatError> {
+        serde_json::from_value(self.meta().info.clone()).map_err(|e| FormatError::new(self.path(), FormatErrorKind::Corrupt { kind: self.meta().kind, detail: format!("metadata info: {e}") }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("f.zff");
+        let info = FactorsInfo { method: "rays".into(), patches: 2, zones: 1, matrices: 1, band_matrix: vec![0, 0], row_start: 0, row_end: 3, elements_geometry_hash: "x".into() };
+        let g: Vec<f32> = (0..9).map(|i| i as f32).collect();
+        let h = crate::Hasher::new("t").finish();
+        write(&p, "t", h, &["R".into(), "G".into()], &info, &g, &[1.0, 2.0, 3.0], &[0.1, 0.2, 0.3]).unwrap();
+        let f = Factors::open(&p, Some(&h)).unwrap();
+        assert_eq!(f.info, info);
+        assert_eq!(f.g(0), &g[..]);
+        assert_eq!(f.weight(0), &[1.0, 2.0, 3.0]);
+        assert_eq!(f.escape(0), &[0.1, 0.2, 0.3]);
+        assert_eq!(f.matrix_of_band(1), 0);
+    }
+}

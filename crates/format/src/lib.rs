@@ -1,0 +1,34 @@
+//! `zonal-format`: every byte layout zonal writes, and the only place that maps files.
+//!
+//! Overview of types:
+//! - [`container`]: the one container all artifacts share: a fixed 128-byte header (magic, kind,
+//!   version, byte-order mark, offsets, file length, input hash, CRC), a JSON metadata block listing
+//!   the sections, then raw little-endian arrays each aligned to 256 bytes. `schemas/artifact.md`
+//!   is the byte table.
+//! - [`InputHash`] / [`Hasher`]: SHA-256 of the inputs and settings an artifact was made from; a
+//!   reader that is given the hash it expects refuses a stale file.
+//! - Typed artifacts on top of the container: [`elements`] (zonal-voxelize), [`factors`]
+//!   (zonal-formfactors), [`solution`] (zonal-solve).
+//! - [`report`]: the JSON report written beside every artifact.
+//! - [`atomic`]: write-to-temporary-then-rename, so no stage leaves a half-written artifact.
+//!
+//! **API Boundary:** the layouts here are documented in `schemas/` and read by numpy; change them
+//! only together with the format version and the schema documents.
+//!
+//! **Architecture Invariant:** `unsafe` (memory mapping and the cast of mapped bytes to typed slices)
+//! lives only in this crate, in [`container`].
+#![deny(missing_docs)]
+
+pub mod atomic;
+pub mod container;
+pub mod current;
+pub mod elements;
+pub mod error;
+pub mod factors;
+pub mod hash;
+pub mod report;
+pub mod solution;
+
+pub use container::{Artifact, ArtifactWriter, Dtype, Kind, SectionInfo};
+pub use error::{FormatError, FormatErrorKind};
+pub use hash::{Hasher, InputHash};

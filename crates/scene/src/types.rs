@@ -1,0 +1,581 @@
+//! The scene format's types. Every struct refuses unknown fields.
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// A 3-vector (m, or a direction).
+pub type V3 = [f64; 3];
+
+/// One scene.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// Optional free text.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub description: Option<String>,
+    /// Frequency bands, solved independently (e.g. R, G, B). At least one.
+    pub bands: Vec<Band>,
+    /// Named surface materials.
+    pub materials: BTreeMap<String, Material>,
+    /// Opaque, ideally diffuse surfaces.
+    pub surfaces: Vec<Surface>,
+    /// Participating media (none: the scene is in vacuum).
+    #[serde(default)]
+    pub media: Vec<Medium>,
+    /// How finely to discretise, and estimator and solver settings.
+    #[serde(default)]
+    pub discretisation: Discretisation,
+    /// Single cameras.
+    #[serde(default)]
+    pub cameras: Vec<Camera>,
+    /// Camera paths (sequences of frames), inline or in their own files.
+    #[serde(default)]
+    pub camera_paths: Vec<CameraPath>,
+}
+
+/// A frequency band.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Band {
+    /// Name, unique; used in file names and EXR channel names (R, G, B, ...).
+    pub name: String,
+    /// Optional wavelength range [from, to] in nm (documentation only; bands are independent).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wavelength_nm: Option<[f64; 2]>,
+}
+
+/// A value per band: one number for every band, or one entry per band.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(untagged)]
+pub enum PerBand {
+    /// The same value in every band.
+    Uniform(f64),
+    /// One value per band, in band order.
+    Bands(Vec<f64>),
+}
+
+impl Default for PerBand {
+    fn default() -> Self {
+        PerBand::Uniform(0.0)
+    }
+}
+
+impl PerBand {
+    /// The value in band `b` (validation guarantees the length).
+    pub fn get(&self, b: usize) -> f64 {
+        match self {
+            PerBand::Uniform(v) => *v,
+            PerBand::Bands(v) => v[b],
+        }
+    }
+    /// The values for `n` bands.
+    pub fn resolve(&self, n: usize) -> Vec<f64> {
+        (0..n).map(|b| self.get(b)).collect()
+    }
+    /// True when every band has the same value.
+    pub fn is_uniform(&self) -> bool {
+        match self {
+            PerBand::Uniform(_) => true,
+            PerBand::Bands(v) => v.iter().all(|&x| x == v[0]),
+        }
+    }
+}
+
+/// A diffuse surface material.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Material {
+    /// Diffuse reflectance rho in [0, 1] per band.
+    pub reflectance: PerBand,
+    /// Emitted flux density E >= 0 per band (W/m^2); a Lambertian emitter of radiance L has E = pi L.
+    #[serde(default)]
+    pub emission: PerBand,
+}
+
+/// Which faces of a surface take part: the front (the side its normal points to) or both.
+///
+/// A one-sided surface is black and dark on its back; a two-sided one is split into two patches,
+/// one per side, with independent radiosities.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Sides {
+    /// Front face only (default).
+    #[default]
+    One,
+    /// Both faces.
+    Two,
+}
+
+/// Which way a box's faces point.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Facing {
+    /// Normals point out of the box (an object).
+    #[default]
+    Outward,
+    /// Normals point into the box (a room).
+    Inward,
+}
+
+/// A face of an axis-aligned box.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize, JsonSchema)]
+pub enum BoxFace {
+    /// The face at min x.
+    #[serde(rename = "-x")]
+    NegX,
+    /// The face at max x.
+    #[serde(rename = "+x")]
+    PosX,
+    /// The face at min y.
+    #[serde(rename = "-y")]
+    NegY,
+    /// The face at max y.
+    #[serde(rename = "+y")]
+    PosY,
+    /// The face at min z.
+    #[serde(rename = "-z")]
+    NegZ,
+    /// The face at max z.
+    #[serde(rename = "+z")]
+    PosZ,
+}
+
+/// An affine placement of local coordinates: `world = origin + x * x_axis + y * y_axis + z * z_axis`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Placement {
+    /// World position of local (0, 0, 0).
+    #[serde(default)]
+    pub origin: V3,
+    /// World image of local +x.
+    #[serde(default = "x_axis")]
+    pub x_axis: V3,
+    /// World image of local +y.
+    #[serde(default = "y_axis")]
+    pub y_axis: V3,
+    /// World image of local +z.
+    #[serde(default = "z_axis")]
+    pub z_axis: V3,
+}
+
+fn x_axis() -> V3 {
+    [1.0, 0.0, 0.0]
+}
+fn y_axis() -> V3 {
+    [0.0, 1.0, 0.0]
+}
+fn z_axis() -> V3 {
+    [0.0, 0.0, 1.0]
+}
+
+impl Default for Placement {
+    fn default() -> Self {
+        Placement { origin: [0.0; 3], x_axis: x_axis(), y_axis: y_axis(), z_axis: z_axis() }
+    }
+}
+
+impl Placement {
+    /// Maps a local point to world space.
+    pub fn apply(&self, p: V3) -> V3 {
+        let mut out = self.origin;
+        for a in 0..3 {
+            out[a] += p[0] * self.x_axis[a] + p[1] * self.y_axis[a] + p[2] * self.z_axis[a];
+        }
+        out
+    }
+    /// The determinant of the linear part.
+    pub fn determinant(&self) -> f64 {
+        let (a, b, c) = (self.x_axis, self.y_axis, self.z_axis);
+        a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0]) + a[2] * (b[0] * c[1] - b[1] * c[0])
+    }
+}
+
+/// An opaque surface.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Surface {
+    /// A parallelogram `origin + s * edge_u + t * edge_v`, s, t in [0, 1]; its front normal is
+    /// `edge_u x edge_v`.
+    Quad {
+        /// Optional name, for reports.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        name: Option<String>,
+        /// One corner.
+        origin: V3,
+        /// First edge from `origin`.
+        edge_u: V3,
+        /// Second edge from `origin`.
+        edge_v: V3,
+        /// Material name.
+        material: String,
+        /// One- or two-sided.
+        #[serde(default)]
+        sides: Sides,
+    },
+    /// An axis-aligned box's faces.
+    Box {
+        /// Optional name, for reports.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        name: Option<String>,
+        /// Minimum corner.
+        min: V3,
+        /// Maximum corner.
+        max: V3,
+        /// Material name.
+        material: String,
+        /// Whether the normals point out (an object) or in (a room).
+        #[serde(default)]
+        facing: Facing,
+        /// Faces to leave out (e.g. `["+z"]` for a room open at the front).
+        #[serde(default)]
+        omit: Vec<BoxFace>,
+        /// One- or two-sided.
+        #[serde(default)]
+        sides: Sides,
+    },
+    /// A triangle mesh from a Wavefront OBJ file (read with tobj; polygons are triangulated).
+    Obj {
+        /// Optional name, for reports.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        name: Option<String>,
+        /// The OBJ file, relative to the scene file.
+        file: String,
+        /// Placement of the mesh's coordinates in the scene.
+        #[serde(default)]
+        placement: Placement,
+        /// Material name (for every face).
+        material: String,
+        /// One- or two-sided.
+        #[serde(default)]
+        sides: Sides,
+    },
+}
+
+impl Surface {
+    /// The material name.
+    pub fn material(&self) -> &str {
+        match self {
+            Surface::Quad { material, .. } | Surface::Box { material, .. } | Surface::Obj { material, .. } => material,
+        }
+    }
+    /// The sides flag.
+    pub fn sides(&self) -> Sides {
+        match self {
+            Surface::Quad { sides, .. } | Surface::Box { sides, .. } | Surface::Obj { sides, .. } => *sides,
+        }
+    }
+}
+
+/// A participating medium.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Medium {
+    /// A homogeneous axis-aligned box. Give either `kt` and `albedo`, or `ka` and `ks`.
+    Homogeneous {
+        /// Optional name, for reports.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        name: Option<String>,
+        /// Minimum corner.
+        min: V3,
+        /// Maximum corner.
+        max: V3,
+        /// Extinction Kt (1/m), with `albedo`.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        kt: Option<PerBand>,
+        /// Scattering albedo Ks / Kt in [0, 1], with `kt`.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        albedo: Option<PerBand>,
+        /// Absorption Ka (1/m), with `ks`.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        ka: Option<PerBand>,
+        /// Scattering Ks (1/m), with `ka`.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        ks: Option<PerBand>,
+        /// Emission E (W/m^2); the medium emits 4 Ka E per unit volume.
+        #[serde(default)]
+        emission: PerBand,
+    },
+    /// An OpenVDB fog volume (e.g. a Blender smoke/fire cache), mapped to Kt, albedo and emission.
+    Vdb {
+        /// Optional name, for reports.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        name: Option<String>,
+        /// The .vdb file, relative to the scene file.
+        file: String,
+        /// Placement of the grid's (domain-local) coordinates in the scene.
+        #[serde(default)]
+        placement: Placement,
+        /// Kt per band = scale * value of this grid.
+        kt: GridScale,
+        /// Albedo per band: a constant, or a scaled grid.
+        albedo: GridValue,
+        /// Emission E per band: a constant, a scaled grid, or one grid per band.
+        #[serde(default)]
+        emission: GridValue,
+        /// Voxels whose `kt` grid value is below this are vacuum.
+        #[serde(default)]
+        vacuum_below: f64,
+    },
+}
+
+/// A grid scaled per band: value in band b = `scale[b] * grid(x)`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct GridScale {
+    /// Grid name in the VDB file (e.g. `density`).
+    pub grid: String,
+    /// Scale per band.
+    pub scale: PerBand,
+}
+
+/// A per-band quantity of a VDB medium.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(untagged)]
+pub enum GridValue {
+    /// The same constant(s) everywhere.
+    Constant(PerBand),
+    /// One grid scaled per band.
+    Grid(GridScale),
+    /// One grid per band (e.g. `color_r`, `color_g`, `color_b`), each times `scale[b]`.
+    Grids(GridsScale),
+}
+
+impl Default for GridValue {
+    fn default() -> Self {
+        GridValue::Constant(PerBand::Uniform(0.0))
+    }
+}
+
+/// One grid per band, each scaled.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct GridsScale {
+    /// Grid names, one per band.
+    pub grids: Vec<String>,
+    /// Scale per band.
+    #[serde(default = "one")]
+    pub scale: PerBand,
+}
+
+fn one() -> PerBand {
+    PerBand::Uniform(1.0)
+}
+
+/// Discretisation, estimator, solver and render settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Discretisation {
+    /// Largest patch edge (m).
+    #[serde(default = "default_patch_size")]
+    pub patch_size: f64,
+    /// Zone edge (m): media are resampled onto a grid of cubes this size.
+    #[serde(default = "default_zone_size")]
+    pub zone_size: f64,
+    /// Zones whose Kt is below this in every band are vacuum (1/m).
+    #[serde(default = "default_vacuum_kt")]
+    pub vacuum_kt: f64,
+    /// Form-factor estimator settings.
+    #[serde(default)]
+    pub formfactors: FormFactorSettings,
+    /// Solver settings.
+    #[serde(default)]
+    pub solve: SolveSettings,
+    /// Render settings.
+    #[serde(default)]
+    pub render: RenderSettings,
+}
+
+fn default_patch_size() -> f64 {
+    0.1
+}
+fn default_zone_size() -> f64 {
+    0.1
+}
+fn default_vacuum_kt() -> f64 {
+    1e-6
+}
+
+impl Default for Discretisation {
+    fn default() -> Self {
+        Discretisation {
+            patch_size: default_patch_size(),
+            zone_size: default_zone_size(),
+            vacuum_kt: default_vacuum_kt(),
+            formfactors: Default::default(),
+            solve: Default::default(),
+            render: Default::default(),
+        }
+    }
+}
+
+/// The form-factor estimator.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum FormFactorMethod {
+    /// Stratified ray shooting through a BVH and the zone grid (default).
+    #[default]
+    Rays,
+    /// The seed's hemi-cube with depth and attenuation buffers.
+    Hemicube,
+}
+
+/// Form-factor estimator settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FormFactorSettings {
+    /// Estimator (the command line's `--method` overrides it).
+    #[serde(default)]
+    pub method: FormFactorMethod,
+    /// Rays shot from each element (`rays`).
+    #[serde(default = "default_rays")]
+    pub rays_per_element: u32,
+    /// Random seed (`rays`); results are deterministic for a given seed.
+    #[serde(default)]
+    pub seed: u64,
+    /// Hemi-cube face resolution in cells (`hemicube`).
+    #[serde(default = "default_hemicube")]
+    pub hemicube_resolution: u32,
+}
+
+fn default_rays() -> u32 {
+    4096
+}
+fn default_hemicube() -> u32 {
+    128
+}
+
+impl Default for FormFactorSettings {
+    fn default() -> Self {
+        FormFactorSettings { method: Default::default(), rays_per_element: default_rays(), seed: 0, hemicube_resolution: default_hemicube() }
+    }
+}
+
+/// The linear solver.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum SolveMethod {
+    /// Conjugate gradients where they apply, else Gauss-Seidel (default).
+    #[default]
+    Auto,
+    /// Gauss-Seidel (the seed's choice).
+    GaussSeidel,
+    /// Jacobi.
+    Jacobi,
+    /// Conjugate gradients on the symmetric form.
+    Cg,
+}
+
+/// Solver settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SolveSettings {
+    /// Solver (the command line's `--method` overrides it).
+    #[serde(default)]
+    pub method: SolveMethod,
+    /// Stop when the relative residual is below this.
+    #[serde(default = "default_tol")]
+    pub tolerance: f64,
+    /// Give up (and fail) after this many iterations.
+    #[serde(default = "default_iters")]
+    pub max_iterations: u32,
+}
+
+fn default_tol() -> f64 {
+    1e-8
+}
+fn default_iters() -> u32 {
+    100_000
+}
+
+impl Default for SolveSettings {
+    fn default() -> Self {
+        SolveSettings { method: Default::default(), tolerance: default_tol(), max_iterations: default_iters() }
+    }
+}
+
+/// How the renderer shows radiosity.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum RenderMode {
+    /// Constant radiosity per patch and per zone.
+    Flat,
+    /// Interpolated from patch vertices and zone corners (the seed's eq. 33; default).
+    #[default]
+    Smooth,
+}
+
+/// Render settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RenderSettings {
+    /// Flat or smooth.
+    #[serde(default)]
+    pub mode: RenderMode,
+    /// Stratified sub-pixel samples per pixel along each axis (n x n samples).
+    #[serde(default = "default_spp")]
+    pub samples_per_axis: u32,
+    /// Exposure multiplier for the PNG preview only (the EXR is linear radiance).
+    #[serde(default = "default_exposure")]
+    pub png_exposure: f64,
+}
+
+fn default_spp() -> u32 {
+    2
+}
+fn default_exposure() -> f64 {
+    1.0
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        RenderSettings { mode: Default::default(), samples_per_axis: default_spp(), png_exposure: default_exposure() }
+    }
+}
+
+/// A pinhole camera. Film (u, v) in [0,1]^2, u to the right and v down, maps to the direction
+/// `normalize(((2u-1) tan(vfov/2) aspect, (1-2v) tan(vfov/2), -1))` in the camera frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Camera {
+    /// Name (used as the image folder name); unique.
+    #[serde(default)]
+    pub name: String,
+    /// Eye position.
+    pub eye: V3,
+    /// A point looked at.
+    pub look_at: V3,
+    /// Up vector.
+    #[serde(default = "y_axis")]
+    pub up: V3,
+    /// Vertical field of view, full angle, degrees.
+    pub vfov_deg: f64,
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+}
+
+/// A named sequence of frames, inline (`frames`) or in a camera path file (`file`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct CameraPath {
+    /// Name (the image folder name).
+    pub name: String,
+    /// Frames, inline.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frames: Option<Vec<Camera>>,
+    /// A camera path file, relative to the scene file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub file: Option<String>,
+}
+
+/// A camera path file: `{"name": ..., "frames": [camera, ...]}`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct CameraPathFile {
+    /// Name (the image folder name when rendered on its own).
+    pub name: String,
+    /// The frames.
+    pub frames: Vec<Camera>,
+}

@@ -1,0 +1,79 @@
+//! zonal-inspect: print any artifact's header (`--json` for JSON), verify its checksum, check a
+//! scene file, or print the JSON Schemas of the scene and camera-path formats.
+use anyhow::Context;
+use clap::Parser;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use zonal_format::Artifact;
+
+/// Print an artifact's header, verify it, or check a scene file.
+#[derive(Parser)]
+#[command(name = "zonal-inspect", version, about)]
+struct Args {
+    /// An artifact (ELEMENTS, FACTORS, SOLUTION) or a scene file (.json).
+    file: Option<PathBuf>,
+    /// Print as JSON (artifacts: the header and metadata).
+    #[arg(long)]
+    json: bool,
+    /// Also read all data and check the CRC.
+    #[arg(long)]
+    verify: bool,
+    /// Print the scene format's JSON Schema and exit.
+    #[arg(long, conflicts_with = "file")]
+    scene_schema: bool,
+    /// Print the camera-path file's JSON Schema and exit.
+    #[arg(long, conflicts_with = "file")]
+    camera_path_schema: bool,
+}
+
+fn main() -> ExitCode {
+    zonal_cli::main_wrapper("zonal-inspect", run)
+}
+
+fn run() -> anyhow::Result<()> {
+    let args = Args::parse();
+    if args.scene_schema {
+        print!("{}", zonal_scene::scene_schema());
+        return Ok(());
+    }
+    if args.camera_path_schema {
+        print!("{}", zonal_scene::camera_path_schema());
+        return Ok(());
+    }
+    let Some(file) = args.file else { anyhow::bail!("give a FILE to inspect (an artifact or a scene .json); see --help") };
+    if file.extension().is_some_and(|e| e == "json") {
+        let s = zonal_scene::LoadedScene::load(&file)?;
+        let views = s.views()?;
+        let frames: usize = views.iter().map(|(_, f)| f.len()).sum();
+        if args.json {
+            println!("{}", serde_json::json!({"scene": file, "valid": true, "bands": s.band_names(), "surfaces": s.scene.surfaces.len(), "media": s.scene.media.len(), "views": views.len(), "frames": frames}));
+        } else {
+            println!("{}: valid scene: {} bands {:?}, {} surfaces, {} media, {} views ({} frames)", file.display(), s.band_count(), s.band_names(), s.scene.surfaces.len(), s.scene.media.len(), views.len(), frames);
+        }
+        return Ok(());
+    }
+    let a = Artifact::open(&file, None)?;
+    if args.verify {
+        a.verify()?;
+    }
+    let m = a.meta();
+    if args.json {
+        let v = serde_json::json!({
+            "file": file, "kind": m.kind, "version": m.version, "writer": m.writer, "input_hash": m.input_hash,
+            "bands": m.bands, "crc32": a.crc(), "verified": args.verify, "sections": m.sections, "info": m.info,
+        });
+        println!("{}", serde_json::to_string_pretty(&v).context("formatting JSON")?);
+    } else {
+        println!("{}: {} artifact, format version {}", file.display(), m.kind, m.version);
+        println!("  written by   {}", m.writer);
+        println!("  input hash   {}", m.input_hash);
+        println!("  bands        {}", m.bands.join(", "));
+        println!("  data crc32   {:#010x}{}", a.crc(), if args.verify { " (verified)" } else { "" });
+        println!("  sections");
+        for s in &m.sections {
+            println!("    {:<20} {:?} {:?} at {} ({} bytes)", s.name, s.dtype, s.shape, s.offset, s.bytes);
+        }
+        println!("  info         {}", serde_json::to_string(&m.info).context("formatting JSON")?);
+    }
+    Ok(())
+}
