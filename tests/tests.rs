@@ -1,1 +1,6 @@
+//! End-to-end tests: the real tools on real scenes, in fresh directories.
 
+mod util;
+
+mod formats;
+mod scenes;

@@ -1,0 +1,1 @@
+//! `zonal-mesh`: surfaces into patches (not built yet: issue #3).
