@@ -1,0 +1,235 @@
+//! `zonal-trace`: closest-hit ray casting against the scene's patches.
+//!
+//! A compressed wide BVH (obvhs CWBVH) is built over the patch triangles (each quad patch is two
+//! triangles). obvhs works in f32 and finds the candidates; the final intersection is recomputed
+//! in f64 (Möller–Trumbore), so hit distances and corner weights keep f64 precision at any scene
+//! scale.
+//!
+//! Useful for: the form-factor estimators and the renderer (first hit, visibility).
+//! Not useful for: media — transmittance is a walk through the zone grid (`ZoneGrid::walk`).
+#![deny(missing_docs)]
+
+use glam::Vec3A;
+use obvhs::{
+    cwbvh::builder::build_cwbvh_from_tris,
+    ray::{Ray as BRay, RayHit},
+    triangle::Triangle,
+    BvhBuildParams,
+};
+use zonal_core::{geom::ray_triangle, DVec3, Elements, Ray, NO_VERTEX};
+
+/// The first surface a ray meets.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    /// Distance along the (unit) ray direction.
+    pub t: f64,
+    /// Patch index.
+    pub patch: u32,
+    /// True when the ray met the patch's front (the side its normal points to).
+    pub front: bool,
+    /// Interpolation weights of the patch's corners at the hit (bilinear on quads, barycentric on
+    /// triangles; the fourth is 0 for a triangle). They sum to 1.
+    pub weights: [f64; 4],
+}
+
+struct Tri {
+    v: [DVec3; 3],
+    patch: u32,
+    /// 0: corners (0,1,2) of the patch; 1: corners (0,2,3).
+    half: u8,
+}
+
+/// A BVH over all patches of an [`Elements`] set.
+pub struct Tracer {
+    bvh: obvhs::cwbvh::CwBvh,
+    tris: Vec<Tri>,
+    normals: Vec<DVec3>,
+    quad: Vec<bool>,
+}
+
+fn v3a(v: DVec3) -> Vec3A {
+    Vec3A::new(v.x as f32, v.y as f32, v.z as f32)
+}
+
+impl Tracer {
+    /// Builds the BVH over every patch of `e`. A scene without patches gives a tracer that
+    /// never hits.
+    pub fn new(e: &Elements) -> Tracer {
+        let mut tris = Vec::with_capacity(2 * e.patch_count());
+        let mut quad = Vec::with_capacity(e.patch_count());
+        for (i, pv) in e.patch_vertices.iter().enumerate() {
+            let c: Vec<DVec3> = pv.iter().filter(|&&v| v != NO_VERTEX).map(|&v| e.vertex(v)).collect();
+            tris.push(Tri { v: [c[0], c[1], c[2]], patch: i as u32, half: 0 });
+            let is_quad = c.len() == 4;
+            if is_quad {
+                tris.push(Tri { v: [c[0], c[2], c[3]], patch: i as u32, half: 1 });
+            }
+            quad.push(is_quad);
+        }
+        let btris: Vec<Triangle> = tris.iter().map(|t| Triangle { v0: v3a(t.v[0]), v1: v3a(t.v[1]), v2: v3a(t.v[2]) }).collect();
+        let bvh = if btris.is_empty() {
+            obvhs::cwbvh::CwBvh::default()
+        } else {
+            build_cwbvh_from_tris(&btris, BvhBuildParams::medium_build(), &mut std::time::Duration::default())
+        };
+        let normals = e.patch_normal.iter().map(|&n| DVec3::from(n)).collect();
+        Tracer { bvh, tris, normals, quad }
+    }
+
+    /// Number of triangles in the BVH.
+    pub fn triangle_count(&self) -> usize {
+        self.tris.len()
+    }
+
+    /// The closest patch hit with `t` in `(t_min, t_max)`, if any.
+    pub fn closest_hit(&self, ray: &Ray, t_min: f64, t_max: f64) -> Option<Hit> {
+        self.closest_hit_skip(ray, t_min, t_max, u32::MAX)
+    }
+
+    /// As [`Tracer::closest_hit`], ignoring patch `skip` (the patch a ray starts on).
+    pub fn closest_hit_skip(&self, ray: &Ray, t_min: f64, t_max: f64, skip: u32) -> Option<Hit> {
+        if self.tris.is_empty() || !(t_max > t_min) {
+            return None;
+        }
+        // obvhs culls in f32; widen its interval slightly so that no f64 hit is lost to rounding.
+        let bmax = if t_max.is_finite() { (t_max * (1.0 + 1e-5)) as f32 } else { f32::INFINITY };
+        // `+ 0.0` turns -0.0 into +0.0: obvhs's slab test misses every node for a direction
+        // component of -0.0 (its inverse is -inf and meets 0 * inf = NaN).
+        let bray = BRay::new(v3a(ray.origin), v3a(ray.dir + DVec3::ZERO), 0.0, bmax);
+        let mut best: Option<(f64, usize, f64, f64)> = None;
+        let mut rh = RayHit::none();
+        self.bvh.ray_traverse(bray, &mut rh, |_r, id| {
+            let ti = self.bvh.primitive_indices[id] as usize;
+            let tri = &self.tris[ti];
+            if tri.patch == skip {
+                return f32::INFINITY;
+            }
+            match ray_triangle(ray, tri.v[0], tri.v[1], tri.v[2]) {
+                Some((t, u, v)) if t > t_min && t < t_max && best.is_none_or(|b| t < b.0) => {
+                    best = Some((t, ti, u, v));
+                    (t as f32) * (1.0 + 1e-6) + f32::MIN_POSITIVE
+                }
+                _ => f32::INFINITY,
+            }
+        });
+        let (t, ti, u, v) = best?;
+        let tri = &self.tris[ti];
+        let p = tri.patch as usize;
+        let weights = if self.quad[p] {
+            // Parallelogram coordinates (s, q) from the half's barycentrics, then bilinear weights.
+            let (s, q) = if tri.half == 0 { (u + v, v) } else { (u, u + v) };
+            [(1.0 - s) * (1.0 - q), s * (1.0 - q), s * q, (1.0 - s) * q]
+        } else {
+            [1.0 - u - v, u, v, 0.0]
+        };
+        Some(Hit { t, patch: tri.patch, front: ray.dir.dot(self.normals[p]) < 0.0, weights })
+    }
+
+    /// True when some patch lies on the ray with `t` in `(t_min, t_max)`.
+    pub fn occluded(&self, ray: &Ray, t_min: f64, t_max: f64) -> bool {
+        self.closest_hit(ray, t_min, t_max).is_some()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A unit square in z = 0 facing +z, split into 2 x 2 patches, plus a triangle at z = 1
+    /// facing -z.
+    fn scene() -> Elements {
+        let mut e = Elements { bands: vec!["g".into()], ..Default::default() };
+        for j in 0..3 {
+            for i in 0..3 {
+                e.vertices.push([i as f64 * 0.5, j as f64 * 0.5, 0.0]);
+            }
+        }
+        for j in 0..2u32 {
+            for i in 0..2u32 {
+                let v = |a: u32, b: u32| (i + a) + 3 * (j + b);
+                e.patch_vertices.push([v(0, 0), v(1, 0), v(1, 1), v(0, 1)]);
+                e.patch_normal.push([0.0, 0.0, 1.0]);
+            }
+        }
+        let base = e.vertices.len() as u32;
+        e.vertices.extend([[0.0, 0.0, 1.0], [0.0, 1.0, 1.0], [1.0, 0.0, 1.0]]);
+        e.patch_vertices.push([base, base + 1, base + 2, NO_VERTEX]);
+        e.patch_normal.push([0.0, 0.0, -1.0]);
+        e
+    }
+
+    #[test]
+    fn hits_the_right_patch_with_bilinear_weights() {
+        let t = Tracer::new(&scene());
+        assert_eq!(t.triangle_count(), 9);
+        let r = Ray::new(DVec3::new(0.6, 0.3, 0.5), -DVec3::Z);
+        let h = t.closest_hit(&r, 0.0, f64::INFINITY).unwrap();
+        assert_eq!(h.patch, 1);
+        assert!((h.t - 0.5).abs() < 1e-12);
+        assert!(h.front);
+        // (0.6, 0.3) in patch 1 spanning x 0.5..1, y 0..0.5: s = 0.2, q = 0.6.
+        let want = [0.8 * 0.4, 0.2 * 0.4, 0.2 * 0.6, 0.8 * 0.6];
+        for k in 0..4 {
+            assert!((h.weights[k] - want[k]).abs() < 1e-12, "{:?}", h.weights);
+        }
+    }
+
+    #[test]
+    fn back_faces_skip_and_limits() {
+        let t = Tracer::new(&scene());
+        let up = Ray::new(DVec3::new(0.2, 0.2, 0.5), DVec3::Z);
+        let h = t.closest_hit(&up, 0.0, f64::INFINITY).unwrap();
+        assert_eq!(h.patch, 4);
+        assert!(h.front, "the triangle faces -z, the ray goes +z: front");
+        let down = Ray::new(DVec3::new(0.2, 0.2, 2.0), -DVec3::Z);
+        let h = t.closest_hit(&down, 0.0, f64::INFINITY).unwrap();
+        assert_eq!(h.patch, 4);
+        assert!(!h.front);
+        let h = t.closest_hit_skip(&down, 0.0, f64::INFINITY, 4).unwrap();
+        assert_eq!(h.patch, 0);
+        assert!(!t.occluded(&down, 0.0, 0.9));
+        assert!(t.occluded(&down, 0.0, 1.1));
+        // Negative zeros in the direction (from `-DVec3::Z`) must not make the BVH miss.
+        let nz = Ray::new(DVec3::new(0.3, 0.3, 1.0), DVec3::new(-0.0, -0.0, -1.0));
+        assert_eq!(t.closest_hit_skip(&nz, 0.0, f64::INFINITY, 4).map(|h| h.patch), Some(0));
+        let miss = Ray::new(DVec3::new(5.0, 5.0, 0.5), -DVec3::Z);
+        assert!(t.closest_hit(&miss, 0.0, f64::INFINITY).is_none());
+    }
+
+    #[test]
+    fn random_rays_agree_with_brute_force() {
+        let e = scene();
+        let t = Tracer::new(&e);
+        let mut s = 12345u64;
+        let mut rnd = || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..2000 {
+            let o = DVec3::new(rnd() * 1.4 - 0.2, rnd() * 1.4 - 0.2, rnd() * 1.2 - 0.1);
+            let d = DVec3::new(rnd() - 0.5, rnd() - 0.5, rnd() - 0.5).normalize();
+            let r = Ray::new(o, d);
+            let mut best: Option<(f64, u32)> = None;
+            for (i, pv) in e.patch_vertices.iter().enumerate() {
+                let c: Vec<DVec3> = pv.iter().filter(|&&v| v != NO_VERTEX).map(|&v| e.vertex(v)).collect();
+                let mut halves = vec![(c[0], c[1], c[2])];
+                if c.len() == 4 {
+                    halves.push((c[0], c[2], c[3]));
+                }
+                for (a, b, cc) in halves {
+                    if let Some((tt, _, _)) = ray_triangle(&r, a, b, cc) {
+                        if tt > 0.0 && best.is_none_or(|x| tt < x.0) {
+                            best = Some((tt, i as u32));
+                        }
+                    }
+                }
+            }
+            let h = t.closest_hit(&r, 0.0, f64::INFINITY);
+            match (best, h) {
+                (None, None) => {}
+                (Some((bt, _)), Some(h)) => assert!((bt - h.t).abs() < 1e-12),
+                (b, h) => panic!("brute force {b:?} vs bvh {h:?}"),
+            }
+        }
+    }
+}
