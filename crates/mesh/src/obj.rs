@@ -1,0 +1,70 @@
+//! Wavefront OBJ meshes, read with tobj (polygons triangulated), placed into the scene.
+//!
+//! | what | rule |
+//! |---|---|
+//! | faces | every face of every object; polygons are fan-triangulated by tobj |
+//! | vertices | tobj `single_index`: a position with two normals or texture coordinates is two vertices |
+//! | materials | the scene's material for the whole mesh; `mtllib` files are not read |
+//! | placement | `world = origin + x x_axis + y y_axis + z z_axis`; a mirroring placement (negative determinant) reverses the winding so the front stays the mirrored front |
+//! | degenerate | area <= 1e-12 * longest edge^2: dropped and counted |
+
+use crate::MeshError;
+use std::path::Path;
+use zonal_core::DVec3;
+use zonal_scene::Placement;
+
+/// One kept triangle: world corners, counter-clockwise seen from the front, and mesh vertex ids
+/// (unique across the objects of the file).
+pub(crate) struct Triangle {
+    pub p: [DVec3; 3],
+    pub ids: [u32; 3],
+}
+
+/// The kept triangles of a mesh and how many were dropped as degenerate.
+pub(crate) struct Mesh {
+    pub triangles: Vec<Triangle>,
+    pub dropped: u64,
+}
+
+pub(crate) fn load(path: &Path, placement: &Placement) -> Result<Mesh, MeshError> {
+    let err = |message: String| MeshError::Obj { file: path.to_path_buf(), message };
+    let bytes = std::fs::read(path).map_err(|e| err(format!("cannot read the OBJ file: {e}")))?;
+    let opts = tobj::LoadOptions { single_index: true, triangulate: true, ignore_points: true, ignore_lines: true, ..Default::default() };
+    // Materials come from the scene; never open the mtllib the file names.
+    let (models, _) = tobj::load_obj_buf(&mut std::io::Cursor::new(bytes), &opts, |_| Err(tobj::LoadError::OpenFileFailed))
+        .map_err(|e| err(format!("not a readable Wavefront OBJ file: {e}")))?;
+    let mirror = placement.determinant() < 0.0;
+    let mut triangles = Vec::new();
+    let mut dropped = 0;
+    let mut base = 0u64;
+    for m in &models {
+        let pos = &m.mesh.positions;
+        let nv = pos.len() / 3;
+        let world: Vec<DVec3> = (0..nv).map(|i| DVec3::from(placement.apply([pos[3 * i] as f64, pos[3 * i + 1] as f64, pos[3 * i + 2] as f64]))).collect();
+        if let Some(i) = world.iter().position(|p| !p.is_finite()) {
+            return Err(err(format!("object {:?}: vertex {} is not finite: fix the file", m.name, i + 1)));
+        }
+        for t in m.mesh.indices.chunks_exact(3) {
+            let (ia, mut ib, mut ic) = (t[0], t[1], t[2]);
+            if mirror {
+                std::mem::swap(&mut ib, &mut ic);
+            }
+            let p = [world[ia as usize], world[ib as usize], world[ic as usize]];
+            let longest = (p[1] - p[0]).length_squared().max((p[2] - p[1]).length_squared()).max((p[0] - p[2]).length_squared());
+            let area2 = (p[1] - p[0]).cross(p[2] - p[0]).length();
+            if !(area2 > 1e-12 * longest) {
+                dropped += 1;
+                continue;
+            }
+            let id = |i: u32| -> Result<u32, MeshError> {
+                u32::try_from(base + i as u64).ok().filter(|&v| v != u32::MAX).ok_or_else(|| err("more than 2^32 - 2 vertices".into()))
+            };
+            triangles.push(Triangle { p, ids: [id(ia)?, id(ib)?, id(ic)?] });
+        }
+        base += nv as u64;
+    }
+    if triangles.is_empty() {
+        return Err(err(format!("no usable triangles ({dropped} degenerate dropped): the file has no faces with area")));
+    }
+    Ok(Mesh { triangles, dropped })
+}
