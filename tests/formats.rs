@@ -1,0 +1,33 @@
+//! zonal-inspect on real artifacts: the header as text and as JSON, and a refused file.
+
+use crate::util::{read_json, run, run_ok, tempdir};
+use zonal_format::solution::{self, SolutionInfo};
+use zonal_format::Hasher;
+
+#[test]
+fn inspect_prints_headers_and_refuses_corrupt_files() {
+    let dir = tempdir("formats");
+    let p = dir.path().join("solution-R.zsol");
+    let info = SolutionInfo { band: "R".into(), band_index: 0, patches: 2, zones: 1, method: "cg".into() };
+    solution::write(&p, "test", Hasher::new("x").finish(), &["R".into()], &info, &[1.0, 2.0, 3.0]).unwrap();
+    let o = run_ok(dir.path(), "zonal-inspect", &["--verify", "solution-R.zsol"]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("SOLUTION artifact, format version 1") && text.contains("(verified)") && text.contains("radiosity"), "{text}");
+    let o = run_ok(dir.path(), "zonal-inspect", &["--json", "solution-R.zsol"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["kind"], "SOLUTION");
+    assert_eq!(v["sections"][0]["name"], "radiosity");
+    assert_eq!(v["sections"][0]["offset"].as_u64().unwrap() % 256, 0);
+    assert_eq!(v["info"]["band"], "R");
+    // numpy reads it the documented way: offset, dtype <f8, shape.
+    let off = v["sections"][0]["offset"].as_u64().unwrap() as usize;
+    let bytes = std::fs::read(&p).unwrap();
+    let b1 = f64::from_le_bytes(bytes[off + 8..off + 16].try_into().unwrap());
+    assert_eq!(b1, 2.0);
+    std::fs::write(&p, &bytes[..bytes.len() - 3]).unwrap();
+    let o = run(dir.path(), "zonal-inspect", &["solution-R.zsol"]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("truncated or corrupt; rerun zonal-solve (make solve)"), "{err}");
+    let _ = read_json; // (used by other modules)
+}

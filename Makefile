@@ -1,0 +1,83 @@
+# zonal pipeline. Each stage is a separate tool with an on-disk artifact; Make reruns only stale
+# stages. A stage whose inputs' hash matches its existing output does no work and refreshes the
+# file's time (so a changed reflectance reruns solve and render, while the factors stage only
+# checks its hash: factors depend on geometry and Kt alone).
+#
+#   make demo                         cornell-fog, everything, into out/cornell-fog/
+#   make SCENE=scenes/x.json [OUT=d]  any scene
+#   make voxelize|formfactors|solve|render SCENE=...
+#   make render SCENE=... CAMERAS=path.json   another camera path from the existing solve
+#   make test | bench | stability | study SCENE=... | clean
+
+SCENE   ?= scenes/cornell-fog.json
+NAME    := $(basename $(notdir $(SCENE)))
+OUT     ?= out/$(NAME)
+CAMERAS ?=
+CARGO   ?= cargo
+BIN     := target/release
+# Extra flags for every stage, e.g. STAGE_FLAGS=--quiet or --force.
+STAGE_FLAGS ?=
+
+# The scene's bands and the files it refers to (resolved against the scene's folder).
+SCENE_INFO = python3 -c 'import json,os,sys; s=json.load(open(sys.argv[1])); d=os.path.dirname(sys.argv[1]); \
+  print(" ".join(b["name"] for b in s["bands"]) if sys.argv[2]=="bands" else " ".join(os.path.join(d,x["file"]) for k in ("surfaces","media","camera_paths") for x in s.get(k,[]) if "file" in x))'
+BANDS       := $(if $(wildcard $(SCENE)),$(shell $(SCENE_INFO) $(SCENE) bands))
+SCENE_FILES := $(if $(wildcard $(SCENE)),$(shell $(SCENE_INFO) $(SCENE) files))
+
+ELEMENTS  := $(OUT)/elements.zel
+FACTORS   := $(OUT)/factors.zff
+SOLUTIONS := $(foreach b,$(BANDS),$(OUT)/solution-$(b).zsol)
+ifeq ($(CAMERAS),)
+RENDER_REPORT := $(OUT)/images/render.report.json
+CAMERA_FLAGS  :=
+else
+RENDER_REPORT := $(OUT)/images/$(basename $(notdir $(CAMERAS))).report.json
+CAMERA_FLAGS  := --cameras $(CAMERAS)
+endif
+
+.PHONY: all demo build voxelize formfactors solve render test bench stability study clean
+
+all: render
+
+demo:
+	$(MAKE) all SCENE=scenes/cornell-fog.json
+
+# Cargo knows what is stale in the code; order-only, so a rebuilt tool does not by itself make
+# artifacts stale (their input hashes decide).
+build:
+	$(CARGO) build --release --bins
+
+voxelize: $(ELEMENTS)
+formfactors: $(FACTORS)
+solve: $(SOLUTIONS)
+render: $(RENDER_REPORT)
+
+$(ELEMENTS): $(SCENE) $(filter-out %.json,$(SCENE_FILES)) | build
+	$(BIN)/zonal-voxelize --scene $(SCENE) -o $@ $(STAGE_FLAGS)
+
+$(FACTORS): $(ELEMENTS) $(SCENE) | build
+	$(BIN)/zonal-formfactors --scene $(SCENE) --elements $(ELEMENTS) -o $@ $(STAGE_FLAGS)
+
+$(OUT)/solution-%.zsol: $(FACTORS) $(ELEMENTS) $(SCENE) | build
+	$(BIN)/zonal-solve --scene $(SCENE) --elements $(ELEMENTS) --factors $(FACTORS) --band $* -o $@ $(STAGE_FLAGS)
+
+$(RENDER_REPORT): $(SOLUTIONS) $(ELEMENTS) $(SCENE) $(filter %.json,$(SCENE_FILES)) $(CAMERAS) | build
+	$(BIN)/zonal-render --scene $(SCENE) --elements $(ELEMENTS) --solutions $(OUT) --images $(OUT)/images --report $@ $(CAMERA_FLAGS) $(STAGE_FLAGS)
+
+# Tests run optimised (release profile: one build serves the tools and the tests).
+test:
+	$(CARGO) build --release --bins
+	ZONAL_BIN_DIR=$(CURDIR)/$(BIN) $(CARGO) test --release --workspace
+
+bench:
+	$(CARGO) build --release --bins
+	ZONAL_BIN_DIR=$(CURDIR)/$(BIN) $(CARGO) bench --workspace
+
+stability: build
+	$(BIN)/zonal-stability --out out/stability
+
+study: build
+	$(BIN)/zonal-study --scene $(SCENE) --out $(OUT)/study
+
+clean:
+	rm -rf out

@@ -1,0 +1,168 @@
+//! Every artifact kind: round trip, and refusal of truncated, wrong-version, stale, foreign and
+//! wrong-kind files, each with a message that names the stage to rerun.
+
+use std::path::Path;
+use zonal_core::{Elements, ZoneGrid, VACUUM};
+use zonal_format::factors::{self, FactorsInfo};
+use zonal_format::solution::{self, SolutionInfo};
+use zonal_format::{elements, Artifact, Hasher, InputHash, Kind};
+
+fn tiny_elements() -> Elements {
+    Elements {
+        bands: vec!["R".into(), "G".into()],
+        vertices: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 0.0, 1.0], [0.0, 0.0, 1.0]],
+        patch_vertices: vec![[0, 3, 2, 1]],
+        patch_area: vec![1.0],
+        patch_normal: vec![[0.0, 1.0, 0.0]],
+        patch_centroid: vec![[0.5, 0.0, 0.5]],
+        patch_surface: vec![0],
+        patch_reflectance: vec![0.5, 0.6],
+        patch_emission: vec![0.0, 1.0],
+        grid: Some(ZoneGrid { origin: [0.0; 3], cell: [0.5, 1.0, 1.0], dims: [2, 1, 1] }),
+        zone_cell: vec![1],
+        zone_kt: vec![1.5, 1.5],
+        zone_albedo: vec![0.8, 0.8],
+        zone_emission: vec![0.0, 0.0],
+        zone_volume: vec![0.5],
+        cell_zone: vec![VACUUM, 0],
+    }
+}
+
+/// Writes one artifact of `kind` made from inputs hashing to `h`.
+fn write(kind: Kind, path: &Path, h: InputHash) {
+    let bands = vec!["R".to_string(), "G".to_string()];
+    match kind {
+        Kind::Elements => elements::write(path, "test", h, &tiny_elements()).unwrap(),
+        Kind::Factors => {
+            let info = FactorsInfo { method: "rays".into(), patches: 1, zones: 1, matrices: 1, band_matrix: vec![0, 0], row_start: 0, row_end: 2, elements_geometry_hash: "g".into() };
+            factors::write(path, "test", h, &bands, &info, &[0.0, 1.0, 1.0, 2.0], &[1.0, 3.0], &[0.0, 0.0]).unwrap()
+        }
+        Kind::Solution => {
+            let info = SolutionInfo { band: "R".into(), band_index: 0, patches: 1, zones: 1, method: "cg".into() };
+            solution::write(path, "test", h, &bands, &info, &[1.0, 2.0]).unwrap()
+        }
+    }
+}
+
+/// Opens `path` as `kind` the way its consumer does.
+fn open(kind: Kind, path: &Path, h: &InputHash) -> Result<(), String> {
+    let r = match kind {
+        Kind::Elements => elements::read(path, Some(h)).map(|_| ()),
+        Kind::Factors => factors::Factors::open(path, Some(h)).map(|_| ()),
+        Kind::Solution => solution::read(path, Some(h)).map(|_| ()),
+    };
+    r.map_err(|e| e.to_string())
+}
+
+fn hash(s: &str) -> InputHash {
+    Hasher::new(s).finish()
+}
+
+#[test]
+fn round_trip_every_kind() {
+    let dir = tempfile::tempdir().unwrap();
+    for kind in Kind::ALL {
+        let p = dir.path().join(kind.name());
+        write(kind, &p, hash("a"));
+        open(kind, &p, &hash("a")).unwrap();
+        let a = Artifact::open(&p, Some(kind)).unwrap();
+        a.verify().unwrap();
+        for s in &a.meta().sections {
+            assert_eq!(s.offset % 256, 0, "{kind}: section {} not aligned", s.name);
+        }
+    }
+    let e = elements::read(&dir.path().join("ELEMENTS"), None).unwrap();
+    assert_eq!(e.elements, tiny_elements());
+    let s = solution::read(&dir.path().join("SOLUTION"), None).unwrap();
+    assert_eq!(s.radiosity, vec![1.0, 2.0]);
+    let f = factors::Factors::open(&dir.path().join("FACTORS"), None).unwrap();
+    assert_eq!(f.g(0), &[0.0, 1.0, 1.0, 2.0]);
+}
+
+#[test]
+fn truncated_file_is_refused_naming_the_stage() {
+    let dir = tempfile::tempdir().unwrap();
+    for kind in Kind::ALL {
+        let p = dir.path().join(kind.name());
+        write(kind, &p, hash("a"));
+        let bytes = std::fs::read(&p).unwrap();
+        for cut in [bytes.len() - 1, bytes.len() / 2, 100, 10] {
+            std::fs::write(&p, &bytes[..cut]).unwrap();
+            let e = open(kind, &p, &hash("a")).unwrap_err();
+            assert!(e.contains("truncated") || e.contains("bad magic") || e.contains("bytes but its header says"), "{kind} cut at {cut}: {e}");
+            if cut > 16 {
+                assert!(e.contains(kind.stage()), "{kind} cut at {cut}: {e}");
+            }
+        }
+    }
+}
+
+#[test]
+fn wrong_version_is_refused_with_both_versions() {
+    let dir = tempfile::tempdir().unwrap();
+    for kind in Kind::ALL {
+        let p = dir.path().join(kind.name());
+        write(kind, &p, hash("a"));
+        let mut bytes = std::fs::read(&p).unwrap();
+        bytes[16..20].copy_from_slice(&99u32.to_le_bytes());
+        std::fs::write(&p, &bytes).unwrap();
+        let e = open(kind, &p, &hash("a")).unwrap_err();
+        assert!(e.contains(&format!("format version 99 of {kind}, but this build of zonal reads version {}", kind.version())), "{e}");
+        assert!(e.contains(kind.stage()), "{e}");
+    }
+}
+
+#[test]
+fn stale_input_hash_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    for kind in Kind::ALL {
+        let p = dir.path().join(kind.name());
+        write(kind, &p, hash("old inputs"));
+        let e = open(kind, &p, &hash("new inputs")).unwrap_err();
+        assert!(e.contains("stale: made from inputs with hash"), "{e}");
+        assert!(e.contains(kind.stage()), "{e}");
+        assert!(e.contains(&p.display().to_string()), "the message names the file: {e}");
+    }
+}
+
+#[test]
+fn foreign_and_wrong_kind_files_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("foreign.bin");
+    std::fs::write(&p, b"P6\n2 2\n255\n0123456789ab").unwrap();
+    for kind in Kind::ALL {
+        let e = open(kind, &p, &hash("a")).unwrap_err();
+        assert!(e.contains("not a zonal artifact (bad magic bytes)"), "{e}");
+    }
+    let s = dir.path().join("solution");
+    write(Kind::Solution, &s, hash("a"));
+    let e = open(Kind::Factors, &s, &hash("a")).unwrap_err();
+    assert!(e.contains("this is a SOLUTION artifact, expected FACTORS"), "{e}");
+    // A byte flipped in the data passes `open` (cheap) but fails `verify` (the CRC).
+    let mut bytes = std::fs::read(&s).unwrap();
+    let n = bytes.len();
+    bytes[n - 1] ^= 0x40;
+    std::fs::write(&s, &bytes).unwrap();
+    let a = Artifact::open(&s, Some(Kind::Solution)).unwrap();
+    let e = a.verify().unwrap_err().to_string();
+    assert!(e.contains("data checksum"), "{e}");
+    // Corrupt metadata JSON.
+    let mut bytes = std::fs::read(&s).unwrap();
+    bytes[130] = b'#';
+    std::fs::write(&s, &bytes).unwrap();
+    let e = open(Kind::Solution, &s, &hash("a")).unwrap_err();
+    assert!(e.contains("corrupt SOLUTION artifact: metadata JSON"), "{e}");
+}
+
+#[test]
+fn failed_write_keeps_the_previous_artifact() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("e.zel");
+    write(Kind::Elements, &p, hash("a"));
+    let before = std::fs::read(&p).unwrap();
+    let mut bad = tiny_elements();
+    bad.zone_kt.pop(); // shape mismatch: the writer refuses before touching the file
+    assert!(elements::write(&p, "test", hash("b"), &bad).is_err());
+    assert_eq!(std::fs::read(&p).unwrap(), before);
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "no temporary left behind");
+}
