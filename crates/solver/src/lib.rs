@@ -1,1 +1,160 @@
-//! placeholder
+//! `zonal-solver`: the zonal method's per-band radiosity solve (SPEC section 3; the seed's eqs.
+//! 15 and 16), stable on the stiff and extreme cases of SPEC section 6.
+//!
+//! Overview of types:
+//! - [`Exchange`]: one exchange matrix over borrowed slices (a `Vec` or a memory-mapped
+//!   `zonal_format::factors::Factors`), with the dense f32 x f64 kernels.
+//! - [`BandInput`]: one band's reflectances, albedos and sources; [`System`]: the assembled
+//!   system, with the summation rules restored in f64, the eliminated elements moved to the
+//!   right-hand side, and a singular system refused.
+//! - [`methods`]: Gauss-Seidel, Jacobi and preconditioned conjugate gradients.
+//! - [`solve`]: all of it for one band, returning an [`Outcome`] with the residual history and
+//!   the power budget ([`Energy`]).
+//! - [`synthetic`]: exactly conserving, symmetric test systems (closed boxes with a medium) for
+//!   tests and benchmarks.
+//!
+//! **Architecture Invariant:** this crate does no I/O; the `zonal-solve` tool maps the files and
+//! writes the artifacts.
+#![deny(missing_docs)]
+
+mod error;
+pub mod exchange;
+pub mod methods;
+pub mod synthetic;
+pub mod system;
+
+pub use error::SolveError;
+pub use exchange::Exchange;
+pub use methods::Limits;
+pub use system::{BandInput, Eliminated, Energy, System};
+
+/// Conjugate gradients need G symmetric to this fraction of the smaller row weight (f32 rounding
+/// of a symmetric matrix gives 0; estimator noise left after smoothing is far larger than this
+/// only when reciprocity was not restored).
+pub const SYMMETRY_LIMIT: f64 = 1e-5;
+
+/// The linear solver.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    /// Conjugate gradients when G is symmetric, else Gauss-Seidel.
+    Auto,
+    /// Gauss-Seidel (the seed's choice).
+    GaussSeidel,
+    /// Jacobi.
+    Jacobi,
+    /// Preconditioned conjugate gradients on the symmetric form.
+    Cg,
+}
+
+impl Method {
+    /// Every method, for `--help` and parsing.
+    pub const ALL: &'static [Method] = &[Method::Auto, Method::GaussSeidel, Method::Jacobi, Method::Cg];
+    /// The command-line and report name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Auto => "auto",
+            Method::GaussSeidel => "gauss-seidel",
+            Method::Jacobi => "jacobi",
+            Method::Cg => "cg",
+        }
+    }
+    /// Parses a command-line name.
+    pub fn from_name(s: &str) -> Option<Method> {
+        Self::ALL.iter().copied().find(|m| m.name() == s)
+    }
+}
+
+/// Solver settings.
+#[derive(Clone, Copy, Debug)]
+pub struct Settings {
+    /// The method.
+    pub method: Method,
+    /// Tolerance and iteration cap.
+    pub limits: Limits,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings { method: Method::Auto, limits: Limits { tolerance: 1e-8, max_iterations: 100_000 } }
+    }
+}
+
+/// The result of one band's solve.
+#[derive(Clone, Debug)]
+pub struct Outcome {
+    /// Radiosity per element (patches first), W/m^2.
+    pub radiosity: Vec<f64>,
+    /// The method that ran (never `Auto`).
+    pub method: Method,
+    /// Iterations (sweeps, or matrix products for CG).
+    pub iterations: usize,
+    /// The true relative residual reached, `|W^-1 (b - A B)| / |W^-1 b|`.
+    pub relative_residual: f64,
+    /// Whether it reached the tolerance.
+    pub converged: bool,
+    /// Relative residual per iteration.
+    pub history: Vec<f64>,
+    /// The power budget.
+    pub energy: Energy,
+    /// Elements that needed no solve, with why (count per reason, in [`Eliminated`] order:
+    /// black patches, absorbing zones, zero weight).
+    pub eliminated: [usize; 3],
+    /// Largest relative summation defect of the stored rows.
+    pub summation_defect: f64,
+    /// Whether the self terms were restored from conservation.
+    pub restored: bool,
+    /// Largest reciprocity defect `|G_ij - G_ji| / min(W_i, W_j)`.
+    pub reciprocity_defect: f64,
+    /// Negative off-diagonal entries.
+    pub negative_entries: usize,
+}
+
+/// Solves one band: `x` its exchange matrix, `input` its materials.
+pub fn solve(x: Exchange, input: &BandInput, settings: &Settings) -> Result<Outcome, SolveError> {
+    let sys = System::new(x, input)?;
+    let reciprocity_defect = x.reciprocity_defect();
+    let symmetric = reciprocity_defect <= SYMMETRY_LIMIT;
+    let method = match settings.method {
+        Method::Auto if symmetric => Method::Cg,
+        Method::Auto => {
+            log::warn!("exchange areas are not symmetric (defect {reciprocity_defect:.2e} > {SYMMETRY_LIMIT:.0e}): using Gauss-Seidel instead of conjugate gradients");
+            Method::GaussSeidel
+        }
+        Method::Cg if !symmetric => return Err(SolveError::NotSymmetric { defect: reciprocity_defect, limit: SYMMETRY_LIMIT }),
+        m => m,
+    };
+    if !sys.restored {
+        log::warn!("the stored exchange rows conserve only to {:.2e} of their weight (> {:.0e}): self terms kept as stored; the energy balance shows the defect", sys.stats.max_defect, system::RESTORE_TOLERANCE);
+    }
+    let run = if sys.active.is_empty() {
+        methods::Run { radiosity: sys.start(), iterations: 0, relative_residual: 0.0, converged: true, history: vec![] }
+    } else {
+        match method {
+            Method::GaussSeidel => methods::gauss_seidel(&sys, settings.limits),
+            Method::Jacobi => methods::jacobi(&sys, settings.limits),
+            Method::Cg | Method::Auto => methods::cg(&sys, settings.limits)?,
+        }
+    };
+    let energy = sys.energy(&run.radiosity, input.patches);
+    let mut eliminated = [0usize; 3];
+    for e in sys.eliminated.iter().flatten() {
+        eliminated[*e as usize] += 1;
+    }
+    Ok(Outcome {
+        radiosity: run.radiosity,
+        method,
+        iterations: run.iterations,
+        relative_residual: run.relative_residual,
+        converged: run.converged,
+        history: run.history,
+        energy,
+        eliminated,
+        summation_defect: sys.stats.max_defect,
+        restored: sys.restored,
+        reciprocity_defect,
+        negative_entries: sys.stats.negative,
+    })
+}
+
+#[cfg(test)]
+mod tests;

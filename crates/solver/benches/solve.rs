@@ -1,0 +1,50 @@
+//! Solve time and iterations per method on a cornell-fog-sized system (N ~ 1500: 486 wall
+//! patches, 1000 zones, Kt L = 1.5, reflectance 0.7, albedo 0.8, one glowing patch) and on the
+//! stiff closed box (reflectance = albedo = 0.99, and 0.999999 for CG). Synthetic, exactly
+//! conserving systems rounded to f32 (`zonal_solver::synthetic`). Prints one JSON line per case
+//! with the median of 3 runs. Run: `cargo bench -p zonal-solver --bench solve`.
+use std::time::Instant;
+use zonal_solver::synthetic::closed_box;
+use zonal_solver::{solve, BandInput, Limits, Method, Settings};
+
+fn main() {
+    let fog = closed_box(9, 10, 1.5, 1.0, true);
+    let stiff = closed_box(9, 10, 1.0, 1.0, false);
+    let lit = |s: &zonal_solver::synthetic::Synthetic, rho: f64, om: f64| {
+        let reflect: Vec<f64> = (0..s.n).map(|i| if i < s.patches { rho } else { om }).collect();
+        let mut emission = vec![0.0; s.n];
+        emission[s.patches / 2] = 31.4;
+        BandInput::new(s.patches, reflect, emission).expect("valid")
+    };
+    let cases: Vec<(&str, &zonal_solver::synthetic::Synthetic, BandInput, Vec<Method>)> = vec![
+        ("cornell-fog-sized", &fog, lit(&fog, 0.7, 0.8), vec![Method::GaussSeidel, Method::Jacobi, Method::Cg]),
+        ("stiff-closed-box-0.99", &stiff, stiff.isothermal(0.99, 0.99, 1.0), vec![Method::GaussSeidel, Method::Jacobi, Method::Cg]),
+        ("stiff-closed-box-0.999999", &stiff, stiff.isothermal(0.999999, 0.999999, 1.0), vec![Method::Cg]),
+    ];
+    for (name, sys, input, methods) in &cases {
+        for &m in methods {
+            let settings = Settings { method: m, limits: Limits { tolerance: 1e-8, max_iterations: 200_000 } };
+            let mut times = vec![];
+            let mut last = None;
+            for _ in 0..3 {
+                let t = Instant::now();
+                let o = solve(sys.exchange(), input, &settings).expect("solvable");
+                times.push(t.elapsed().as_secs_f64());
+                last = Some(o);
+            }
+            times.sort_by(f64::total_cmp);
+            let o = last.expect("ran");
+            let gbytes = (sys.n * sys.n * 4) as f64 * o.iterations as f64 / times[1] / 1e9;
+            println!(
+                "{{\"case\":\"{name}\",\"n\":{},\"method\":\"{}\",\"iterations\":{},\"relative_residual\":{:e},\"converged\":{},\"seconds_median\":{:.4},\"matrix_gb_per_s\":{:.2}}}",
+                sys.n,
+                m.name(),
+                o.iterations,
+                o.relative_residual,
+                o.converged,
+                times[1],
+                gbytes
+            );
+        }
+    }
+}

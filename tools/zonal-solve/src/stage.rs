@@ -1,0 +1,187 @@
+//! The solve stage: open the inputs, check they belong together, skip when current, solve, write
+//! the solution, the report and the residual history.
+
+use anyhow::{bail, Context};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use zonal_format::factors::Factors;
+use zonal_format::report::Report;
+use zonal_format::{Hasher, InputHash, Kind};
+use zonal_solver::{BandInput, Eliminated, Limits, Method, Settings};
+
+const TOOL: &str = "zonal-solve";
+
+/// What to do.
+pub struct Request {
+    pub scene: PathBuf,
+    pub elements: PathBuf,
+    pub factors: PathBuf,
+    pub band: String,
+    pub output: PathBuf,
+    pub method: Option<Method>,
+    pub force: bool,
+    pub quiet: bool,
+}
+
+/// `<artifact>.residuals.csv`.
+pub fn residuals_path(artifact: &Path) -> PathBuf {
+    let mut s = artifact.as_os_str().to_owned();
+    s.push(".residuals.csv");
+    PathBuf::from(s)
+}
+
+fn scene_method(m: zonal_scene::SolveMethod) -> Method {
+    match m {
+        zonal_scene::SolveMethod::Auto => Method::Auto,
+        zonal_scene::SolveMethod::GaussSeidel => Method::GaussSeidel,
+        zonal_scene::SolveMethod::Jacobi => Method::Jacobi,
+        zonal_scene::SolveMethod::Cg => Method::Cg,
+    }
+}
+
+/// Runs the stage.
+pub fn run(req: &Request) -> anyhow::Result<()> {
+    let t0 = Instant::now();
+    let scene = zonal_scene::LoadedScene::load(&req.scene)?;
+    let names = scene.band_names();
+    let Some(b) = names.iter().position(|n| *n == req.band) else {
+        bail!("{}: --band {}: the scene has no such band; its bands are {}", req.scene.display(), req.band, names.join(", "));
+    };
+    let ef = zonal_format::elements::read(&req.elements, None)?;
+    let el = &ef.elements;
+    if el.bands != names {
+        bail!("{}: its bands {:?} are not the scene's {:?}: re-run zonal-voxelize on {}", req.elements.display(), el.bands, names, req.scene.display());
+    }
+    let factors = Factors::open(&req.factors, None)?;
+    let fi = &factors.info;
+    if fi.elements_geometry_hash != ef.info.geometry_hash {
+        bail!("{}: computed from other elements (geometry hash {} is not {}'s {}): re-run zonal-formfactors", req.factors.display(), short(&fi.elements_geometry_hash), req.elements.display(), short(&ef.info.geometry_hash));
+    }
+    if fi.n() as usize != el.element_count() || fi.patches as usize != el.patch_count() {
+        bail!("{}: {} patches and {} zones, but {} has {} and {}: re-run zonal-formfactors", req.factors.display(), fi.patches, fi.zones, req.elements.display(), el.patch_count(), el.zone_count());
+    }
+    if fi.row_start != 0 || fi.row_end != fi.n() {
+        bail!("{}: holds only rows {}..{} of {} (a shard): merge the shards first with `zonal-formfactors merge`", req.factors.display(), fi.row_start, fi.row_end, fi.n());
+    }
+    let cfg = &scene.scene.discretisation.solve;
+    let method = req.method.unwrap_or(scene_method(cfg.method));
+    if !(cfg.tolerance > 0.0 && cfg.tolerance < 1.0) {
+        bail!("{}: discretisation.solve.tolerance = {} must be in (0, 1)", req.scene.display(), cfg.tolerance);
+    }
+    let settings = Settings { method, limits: Limits { tolerance: cfg.tolerance, max_iterations: cfg.max_iterations as usize } };
+    let input = BandInput::from_elements(el, b).with_context(|| format!("{}: band {}", req.elements.display(), req.band))?;
+
+    // Exactly what the solution depends on: the factors, this band's materials, the settings.
+    let hash = input_hash(&factors, &ef.info.geometry_hash, b, &req.band, &input, &settings);
+    if !req.force && zonal_format::current::is_current(&req.output, Kind::Solution, &hash) {
+        eprintln!("{TOOL}: {}: up to date", req.output.display());
+        zonal_cli::touch(&req.output).with_context(|| req.output.display().to_string())?;
+        let rp = zonal_format::report::report_path(&req.output);
+        zonal_cli::touch(&rp).with_context(|| rp.display().to_string())?;
+        let cp = residuals_path(&req.output);
+        if cp.exists() {
+            zonal_cli::touch(&cp).with_context(|| cp.display().to_string())?;
+        }
+        return Ok(());
+    }
+
+    let m = factors.matrix_of_band(b);
+    zonal_solver::system::check_weights(el, b, factors.weight(m)).with_context(|| format!("{}: band {}", req.factors.display(), req.band))?;
+    let x = zonal_solver::Exchange::new(factors.n(), factors.g(m), factors.weight(m), factors.escape(m)).with_context(|| req.factors.display().to_string())?;
+    if !req.quiet {
+        log::info!("band {}: {} elements ({} patches, {} zones), method {}", req.band, el.element_count(), el.patch_count(), el.zone_count(), method.name());
+    }
+    let ts = Instant::now();
+    let o = zonal_solver::solve(x, &input, &settings).with_context(|| format!("band {}", req.band))?;
+    let solve_seconds = ts.elapsed().as_secs_f64();
+
+    // The residual history, beside the artifact.
+    let mut csv = String::from("iteration,relative_residual\n");
+    for (i, r) in o.history.iter().enumerate() {
+        csv.push_str(&format!("{},{:e}\n", i + 1, r));
+    }
+    let cp = residuals_path(&req.output);
+    zonal_format::atomic::write_bytes_atomic(&cp, csv.as_bytes()).with_context(|| cp.display().to_string())?;
+
+    let mut rep = Report::new(TOOL);
+    let en = &o.energy;
+    let elim: usize = o.eliminated.iter().sum();
+    rep.set("band", &req.band)
+        .set("band_index", b)
+        .set("method", o.method.name())
+        .set("method_requested", method.name())
+        .set("converged", o.converged)
+        .set("iterations", o.iterations)
+        .set("relative_residual", o.relative_residual)
+        .set("tolerance", settings.limits.tolerance)
+        .set("max_iterations", settings.limits.max_iterations)
+        .set("solve_seconds", solve_seconds)
+        .set("elements", el.element_count())
+        .set("patches", el.patch_count())
+        .set("zones", el.zone_count())
+        .set("solved", el.element_count() - elim)
+        .set("eliminated", elim)
+        .set("eliminated_black_patches", o.eliminated[Eliminated::BlackPatch as usize])
+        .set("eliminated_absorbing_zones", o.eliminated[Eliminated::AbsorbingZone as usize])
+        .set("eliminated_zero_weight", o.eliminated[Eliminated::ZeroWeight as usize])
+        .set("emitted_power", en.emitted_power)
+        .set("absorbed_power", en.absorbed_power)
+        .set("absorbed_by_surfaces", en.absorbed_by_surfaces)
+        .set("absorbed_by_zones", en.absorbed_by_zones)
+        .set("escaped_power", en.escaped_power)
+        .set("energy_balance_error", en.energy_balance_error)
+        .set("summation_defect", o.summation_defect)
+        .set("summation_restored", o.restored)
+        .set("restore_tolerance", zonal_solver::system::RESTORE_TOLERANCE)
+        .set("reciprocity_defect", o.reciprocity_defect)
+        .set("negative_entries", o.negative_entries)
+        .set("factors_matrix", m)
+        .set("residuals", cp.file_name().map(|f| f.to_string_lossy().into_owned()));
+    let names = [("patches with reflectance 0", "B = E: black patches reflect nothing, no row to solve"), ("zones with albedo 0", "B = E: purely absorbing zones scatter nothing, no row to solve"), ("elements of weight 0", "B = e: they exchange nothing (zero area, or Kt = 0 in this band)")];
+    for (k, (what, why)) in names.iter().enumerate() {
+        if o.eliminated[k] > 0 {
+            rep.left_out(format!("solving {} {what}", o.eliminated[k]), *why);
+        }
+    }
+    if el.zone_count() == 0 {
+        rep.left_out("zones", "the scene has no medium");
+    }
+    if !o.converged {
+        // No artifact: a shortfall must not look current to Make or to the next run.
+        rep.write(&req.output, t0.elapsed().as_secs_f64()).with_context(|| req.output.display().to_string())?;
+        return Err(zonal_cli::Shortfall(format!(
+            "band {}: {} stopped after {} iterations at relative residual {:.3e}, above the tolerance {:.1e}; no solution written (raise discretisation.solve.max_iterations, or try --method cg); the residual history is in {}",
+            req.band,
+            o.method.name(),
+            o.iterations,
+            o.relative_residual,
+            settings.limits.tolerance,
+            cp.display()
+        ))
+        .into());
+    }
+    let info = zonal_format::solution::SolutionInfo { band: req.band.clone(), band_index: b as u64, patches: el.patch_count() as u64, zones: el.zone_count() as u64, method: o.method.name().into() };
+    zonal_format::solution::write(&req.output, &zonal_cli::writer(TOOL), hash, &names_of(el), &info, &o.radiosity)?;
+    rep.write(&req.output, t0.elapsed().as_secs_f64()).with_context(|| req.output.display().to_string())?;
+    if !req.quiet {
+        log::info!("band {}: {} in {} iterations, residual {:.2e}, energy balance {:.2e}, {:.3} s", req.band, o.method.name(), o.iterations, o.relative_residual, en.energy_balance_error, solve_seconds);
+    }
+    Ok(())
+}
+
+fn names_of(el: &zonal_core::Elements) -> Vec<String> {
+    el.bands.clone()
+}
+
+fn short(h: &str) -> &str {
+    &h[..h.len().min(16)]
+}
+
+fn input_hash(factors: &Factors, geometry: &str, b: usize, band: &str, input: &BandInput, s: &Settings) -> InputHash {
+    let mut h = Hasher::new("zonal-solve v1");
+    h.hash(&factors.artifact.input_hash()).str(geometry).u64(b as u64).str(band);
+    h.f64s(&input.reflect).f64s(&input.source);
+    h.str(s.method.name()).f64s(&[s.limits.tolerance]).u64(s.limits.max_iterations as u64);
+    h.str(env!("CARGO_PKG_VERSION"));
+    h.finish()
+}
