@@ -1,1 +1,483 @@
-//! placeholder
+//! `zonal-media`: the scene's participating media into zones on one axis-aligned grid.
+//!
+//! Overview:
+//! - [`build`] turns every medium of a [`LoadedScene`] into the zone half of an [`Elements`]: the
+//!   [`ZoneGrid`], the non-vacuum zones (per-band Kt, albedo, emission; volume) and the cell-to-zone
+//!   lookup; it returns [`MediaStats`] for the stage report.
+//! - [`vdb`]: reading OpenVDB float grids with vdb-rs 0.6, with every vdb-rs call guarded.
+//! - [`placement`]: the placements that keep voxels axis-aligned boxes.
+//!
+//! The model (SPEC.md section 1, eqs. 5, 10, 14b): every medium is a set of *sources*, boxes of
+//! constant `Ka`, `Ks` and emission `E`: a homogeneous medium is one box, a VDB medium one box per
+//! active voxel (or tile) of its Kt grid. Sources are resampled onto the zone grid by exact volume
+//! overlap, and overlapping media add:
+//!
+//! | zone quantity | rule |
+//! |---|---|
+//! | `Kt_k` | `(sum over sources of Kt_s |s ∩ k|) / V_k`: the integral of Kt dV is kept exactly |
+//! | `Om_k` | `(sum Ks_s |s ∩ k|) / (sum Kt_s |s ∩ k|)`: the Ks-weighted albedo |
+//! | `E_k` | `(sum Ka_s E_s |s ∩ k|) / (sum Ka_s |s ∩ k|)`: so the zone emits `4 Ka_k E_k V_k`, the sources' total |
+//! | `V_k` | the cell's volume (a partly covered cell holds the volume-weighted coefficients) |
+//! | vacuum | a cell whose Kt is below `discretisation.vacuum_kt` in every band is no zone (`cell_zone = VACUUM`) |
+//!
+//! The grid rule: the grid spans the bounding box of all sources (for a VDB, of the voxels kept
+//! after `vacuum_below`), from its minimum corner, in cubic cells of `discretisation.zone_size`;
+//! the last cell along an axis may stick out past the media (`ceil`, with a relative slack of 1e-9
+//! so that a whole number of cells up to rounding gets no sliver layer). When the scene's only
+//! medium is one homogeneous box, the cell is instead shrunk per axis to `extent / ceil(extent /
+//! zone_size)`, so that whole cells span the box exactly and every zone is fully inside it. When
+//! the only medium is a VDB whose placed voxels are cubes of edge `h` and `zone_size` is a whole
+//! number `m` of voxels up to 1e-6 relative, the cell is exactly `m h`: the grid starts on a voxel
+//! boundary, so every zone holds whole voxels (Blender's voxel size is a float32, 0.05000000074505806
+//! for 0.05, and cubes of a plain 0.1 would cut slivers off voxels).
+#![deny(missing_docs)]
+
+pub mod placement;
+pub mod vdb;
+
+use placement::AxisPlacement;
+use std::path::PathBuf;
+use vdb::{FloatGrid, Sampler, VdbFile};
+use zonal_core::{DVec3, Elements, ZoneGrid, VACUUM};
+use zonal_scene::{GridValue, LoadedScene, Medium};
+
+/// The most grid cells [`build`] makes (each needs `32 * bands` bytes while resampling).
+pub const MAX_CELLS: usize = 1 << 24;
+
+/// A medium could not be turned into zones. Every message names the file and grid, or the scene
+/// field, and the fix.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum MediaError {
+    /// A VDB file is unreadable, not a VDB file, or corrupt.
+    #[error("{}: {message}", file.display())]
+    File {
+        /// The VDB file.
+        file: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+    /// A grid of a VDB file is missing, of the wrong type, unreadable, or has bad values.
+    #[error("{}: grid {grid:?}: {message}", file.display())]
+    Grid {
+        /// The VDB file.
+        file: PathBuf,
+        /// The grid's name.
+        grid: String,
+        /// What went wrong.
+        message: String,
+    },
+    /// A scene field asks for something this stage cannot do.
+    #[error("{}: at {at}: {message}", scene.display())]
+    Scene {
+        /// The scene file.
+        scene: PathBuf,
+        /// JSON path of the field.
+        at: String,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+/// What one medium contributed, for the report.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct MediumStats {
+    /// Name, or `media[i]`.
+    pub name: String,
+    /// `homogeneous` or `vdb`.
+    pub kind: &'static str,
+    /// The VDB file, if any.
+    pub file: Option<PathBuf>,
+    /// Active voxels read, per grid used (tiles counted as the voxels they cover).
+    pub voxels_read: Vec<(String, u64)>,
+    /// Voxels of the Kt grid kept (value at least `vacuum_below` and not 0).
+    pub voxels_kept: u64,
+    /// Voxels of the Kt grid left out as vacuum (below `vacuum_below`, or 0).
+    pub voxels_vacuum: u64,
+    /// The integral of Kt dV over the medium as given (after `vacuum_below`), per band, m^2.
+    pub kt_integral: Vec<f64>,
+    /// World bounding box of what was kept, `[min, max]`, or `None` when nothing was.
+    pub bounds: Option<[[f64; 3]; 2]>,
+    /// A VDB medium's placed voxel edge (m).
+    pub voxel: Option<f64>,
+}
+
+/// What [`build`] did, for the report.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct MediaStats {
+    /// The zone grid, `None` when there are no zones.
+    pub grid: Option<ZoneGrid>,
+    /// Zones made.
+    pub zones: u64,
+    /// Grid cells left out as vacuum.
+    pub empty_zones_left_out: u64,
+    /// Per band: the integral of Kt dV of all media as given, m^2.
+    pub kt_integral_input: Vec<f64>,
+    /// Per band: `sum_k Kt_k V_k` over the zones made, m^2.
+    pub kt_integral_zones: Vec<f64>,
+    /// Per band: the integral of Kt dV in the cells left out as vacuum, m^2 (input = zones + this).
+    pub kt_integral_left_out: Vec<f64>,
+    /// Per medium.
+    pub media: Vec<MediumStats>,
+    /// Why there are no zones, when there are none.
+    pub no_zones_because: Option<String>,
+}
+
+/// Constant-coefficient boxes, the media as given (see the crate docs).
+struct Sources {
+    nb: usize,
+    boxes: Vec<(DVec3, DVec3)>,
+    /// Per source, `4 * nb` values: Kt, Ks, Ka, Ka E per band.
+    coef: Vec<f64>,
+}
+
+impl Sources {
+    /// Adds a box; `kt`, `albedo`, `e` per band. Returns the box's world volume.
+    fn push(&mut self, lo: DVec3, hi: DVec3, kt: impl Fn(usize) -> f64, albedo: impl Fn(usize) -> f64, e: impl Fn(usize) -> f64, stats: &mut MediumStats) {
+        let vol = (hi - lo).x * (hi - lo).y * (hi - lo).z;
+        let nb = self.nb;
+        let start = self.coef.len();
+        self.coef.resize(start + 4 * nb, 0.0);
+        for b in 0..nb {
+            let (t, om) = (kt(b), albedo(b));
+            let ks = om * t;
+            let ka = (t - ks).max(0.0);
+            self.coef[start + b] = t;
+            self.coef[start + nb + b] = ks;
+            self.coef[start + 2 * nb + b] = ka;
+            self.coef[start + 3 * nb + b] = ka * e(b);
+            stats.kt_integral[b] += t * vol;
+        }
+        self.boxes.push((lo, hi));
+        stats.bounds = Some(match stats.bounds {
+            None => [lo.to_array(), hi.to_array()],
+            Some([a, c]) => [DVec3::from(a).min(lo).to_array(), DVec3::from(c).max(hi).to_array()],
+        });
+    }
+}
+
+fn name_of(m: &Medium, i: usize) -> String {
+    match m {
+        Medium::Homogeneous { name, .. } | Medium::Vdb { name, .. } => name.clone().unwrap_or_else(|| format!("media[{i}]")),
+    }
+}
+
+/// Builds the zones of every medium of `scene` into `e` (grid, zone arrays, cell lookup); the
+/// patch arrays are left untouched.
+pub fn build(scene: &LoadedScene, e: &mut Elements) -> Result<MediaStats, MediaError> {
+    let s = &scene.scene;
+    let nb = scene.band_count();
+    let d = &s.discretisation;
+    let mut stats = MediaStats { kt_integral_input: vec![0.0; nb], kt_integral_zones: vec![0.0; nb], kt_integral_left_out: vec![0.0; nb], ..Default::default() };
+    e.grid = None;
+    e.zone_cell.clear();
+    e.zone_kt.clear();
+    e.zone_albedo.clear();
+    e.zone_emission.clear();
+    e.zone_volume.clear();
+    e.cell_zone.clear();
+    if s.media.is_empty() {
+        stats.no_zones_because = Some("the scene has no media".into());
+        return Ok(stats);
+    }
+    let mut src = Sources { nb, boxes: vec![], coef: vec![] };
+    for (i, m) in s.media.iter().enumerate() {
+        let mut ms = MediumStats { name: name_of(m, i), kt_integral: vec![0.0; nb], ..Default::default() };
+        match m {
+            Medium::Homogeneous { min, max, kt, albedo, ka, ks, emission, .. } => {
+                ms.kind = "homogeneous";
+                let (ktv, alv): (Vec<f64>, Vec<f64>) = match (kt, albedo, ka, ks) {
+                    (Some(kt), Some(al), _, _) => (kt.resolve(nb), al.resolve(nb)),
+                    (_, _, Some(ka), Some(ks)) => {
+                        let (ka, ks) = (ka.resolve(nb), ks.resolve(nb));
+                        let t: Vec<f64> = (0..nb).map(|b| ka[b] + ks[b]).collect();
+                        let om = (0..nb).map(|b| if t[b] > 0.0 { ks[b] / t[b] } else { 0.0 }).collect();
+                        (t, om)
+                    }
+                    // Validation guarantees exactly one pair.
+                    _ => unreachable!("validated scene has kt+albedo or ka+ks"),
+                };
+                let ev = emission.resolve(nb);
+                if ktv.iter().any(|&t| t > 0.0) {
+                    src.push(DVec3::from(*min), DVec3::from(*max), |b| ktv[b], |b| alv[b], |b| ev[b], &mut ms);
+                }
+            }
+            Medium::Vdb { file, placement, kt, albedo, emission, vacuum_below, .. } => {
+                ms.kind = "vdb";
+                let path = scene.resolve(file);
+                ms.file = Some(path.clone());
+                let at = AxisPlacement::new(placement).map_err(|message| MediaError::Scene { scene: scene.path.clone(), at: format!("media[{i}].placement"), message })?;
+                vdb_medium(&path, &at, kt, albedo, emission, *vacuum_below, &mut src, &mut ms)?;
+            }
+        }
+        for b in 0..nb {
+            stats.kt_integral_input[b] += ms.kt_integral[b];
+        }
+        stats.media.push(ms);
+    }
+    if src.boxes.is_empty() {
+        stats.no_zones_because = Some("every medium is vacuum (Kt 0, or every voxel below vacuum_below)".into());
+        return Ok(stats);
+    }
+    let rule = match (&s.media[..], stats.media[0].voxel) {
+        ([Medium::Homogeneous { .. }], _) => CellRule::FitBox,
+        ([Medium::Vdb { .. }], Some(h)) => CellRule::Voxels(h),
+        _ => CellRule::Cubic,
+    };
+    let grid = zone_grid(&src, d.zone_size, rule).map_err(|message| MediaError::Scene { scene: scene.path.clone(), at: "discretisation.zone_size".into(), message })?;
+    let acc = resample(&grid, &src);
+    // Cells into zones (x fastest), vacuum left out.
+    let cells = grid.cell_count();
+    let v = grid.cell_volume();
+    e.cell_zone = vec![VACUUM; cells];
+    for c in 0..cells {
+        let a = &acc[c * 4 * nb..(c + 1) * 4 * nb];
+        let (kt, ks, ka, kae) = (&a[..nb], &a[nb..2 * nb], &a[2 * nb..3 * nb], &a[3 * nb..]);
+        // A cell no source reaches is vacuum even when vacuum_kt is 0.
+        if kt.iter().all(|&x| x <= 0.0 || x / v < d.vacuum_kt) {
+            stats.empty_zones_left_out += 1;
+            for b in 0..nb {
+                stats.kt_integral_left_out[b] += kt[b];
+            }
+            continue;
+        }
+        e.cell_zone[c] = e.zone_cell.len() as u32;
+        e.zone_cell.push(c as u32);
+        e.zone_volume.push(v);
+        for b in 0..nb {
+            e.zone_kt.push(kt[b] / v);
+            e.zone_albedo.push(if kt[b] > 0.0 { (ks[b] / kt[b]).clamp(0.0, 1.0) } else { 0.0 });
+            e.zone_emission.push(if ka[b] > 0.0 { kae[b] / ka[b] } else { 0.0 });
+            stats.kt_integral_zones[b] += kt[b];
+        }
+    }
+    stats.zones = e.zone_cell.len() as u64;
+    if stats.zones == 0 {
+        e.cell_zone.clear();
+        stats.no_zones_because = Some(format!("every cell has Kt below discretisation.vacuum_kt = {}", d.vacuum_kt));
+        return Ok(stats);
+    }
+    e.grid = Some(grid);
+    stats.grid = Some(grid);
+    Ok(stats)
+}
+
+/// `ceil(len / cell)` with a relative slack of 1e-9, at least 1.
+fn divisions(len: f64, cell: f64) -> f64 {
+    ((len / cell) * (1.0 - 1e-9)).ceil().max(1.0)
+}
+
+/// How [`zone_grid`] sizes its cells.
+enum CellRule {
+    /// Cubes of `zone_size`.
+    Cubic,
+    /// Shrunk per axis so whole cells span the one box.
+    FitBox,
+    /// Cubes of a whole number of (placed) voxels of this size when `zone_size` is one up to 1e-6.
+    Voxels(f64),
+}
+
+/// The grid rule of the crate docs.
+fn zone_grid(src: &Sources, zone_size: f64, rule: CellRule) -> Result<ZoneGrid, String> {
+    let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+    for &(a, b) in &src.boxes {
+        lo = lo.min(a);
+        hi = hi.max(b);
+    }
+    let ext = hi - lo;
+    let mut dims = [0u32; 3];
+    let zone_size = match rule {
+        CellRule::Voxels(h) if ((zone_size / h).round() - zone_size / h).abs() <= 1e-6 * (zone_size / h) && zone_size >= 0.5 * h => (zone_size / h).round() * h,
+        _ => zone_size,
+    };
+    let mut cell = [zone_size; 3];
+    let mut total = 1f64;
+    for a in 0..3 {
+        let n = divisions(ext[a], zone_size);
+        total *= n;
+        if total > MAX_CELLS as f64 {
+            return Err(format!(
+                "the media span {:?} m, which at zone_size {zone_size} m is more than {MAX_CELLS} cells: make zone_size larger",
+                ext.to_array()
+            ));
+        }
+        dims[a] = n as u32;
+        if matches!(rule, CellRule::FitBox) {
+            cell[a] = ext[a] / n;
+        }
+    }
+    Ok(ZoneGrid { origin: lo.to_array(), cell, dims })
+}
+
+/// Per cell, `4 * nb` integrals over the cell: Kt dV, Ks dV, Ka dV, Ka E dV.
+fn resample(grid: &ZoneGrid, src: &Sources) -> Vec<f64> {
+    let nb = src.nb;
+    let mut acc = vec![0.0; grid.cell_count() * 4 * nb];
+    let mut ov: [Vec<(u32, f64)>; 3] = [vec![], vec![], vec![]];
+    for (s, &(lo, hi)) in src.boxes.iter().enumerate() {
+        for a in 0..3 {
+            overlaps(lo[a], hi[a], grid.origin[a], grid.cell[a], grid.dims[a], &mut ov[a]);
+        }
+        let c = &src.coef[s * 4 * nb..(s + 1) * 4 * nb];
+        for &(k, lz) in &ov[2] {
+            for &(j, ly) in &ov[1] {
+                for &(i, lx) in &ov[0] {
+                    let w = lx * ly * lz;
+                    let cell = grid.linear(i, j, k) as usize;
+                    let dst = &mut acc[cell * 4 * nb..(cell + 1) * 4 * nb];
+                    for (d, &x) in dst.iter_mut().zip(c) {
+                        *d += x * w;
+                    }
+                }
+            }
+        }
+    }
+    acc
+}
+
+/// The cells `[origin + i cell, origin + (i + 1) cell]` that `[lo, hi]` overlaps, with the overlap
+/// lengths. Overlaps shorter than 1e-10 cells, the rounding slivers where a box edge lies on a cell
+/// boundary, are dropped; the last cell takes any part of the box past the grid's end (at most the
+/// 1e-9 slack of [`divisions`]), so that the overlaps sum to the box's length.
+fn overlaps(lo: f64, hi: f64, origin: f64, cell: f64, n: u32, out: &mut Vec<(u32, f64)>) {
+    out.clear();
+    let (u0, u1) = ((lo - origin) / cell, (hi - origin) / cell);
+    let i0 = (u0.floor().max(0.0) as u32).min(n - 1);
+    let i1 = ((u1.ceil() - 1.0).max(0.0) as u32).min(n - 1);
+    for i in i0..=i1 {
+        let a = if i == 0 { lo } else { lo.max(origin + i as f64 * cell) };
+        let b = if i == n - 1 { hi } else { hi.min(origin + (i + 1) as f64 * cell) };
+        let len = b - a;
+        if len > 1e-10 * cell {
+            out.push((i, len));
+        }
+    }
+}
+
+/// Reads one grid for a mapping, checks its values and that it shares the Kt grid's map.
+fn mapped_grid(f: &mut VdbFile, name: &str, kt_map: Option<&vdb::IndexMap>, ms: &mut MediumStats) -> Result<FloatGrid, MediaError> {
+    let g = f.read_float_grid(name)?;
+    let gerr = |message: String| MediaError::Grid { file: f.path().to_path_buf(), grid: name.to_string(), message };
+    if let Some(it) = g.items.iter().find(|it| !(it.value >= 0.0)) {
+        return Err(gerr(format!(
+            "value {} at voxel {:?}: a grid mapped to Kt, albedo or emission must be finite and at least 0",
+            it.value, it.index
+        )));
+    }
+    if let Some(m) = kt_map {
+        if g.map != *m {
+            return Err(gerr(format!("its transform {:?} differs from the Kt grid's {m:?}: grids of one medium must share voxels", g.map)));
+        }
+    }
+    if !ms.voxels_read.iter().any(|(n, _)| n == name) {
+        ms.voxels_read.push((name.to_string(), g.active_voxels()));
+    }
+    Ok(g)
+}
+
+/// Per band: a constant, or a sampler and a scale.
+enum BandValue {
+    Constant(Vec<f64>),
+    Grids(Vec<(std::rc::Rc<Sampler>, f64)>),
+}
+
+impl BandValue {
+    fn get(&self, b: usize, ijk: [i32; 3]) -> f64 {
+        match self {
+            BandValue::Constant(v) => v[b],
+            BandValue::Grids(g) => g[b].1 * g[b].0.get(ijk) as f64,
+        }
+    }
+    fn is_constant(&self) -> bool {
+        matches!(self, BandValue::Constant(_))
+    }
+}
+
+fn band_value(f: &mut VdbFile, v: &GridValue, nb: usize, kt_map: &vdb::IndexMap, ms: &mut MediumStats) -> Result<BandValue, MediaError> {
+    Ok(match v {
+        GridValue::Constant(c) => BandValue::Constant(c.resolve(nb)),
+        GridValue::Grid(gs) => {
+            let s = std::rc::Rc::new(mapped_grid(f, &gs.grid, Some(kt_map), ms)?.sampler());
+            BandValue::Grids((0..nb).map(|b| (s.clone(), gs.scale.get(b))).collect())
+        }
+        GridValue::Grids(gs) => {
+            let mut out = Vec::with_capacity(nb);
+            for b in 0..nb {
+                out.push((std::rc::Rc::new(mapped_grid(f, &gs.grids[b], Some(kt_map), ms)?.sampler()), gs.scale.get(b)));
+            }
+            BandValue::Grids(out)
+        }
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn vdb_medium(
+    path: &std::path::Path,
+    at: &AxisPlacement,
+    kt: &zonal_scene::GridScale,
+    albedo: &GridValue,
+    emission: &GridValue,
+    vacuum_below: f64,
+    src: &mut Sources,
+    ms: &mut MediumStats,
+) -> Result<(), MediaError> {
+    let nb = src.nb;
+    let mut f = VdbFile::open(path)?;
+    let ktg = mapped_grid(&mut f, &kt.grid, None, ms)?;
+    let map = ktg.map;
+    let alb = band_value(&mut f, albedo, nb, &map, ms)?;
+    let emi = band_value(&mut f, emission, nb, &map, ms)?;
+    let kscale: Vec<f64> = kt.scale.resolve(nb);
+    let expand = !(alb.is_constant() && emi.is_constant());
+    if map.scale.iter().all(|&x| x == map.scale[0]) {
+        ms.voxel = Some(map.scale[0] * at.scale);
+    }
+    let scale = DVec3::from(map.scale);
+    let trans = DVec3::from(map.translation);
+    let voxel = |ijk: [i32; 3], size: i32, raw: f64, src: &mut Sources, ms: &mut MediumStats| -> Result<(), MediaError> {
+        // Voxel ijk spans ijk +- 0.5 in index space.
+        let ilo = DVec3::new(ijk[0] as f64, ijk[1] as f64, ijk[2] as f64) - 0.5;
+        let (lo, hi) = at.map_box(ilo * scale + trans, (ilo + size as f64) * scale + trans);
+        for b in 0..nb {
+            let om = alb.get(b, ijk);
+            if om > 1.0 {
+                return Err(MediaError::Grid {
+                    file: path.to_path_buf(),
+                    grid: match albedo {
+                        GridValue::Grid(g) => g.grid.clone(),
+                        GridValue::Grids(g) => g.grids[b].clone(),
+                        GridValue::Constant(_) => String::new(),
+                    },
+                    message: format!("albedo {om} > 1 at voxel {ijk:?} (band {b}): lower the albedo scale"),
+                });
+            }
+        }
+        src.push(lo, hi, |b| kscale[b] * raw, |b| alb.get(b, ijk), |b| emi.get(b, ijk), ms);
+        Ok(())
+    };
+    for it in &ktg.items {
+        let n3 = (it.size as u64).pow(3);
+        let raw = it.value as f64;
+        if raw < vacuum_below || raw == 0.0 || kscale.iter().all(|&s| s == 0.0) {
+            ms.voxels_vacuum += n3;
+            continue;
+        }
+        ms.voxels_kept += n3;
+        if it.size > 1 && expand {
+            // Other grids may vary inside the tile: take it voxel by voxel.
+            for dk in 0..it.size {
+                for dj in 0..it.size {
+                    for di in 0..it.size {
+                        voxel([it.index[0] + di, it.index[1] + dj, it.index[2] + dk], 1, raw, src, ms)?;
+                    }
+                }
+            }
+        } else {
+            voxel(it.index, it.size, raw, src, ms)?;
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests;

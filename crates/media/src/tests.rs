@@ -1,0 +1,373 @@
+use super::*;
+use std::path::{Path, PathBuf};
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs().max(f64::MIN_POSITIVE)
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn vdb_dir() -> PathBuf {
+    repo().join("tests/data/vdb")
+}
+
+fn scene_in(dir: &Path, media: &str, zone: f64) -> LoadedScene {
+    let text = format!(
+        r#"{{"bands": [{{"name": "R"}}, {{"name": "G"}}, {{"name": "B"}}],
+            "materials": {{"w": {{"reflectance": 0.5}}}},
+            "surfaces": [{{"type": "quad", "origin": [0,0,0], "edge_u": [1,0,0], "edge_v": [0,1,0], "material": "w"}}],
+            "media": [{media}], "discretisation": {{"zone_size": {zone}}}}}"#
+    );
+    LoadedScene::from_str(&dir.join("scene.json"), &text).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn build_ok(s: &LoadedScene) -> (Elements, MediaStats) {
+    let mut e = Elements { bands: s.band_names(), ..Default::default() };
+    let st = build(s, &mut e).unwrap_or_else(|e| panic!("{e}"));
+    e.check_shapes().unwrap();
+    (e, st)
+}
+
+fn build_err(s: &LoadedScene) -> String {
+    let mut e = Elements { bands: s.band_names(), ..Default::default() };
+    build(s, &mut e).expect_err("expected an error").to_string()
+}
+
+#[test]
+fn box_medium_gives_exact_zone_volumes_and_kt() {
+    // cornell-thick-block: a 0.5 m cube at zone size 0.0625: 8 x 8 x 8 whole zones.
+    let s = scene_in(Path::new("/x"), r#"{"type": "homogeneous", "min": [0.25,0,0.25], "max": [0.75,0.5,0.75], "kt": 8.0, "albedo": 0.95}"#, 0.0625);
+    let (e, st) = build_ok(&s);
+    let g = e.grid.unwrap();
+    assert_eq!(g.dims, [8, 8, 8]);
+    assert_eq!(g.origin, [0.25, 0.0, 0.25]);
+    assert_eq!(e.zone_count(), 512);
+    assert_eq!(st.empty_zones_left_out, 0);
+    for k in 0..512 {
+        assert!(rel(e.zone_volume[k], 0.0625f64.powi(3)) < 1e-15);
+        for b in 0..3 {
+            assert!(rel(e.kt(k, b), 8.0) < 1e-13, "{}", e.kt(k, b));
+            assert!(rel(e.zone_albedo[3 * k + b], 0.95) < 1e-13);
+            assert_eq!(e.zone_emission[3 * k + b], 0.0);
+        }
+        assert_eq!(e.cell_zone[e.zone_cell[k] as usize], k as u32);
+    }
+    for b in 0..3 {
+        assert!(rel(st.kt_integral_input[b], 8.0 * 0.125) < 1e-15);
+        assert!(rel(st.kt_integral_zones[b], st.kt_integral_input[b]) < 1e-12);
+    }
+    // A box that is no whole number of zones: the cell shrinks per axis, never grows.
+    let s = scene_in(Path::new("/x"), r#"{"type": "homogeneous", "min": [0,0,0], "max": [0.5,0.3,0.73], "ka": [0.3, 0.2, 0.1], "ks": 1.2}"#, 0.1);
+    let (e, st) = build_ok(&s);
+    let g = e.grid.unwrap();
+    assert_eq!(g.dims, [5, 3, 8]);
+    assert!(rel(g.cell[2], 0.73 / 8.0) < 1e-15 && g.cell.iter().all(|&c| c <= 0.1 * (1.0 + 1e-12)));
+    assert_eq!(e.zone_count(), 120);
+    assert!(rel(e.zone_volume.iter().sum::<f64>(), 0.5 * 0.3 * 0.73) < 1e-12);
+    for k in 0..120 {
+        for (b, ka) in [0.3, 0.2, 0.1].into_iter().enumerate() {
+            assert!(rel(e.kt(k, b), ka + 1.2) < 1e-12);
+            assert!(rel(e.zone_albedo[3 * k + b], 1.2 / (ka + 1.2)) < 1e-12);
+        }
+    }
+    assert!(!e.is_grey());
+    assert!(rel(st.kt_integral_zones[2], 1.3 * 0.5 * 0.3 * 0.73) < 1e-12);
+}
+
+#[test]
+fn overlapping_boxes_add_with_weighted_albedo_and_emission() {
+    let s = scene_in(
+        Path::new("/x"),
+        r#"{"type": "homogeneous", "min": [0,0,0], "max": [1,1,1], "kt": 1.0, "albedo": 0.5, "emission": 2.0},
+           {"type": "homogeneous", "min": [0.55,0,0], "max": [1.25,1,1], "ka": 3.0, "ks": 1.0, "emission": 10.0}"#,
+        0.1,
+    );
+    let (e, st) = build_ok(&s);
+    let g = e.grid.unwrap();
+    assert_eq!(g.dims, [13, 10, 10]);
+    assert_eq!(g.cell, [0.1; 3]);
+    let zone_at = |x: f64| e.cell_zone[g.cell_of(DVec3::new(x, 0.55, 0.55)).unwrap() as usize] as usize;
+    let expect = [
+        // x, Kt, albedo, E
+        (0.05, 1.0, 0.5, 2.0),
+        // Half of the cell holds the second box: Ks = 0.5 + 0.5, Kt = 1 + 2, E = (0.5 * 2 + 1.5 * 10) / 2.
+        (0.55, 3.0, 1.0 / 3.0, 8.0),
+        (0.75, 5.0, 1.5 / 5.0, (0.5 * 2.0 + 3.0 * 10.0) / 3.5),
+        // The last cell sticks out past the media: volume-weighted.
+        (1.25, 2.0, 0.25, 10.0),
+    ];
+    for (x, kt, om, em) in expect {
+        let k = zone_at(x);
+        for b in 0..3 {
+            assert!(rel(e.kt(k, b), kt) < 1e-12, "x {x}: Kt {} vs {kt}", e.kt(k, b));
+            assert!(rel(e.zone_albedo[3 * k + b], om) < 1e-12, "x {x}");
+            assert!(rel(e.zone_emission[3 * k + b], em) < 1e-12, "x {x}");
+        }
+    }
+    // Emitted power 4 Ka E V is kept: (1 * 0.5 * 2 + 0.7 * 3 * 10) * 4.
+    let power: f64 = (0..e.zone_count()).map(|k| 4.0 * e.kt(k, 0) * (1.0 - e.zone_albedo[3 * k]) * e.zone_emission[3 * k] * e.zone_volume[k]).sum();
+    assert!(rel(power, 4.0 * (0.5 * 2.0 + 0.7 * 3.0 * 10.0)) < 1e-12);
+    for b in 0..3 {
+        assert!(rel(st.kt_integral_input[b], 1.0 + 0.7 * 4.0) < 1e-14);
+        assert!(rel(st.kt_integral_zones[b], st.kt_integral_input[b]) < 1e-12);
+    }
+    assert_eq!(st.empty_zones_left_out, 0);
+}
+
+#[test]
+fn a_scene_without_media_has_no_zones_and_says_why() {
+    let s = LoadedScene::load(&repo().join("scenes/cornell-clear.json")).unwrap();
+    let (e, st) = build_ok(&s);
+    assert_eq!((e.zone_count(), e.grid, st.zones), (0, None, 0));
+    assert_eq!(st.no_zones_because.as_deref(), Some("the scene has no media"));
+    // A medium that is all vacuum: no zones either, and the reason.
+    let s = scene_in(Path::new("/x"), r#"{"type": "homogeneous", "min": [0,0,0], "max": [1,1,1], "kt": 1e-9, "albedo": 0.5}"#, 0.5);
+    let (e, st) = build_ok(&s);
+    assert_eq!((e.zone_count(), e.grid, e.cell_zone.len()), (0, None, 0));
+    assert_eq!(st.empty_zones_left_out, 8);
+    assert!(st.no_zones_because.unwrap().contains("vacuum_kt"));
+    assert!(rel(st.kt_integral_left_out[0], 1e-9) < 1e-12);
+}
+
+// ---- VDB ----------------------------------------------------------------------------------
+
+/// One row of the README's tables: grid, value type, active voxels, min, max, mean.
+struct ReadmeRow {
+    file: String,
+    grid: String,
+    ty: String,
+    count: u64,
+    min: String,
+    max: String,
+    mean: String,
+}
+
+/// Parses tests/data/vdb/README.md: the numbers OpenVDB 12 itself printed for every grid.
+fn readme_rows() -> Vec<ReadmeRow> {
+    let text = std::fs::read_to_string(vdb_dir().join("README.md")).unwrap();
+    let mut file = String::new();
+    let mut rows = vec![];
+    for line in text.lines() {
+        if let Some(rest) = line.strip_prefix("## ") {
+            file = rest.split_whitespace().next().unwrap_or("").to_string();
+            continue;
+        }
+        let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+        if !file.ends_with(".vdb") || cells.len() < 10 || cells[1] == "grid" || cells[1].starts_with("---") {
+            continue;
+        }
+        rows.push(ReadmeRow {
+            file: file.clone(),
+            grid: cells[1].into(),
+            ty: cells[2].into(),
+            count: cells[3].parse().unwrap(),
+            min: cells[6].into(),
+            max: cells[7].into(),
+            mean: cells[8].into(),
+        });
+    }
+    rows
+}
+
+/// The README prints 6 significant digits (`%g`): agree to half a unit in the 6th digit.
+fn agrees(x: f64, printed: &str) -> bool {
+    let p: f64 = printed.parse().unwrap();
+    (x - p).abs() <= 5e-6 * p.abs() + 1e-300
+}
+
+#[test]
+fn every_vdb_file_matches_openvdbs_counts_and_means() {
+    let rows = readme_rows();
+    let files: std::collections::BTreeSet<&str> = rows.iter().map(|r| r.file.as_str()).collect();
+    let on_disk: std::collections::BTreeSet<String> =
+        std::fs::read_dir(vdb_dir()).unwrap().map(|d| d.unwrap().file_name().into_string().unwrap()).filter(|n| n.ends_with(".vdb")).collect();
+    assert_eq!(files.len(), 5);
+    assert_eq!(files.iter().map(|s| s.to_string()).collect::<std::collections::BTreeSet<_>>(), on_disk, "every file is in the README and on disk");
+    let mut checked = 0;
+    for file in files {
+        let mut f = VdbFile::open(&vdb_dir().join(file)).unwrap();
+        assert_eq!(f.grid_names().len(), 8, "{file}");
+        for r in rows.iter().filter(|r| r.file == file) {
+            if r.ty == "vec3s" {
+                let err = f.read_float_grid(&r.grid).unwrap_err().to_string();
+                assert!(err.contains(file) && err.contains("\"velocity\"") && err.contains("is a vector grid (Tree_vec3s_5_4_3"), "{err}");
+                continue;
+            }
+            let g = f.read_float_grid(&r.grid).unwrap_or_else(|e| panic!("{e}"));
+            let sm = g.summary();
+            assert_eq!(sm.active_voxels, r.count, "{file} {}", r.grid);
+            if r.count > 0 {
+                assert!(agrees(sm.mean, &r.mean), "{file} {}: mean {} vs README {}", r.grid, sm.mean, r.mean);
+                assert!(agrees(sm.min, &r.min) && agrees(sm.max, &r.max), "{file} {}: {sm:?}", r.grid);
+            } else {
+                assert_eq!(r.mean, "-");
+            }
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 5 * 7);
+}
+
+fn fire_scene(dir: &Path, file: &Path, kt_grid: &str, extra: &str, placement: &str) -> LoadedScene {
+    scene_in(
+        dir,
+        &format!(
+            r#"{{"type": "vdb", "name": "fire", "file": "{}", "placement": {placement},
+                "kt": {{"grid": "{kt_grid}", "scale": 20.0}}, "albedo": 0.9, "vacuum_below": 0.0001 {extra}}}"#,
+            file.display()
+        ),
+        0.1,
+    )
+}
+
+const TURN: &str = r#"{"origin": [-1,0,1], "x_axis": [1,0,0], "y_axis": [0,0,-1], "z_axis": [0,1,0]}"#;
+
+#[test]
+fn vdb_resampling_conserves_the_kt_integral_and_places_the_domain() {
+    let s = LoadedScene::load(&repo().join("scenes/blender-fire.json")).unwrap();
+    let (e, st) = build_ok(&s);
+    // The integral of Kt dV over the kept voxels, computed here from the grid directly.
+    let mut f = VdbFile::open(&repo().join("scenes/data/fire_zip_full_f030.vdb")).unwrap();
+    let g = f.read_float_grid("density").unwrap();
+    let h = g.map.scale[0];
+    let direct: f64 = g.items.iter().filter(|i| i.value as f64 >= 1e-4).map(|i| 20.0 * i.value as f64 * h.powi(3)).sum();
+    let m = &st.media[0];
+    assert_eq!(m.voxels_kept + m.voxels_vacuum, 15437);
+    assert_eq!(m.voxels_read, vec![("density".to_string(), 15437), ("flame".to_string(), 4907)]);
+    for b in 0..3 {
+        assert!(rel(st.kt_integral_input[b], direct) < 1e-12);
+        assert!(rel(st.kt_integral_zones[b], st.kt_integral_input[b]) < 1e-6, "band {b}: {} vs {}", st.kt_integral_zones[b], st.kt_integral_input[b]);
+        assert!(rel(st.kt_integral_zones[b] + st.kt_integral_left_out[b], st.kt_integral_input[b]) < 1e-12);
+    }
+    // Voxel i spans (i +- 0.5) h; the kept density lies in index 1..38: local (0.5 h, 38.5 h).
+    // Blender's z-up turns into world y-up: local z -> world y, local y -> world -z.
+    let grid = e.grid.unwrap();
+    let [lo, hi] = m.bounds.unwrap();
+    // (h is Blender's float32 0.05, hence the 1e-7 slack.)
+    assert!(DVec3::from(lo).cmpge(DVec3::new(-1.0, 0.0, -1.0) + 0.5 * h - 1e-7).all(), "{lo:?}");
+    assert!(DVec3::from(hi).cmple(DVec3::new(1.0, 2.0, 1.0) - 1.5 * h + 1e-7).all(), "{hi:?}");
+    assert_eq!(grid.origin, lo);
+    // zone_size 0.1 is two voxels: the cell is exactly two float32 voxels, so zones hold whole voxels.
+    assert_eq!(grid.cell, [2.0 * h; 3]);
+    assert_eq!(st.kt_integral_left_out, vec![0.0; 3]);
+    assert!(rel(h, 0.05) < 1e-7);
+    assert!(grid.max().cmpge(DVec3::from(hi) - 1e-9).all());
+    assert!(e.zone_count() > 1000 && e.is_grey(), "{}", e.zone_count());
+    // Flame makes emission, red > green > blue as (60, 24, 6); albedo stays 0.9 everywhere.
+    let hot = (0..e.zone_count()).filter(|&k| e.zone_emission[3 * k] > 0.0).count();
+    assert!(hot > 100);
+    for k in 0..e.zone_count() {
+        let em = &e.zone_emission[3 * k..3 * k + 3];
+        assert!((em[0] * 24.0 - em[1] * 60.0).abs() <= 1e-9 * em[0] && (em[1] * 6.0 - em[2] * 24.0).abs() <= 1e-9 * em[1]);
+        assert!(em[0] <= 60.0 * 0.99 && em[0] >= 0.0);
+        assert!(rel(e.zone_albedo[3 * k], 0.9) < 1e-12);
+    }
+}
+
+#[test]
+fn vdb_tiles_count_as_the_voxels_they_cover() {
+    // `shadow` is constant -1 stored as 8^3 tiles: mapped to Kt it is negative, an error.
+    let dir = tempfile::tempdir().unwrap();
+    let file = vdb_dir().join("fire_none_full_f030.vdb");
+    let mut f = VdbFile::open(&file).unwrap();
+    let g = f.read_float_grid("shadow").unwrap();
+    assert!(g.items.iter().all(|i| i.size == 8 && i.value == -1.0));
+    assert_eq!(g.active_voxels(), 32768);
+    let err = build_err(&fire_scene(dir.path(), &file, "shadow", "", TURN));
+    assert!(err.contains("grid \"shadow\": value -1 at voxel") && err.contains("must be finite and at least 0"), "{err}");
+}
+
+#[test]
+fn vdb_emission_from_per_band_grids_and_colour() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = vdb_dir().join("smoke_default_blosc_half_f030.vdb");
+    let s = fire_scene(dir.path(), &file, "density", r#", "emission": {"grids": ["color_r", "color_g", "color_b"], "scale": 2.0}"#, TURN);
+    let (e, st) = build_ok(&s);
+    assert_eq!(st.media[0].voxels_read.len(), 4);
+    let em = |b: usize| (0..e.zone_count()).map(|k| e.zone_emission[3 * k + b]).sum::<f64>();
+    // Smoke colour (0.9, 0.4, 0.1): red the brightest.
+    assert!(em(0) > em(1) && em(1) > em(2) && em(2) > 0.0);
+    for b in 0..3 {
+        assert!(rel(st.kt_integral_zones[b], st.kt_integral_input[b]) < 1e-6);
+    }
+}
+
+/// A copy of `name` with `edit` applied to its bytes, in `dir`.
+fn corrupt(dir: &Path, name: &str, edit: impl FnOnce(&mut Vec<u8>)) -> PathBuf {
+    let mut b = std::fs::read(vdb_dir().join(name)).unwrap();
+    edit(&mut b);
+    let p = dir.join(format!("bad-{name}"));
+    std::fs::write(&p, b).unwrap();
+    p
+}
+
+fn find(hay: &[u8], needle: &[u8]) -> usize {
+    hay.windows(needle.len()).position(|w| w == needle).expect("pattern in file")
+}
+
+#[test]
+fn bad_vdb_inputs_give_clear_errors_never_panics() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let good = vdb_dir().join("fire_none_full_f030.vdb");
+    // The uncompressed file stores density values as raw f32: replace one with NaN, one with -2.
+    let g = VdbFile::open(&good).unwrap().read_float_grid("density").unwrap();
+    let v = g.items.iter().map(|i| i.value).find(|v| *v > 0.5).unwrap();
+    let nan = corrupt(d, "fire_none_full_f030.vdb", |b| {
+        let at = find(b, &v.to_le_bytes());
+        b[at..at + 4].copy_from_slice(&f32::NAN.to_le_bytes());
+    });
+    std::fs::rename(&nan, d.join("nan.vdb")).unwrap();
+    let neg = corrupt(d, "fire_none_full_f030.vdb", |b| {
+        let at = find(b, &v.to_le_bytes());
+        b[at..at + 4].copy_from_slice(&(-2.0f32).to_le_bytes());
+    });
+    let maq = corrupt(d, "fire_zip_full_f030.vdb", |b| {
+        // Every grid's transform: a map type vdb-rs does not know makes it panic.
+        while let Some(at) = b.windows(15).position(|w| w == b"UniformScaleMap") {
+            b[at..at + 15].copy_from_slice(b"AffineMapXXXXXX");
+        }
+    });
+    std::fs::rename(&maq, d.join("map.vdb")).unwrap();
+    let old = corrupt(d, "fire_zip_full_f030.vdb", |b| b[8..12].copy_from_slice(&213u32.to_le_bytes()));
+    std::fs::rename(&old, d.join("old.vdb")).unwrap();
+    let trunc = corrupt(d, "fire_blosc_full_f030.vdb", |b| b.truncate(b.len() / 2));
+    std::fs::write(d.join("garbage.vdb"), b"this is not a volume, just text\n".repeat(10)).unwrap();
+    std::fs::write(d.join("empty.vdb"), b"").unwrap();
+    let cases: Vec<(PathBuf, &str, &str, &str)> = vec![
+        (good.clone(), "velocity", "", "grid \"velocity\": is a vector grid (Tree_vec3s_5_4_3"),
+        (good.clone(), "smoke", "", "grid \"smoke\": no such grid; the file has [\"color_b\""),
+        (good.clone(), "density", r#", "emission": {"grid": "flame_typo", "scale": 1}"#, "grid \"flame_typo\": no such grid"),
+        (good.clone(), "density", r#", "emission": {"grid": "velocity", "scale": 1}"#, "grid \"velocity\": is a vector grid"),
+        (d.join("nan.vdb"), "density", "", "grid \"density\": value NaN at voxel"),
+        (neg, "density", "", "grid \"density\": value -2 at voxel"),
+        (d.join("map.vdb"), "density", "", "grid \"density\": vdb-rs could not read it (it panicked: Not supported AffineMapXXXXXX)"),
+        (d.join("old.vdb"), "density", "", "OpenVDB file format version 213 is older than the oldest vdb-rs 0.6 reads"),
+        (trunc, "density", "", "unreadable or corrupt"),
+        (d.join("garbage.vdb"), "density", "", "not an OpenVDB file (bad magic bytes)"),
+        (d.join("empty.vdb"), "density", "", "not an OpenVDB file (bad magic bytes)"),
+        (d.join("missing.vdb"), "density", "", "cannot read the VDB file"),
+    ];
+    for (file, grid, extra, want) in cases {
+        let err = build_err(&fire_scene(d, &file, grid, extra, TURN));
+        assert!(err.starts_with(&file.display().to_string()), "{err}");
+        assert!(err.contains(want), "{}: want {want:?}, got {err}", file.display());
+    }
+    // Placements that would tilt the zones.
+    for (p, want) in [
+        (r#"{"x_axis": [0.6, 0.8, 0], "y_axis": [-0.8, 0.6, 0]}"#, "x_axis [0.6, 0.8, 0.0] is not along a world axis"),
+        (r#"{"z_axis": [0, 0, 2]}"#, "z_axis [0.0, 0.0, 2.0] has length 2 but x_axis has length 1"),
+    ] {
+        let err = build_err(&fire_scene(d, &good, "density", "", p));
+        assert!(err.contains("at media[0].placement: ") && err.contains(want), "{err}");
+    }
+}
+
+#[test]
+fn guarded_turns_panics_into_errors() {
+    assert_eq!(vdb::guarded(|| 3), Ok(3));
+    assert_eq!(vdb::guarded(|| -> i32 { panic!("boom {}", 1) }), Err("boom 1".to_string()));
+    assert_eq!(vdb::guarded(|| -> i32 { todo!() }), Err("not yet implemented".to_string()));
+}
