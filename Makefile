@@ -45,7 +45,7 @@ demo:
 # Cargo knows what is stale in the code; order-only, so a rebuilt tool does not by itself make
 # artifacts stale (their input hashes decide).
 build:
-	$(CARGO) build --release --bins
+	$(CARGO) build --release --workspace --bins
 
 voxelize: $(ELEMENTS)
 formfactors: $(FACTORS)
@@ -66,11 +66,11 @@ $(RENDER_REPORT): $(SOLUTIONS) $(ELEMENTS) $(SCENE) $(filter %.json,$(SCENE_FILE
 
 # Tests run optimised (release profile: one build serves the tools and the tests).
 test:
-	$(CARGO) build --release --bins
+	$(CARGO) build --release --workspace --bins
 	ZONAL_BIN_DIR=$(CURDIR)/$(BIN) $(CARGO) test --release --workspace
 
 bench:
-	$(CARGO) build --release --bins
+	$(CARGO) build --release --workspace --bins
 	ZONAL_BIN_DIR=$(CURDIR)/$(BIN) $(CARGO) bench --workspace
 
 stability: build

@@ -21,7 +21,7 @@ pub fn bin(name: &str) -> PathBuf {
             return p;
         }
     }
-    panic!("{name} is not built in {dirs:?}: run `make test` (it builds the tools first) or `cargo build --release --bins`");
+    panic!("{name} is not built in {dirs:?}: run `make test` (it builds the tools first) or `cargo build --release --workspace --bins`");
 }
 
 /// A fresh temporary directory for one test.
