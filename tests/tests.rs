@@ -4,3 +4,4 @@ mod util;
 
 mod formats;
 mod scenes;
+mod solve;

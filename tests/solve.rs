@@ -1,0 +1,131 @@
+//! zonal-solve end to end: the real binary on ELEMENTS and FACTORS artifacts written here (a wall
+//! pair and a zone forming a closed enclosure whose solution is known exactly), then, when the
+//! voxelize and formfactors stages are built, the isothermal box through all three tools.
+
+use crate::util::{read_json, run, run_ok, tempdir};
+use std::path::Path;
+use zonal_core::{Elements, ZoneGrid, NO_VERTEX};
+use zonal_format::factors::{self, FactorsInfo};
+use zonal_format::{elements, solution, Hasher};
+
+/// Two unit patches and one zone (Kt = 0.5, V = 1, so 4 Kt V = 2) in a closed enclosure:
+/// G_12 = 0.625, G_1z = G_2z = 0.375, G_zz = 1.25 (exact in f32). Every row sums to its weight.
+fn enclosure(dir: &Path, rho: [f64; 2], om: f64, emission: [f64; 3], max_iterations: u32) {
+    let scene = serde_json::json!({
+        "bands": [{"name": "R"}],
+        "materials": {"m": {"reflectance": 0.5}},
+        "surfaces": [{"type": "quad", "origin": [0, 0, 0], "edge_u": [1, 0, 0], "edge_v": [0, 1, 0], "material": "m"}],
+        "discretisation": {"solve": {"tolerance": 1e-10, "max_iterations": max_iterations}}
+    });
+    std::fs::write(dir.join("scene.json"), serde_json::to_string_pretty(&scene).unwrap()).unwrap();
+    let e = Elements {
+        bands: vec!["R".into()],
+        vertices: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]],
+        patch_vertices: vec![[0, 1, 2, 3], [3, 2, 1, NO_VERTEX]],
+        patch_area: vec![1.0, 1.0],
+        patch_normal: vec![[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]],
+        patch_centroid: vec![[0.5, 0.5, 0.0], [0.5, 0.5, 0.0]],
+        patch_surface: vec![0, 0],
+        patch_reflectance: rho.to_vec(),
+        patch_emission: emission[..2].to_vec(),
+        grid: Some(ZoneGrid { origin: [0.0; 3], cell: [1.0, 1.0, 1.0], dims: [1, 1, 1] }),
+        zone_cell: vec![0],
+        zone_kt: vec![0.5],
+        zone_albedo: vec![om],
+        zone_emission: vec![emission[2]],
+        zone_volume: vec![1.0],
+        cell_zone: vec![0],
+    };
+    elements::write(&dir.join("elements.zel"), "test", Hasher::new("elements").finish(), &e).unwrap();
+    let info = FactorsInfo { method: "rays".into(), patches: 2, zones: 1, matrices: 1, band_matrix: vec![0], row_start: 0, row_end: 3, elements_geometry_hash: elements::geometry_hash(&e).hex() };
+    let g = [0.0f32, 0.625, 0.375, 0.625, 0.0, 0.375, 0.375, 0.375, 1.25];
+    factors::write(&dir.join("factors.zff"), "test", Hasher::new("factors").finish(), &["R".into()], &info, &g, &[1.0, 1.0, 2.0], &[0.0; 3]).unwrap();
+}
+
+const ARGS: [&str; 10] = ["--scene", "scene.json", "--elements", "elements.zel", "--factors", "factors.zff", "--band", "R", "-o", "solution-R.zsol"];
+
+fn args(extra: &[&'static str]) -> Vec<&'static str> {
+    ARGS.iter().copied().chain(extra.iter().copied()).collect()
+}
+
+#[test]
+fn solve_isothermal_enclosure_with_every_method() {
+    let dir = tempdir("solve");
+    let d = dir.path();
+    let (rho, om, eb) = ([0.999999, 0.5], 0.99, 2.5);
+    enclosure(d, rho, om, [(1.0 - rho[0]) * eb, (1.0 - rho[1]) * eb, eb], 100_000);
+    for m in ["cg", "gauss-seidel", "jacobi", "auto"] {
+        run_ok(d, "zonal-solve", &args(&["--method", m]));
+        let s = solution::read(&d.join("solution-R.zsol"), None).unwrap();
+        for b in &s.radiosity {
+            assert!((b - eb).abs() < 1e-6 * eb, "{m}: {:?}", s.radiosity);
+        }
+        let r = read_json(&d.join("solution-R.zsol.report.json"));
+        for k in ["method", "iterations", "relative_residual", "seconds", "emitted_power", "absorbed_power", "escaped_power", "energy_balance_error", "eliminated", "left_out"] {
+            assert!(r.get(k).is_some(), "{m}: report lacks {k}: {r}");
+        }
+        assert_eq!(r["method"], if m == "auto" { "cg" } else { m });
+        assert!(r["relative_residual"].as_f64().unwrap() < 1e-10);
+        assert!(r["energy_balance_error"].as_f64().unwrap() < 1e-6, "{r}");
+        assert_eq!(r["escaped_power"].as_f64().unwrap(), 0.0);
+        let csv = std::fs::read_to_string(d.join("solution-R.zsol.residuals.csv")).unwrap();
+        assert!(csv.starts_with("iteration,relative_residual\n1,"), "{csv}");
+        assert_eq!(csv.lines().count() as u64, r["iterations"].as_u64().unwrap() + 1);
+    }
+    // Nothing changed: up to date, no work.
+    let o = run_ok(d, "zonal-solve", &args(&["--method", "auto"]));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("up to date"), "{}", String::from_utf8_lossy(&o.stderr));
+    // A changed reflectance reruns.
+    enclosure(d, [0.3, 0.5], om, [0.7 * eb, 0.5 * eb, eb], 100_000);
+    let o = run_ok(d, "zonal-solve", &args(&[]));
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("up to date"));
+}
+
+#[test]
+fn solve_matches_hand_solution_and_eliminates_black_patches() {
+    let dir = tempdir("solve-hand");
+    let d = dir.path();
+    // Patch 1 black and glowing (E = 4), patch 2 reflects 0.5, zone albedo 0.8, no other source.
+    enclosure(d, [0.0, 0.5], 0.8, [4.0, 0.0, 0.0], 100_000);
+    run_ok(d, "zonal-solve", &args(&[]));
+    // B1 = 4; 1 B2 = 0.5 (0.625*4 + 0.375 Bz); 2 Bz = 0.8 (0.375*4 + 0.375 B2 + 1.25 Bz).
+    // => B2 = 1.25 + 0.1875 Bz, Bz = 1.2 + 0.3 B2 = 1.575 + 0.05625 Bz.
+    let bz = 1.575 / (1.0 - 0.05625);
+    let b2 = 1.25 + 0.1875 * bz;
+    let s = solution::read(&d.join("solution-R.zsol"), None).unwrap();
+    for (got, want) in s.radiosity.iter().zip([4.0, b2, bz]) {
+        assert!((got - want).abs() < 1e-9 * want, "{:?} vs {:?}", s.radiosity, [4.0, b2, bz]);
+    }
+    let r = read_json(&d.join("solution-R.zsol.report.json"));
+    assert_eq!(r["eliminated"], 1);
+    assert!((r["emitted_power"].as_f64().unwrap() - 4.0).abs() < 1e-12);
+    assert!(r["left_out"][0]["what"].as_str().unwrap().contains("reflectance 0"), "{r}");
+}
+
+#[test]
+fn solve_refuses_singular_and_reports_shortfall() {
+    let dir = tempdir("solve-refuse");
+    let d = dir.path();
+    enclosure(d, [1.0, 1.0], 1.0, [1.0, 0.0, 0.0], 100_000);
+    let o = run(d, "zonal-solve", &args(&[]));
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("zonal-solve: error: band R: the system is singular: 3 elements") && err.contains("energy never leaves"), "{err}");
+    assert!(!d.join("solution-R.zsol").exists());
+    // Two Gauss-Seidel sweeps cannot reach 1e-10 at reflectance 0.99: exit 1, no artifact, the
+    // residual reached in the message and the report.
+    enclosure(d, [0.99, 0.99], 0.99, [0.01, 0.01, 1.0], 2);
+    let o = run(d, "zonal-solve", &args(&["--method", "gauss-seidel"]));
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("gauss-seidel stopped after 2 iterations at relative residual") && err.contains("above the tolerance 1.0e-10"), "{err}");
+    assert!(!d.join("solution-R.zsol").exists());
+    let r = read_json(&d.join("solution-R.zsol.report.json"));
+    assert_eq!(r["converged"], false);
+    // An unknown band names the bands there are.
+    let mut a = args(&[]);
+    a[7] = "Q";
+    let o = run(d, "zonal-solve", &a);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--band Q: the scene has no such band; its bands are R"));
+}
