@@ -5,3 +5,4 @@ mod util;
 mod formats;
 mod scenes;
 mod solve;
+mod voxelize;

@@ -30,7 +30,9 @@ thread_local! {
 }
 
 /// Runs `f`, turning a panic into `Err(message)` without printing the panic message (other threads'
-/// panics, test failures included, still print).
+/// panics, test failures included, still print). While `f` runs, logging is lowered to errors
+/// only: vdb-rs warns once per grid about metadata it does not know (Blender's `__delayedload`),
+/// which says nothing to our users.
 pub fn guarded<T>(f: impl FnOnce() -> T) -> Result<T, String> {
     static HOOK: std::sync::Once = std::sync::Once::new();
     HOOK.call_once(|| {
@@ -42,7 +44,22 @@ pub fn guarded<T>(f: impl FnOnce() -> T) -> Result<T, String> {
         }));
     });
     let was = QUIET.with(|q| q.replace(true));
+    // Threads in `guarded` at once, and the level to restore when the last leaves.
+    static LOG: std::sync::Mutex<(usize, log::LevelFilter)> = std::sync::Mutex::new((0, log::LevelFilter::Off));
+    if let Ok(mut g) = LOG.lock() {
+        if g.0 == 0 {
+            g.1 = log::max_level();
+            log::set_max_level(g.1.min(log::LevelFilter::Error));
+        }
+        g.0 += 1;
+    }
     let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+    if let Ok(mut g) = LOG.lock() {
+        g.0 -= 1;
+        if g.0 == 0 {
+            log::set_max_level(g.1);
+        }
+    }
     QUIET.with(|q| q.set(was));
     r.map_err(|p| {
         p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned()).unwrap_or_else(|| "unknown panic".into())

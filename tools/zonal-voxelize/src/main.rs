@@ -1,7 +1,29 @@
-//! zonal-voxelize: not built yet (issue #3). It says so and exits non-zero, so that nothing pretends to work.
+//! zonal-voxelize: the scene's surfaces into patches and its media into zones (the ELEMENTS artifact).
+use clap::Parser;
+use std::path::PathBuf;
 use std::process::ExitCode;
 
+/// Turn a scene's surfaces into patches and its media into zones: writes ELEMENTS and its report.
+#[derive(Parser)]
+#[command(name = "zonal-voxelize", version, about)]
+struct Args {
+    /// The scene file (.json).
+    #[arg(long)]
+    scene: PathBuf,
+    /// The ELEMENTS artifact to write (its report goes beside it as OUT.report.json).
+    #[arg(short = 'o', long = "output")]
+    output: PathBuf,
+    /// Rebuild even when the output is already current.
+    #[arg(long)]
+    force: bool,
+    /// No progress output.
+    #[arg(long)]
+    quiet: bool,
+}
+
 fn main() -> ExitCode {
-    eprintln!("zonal-voxelize: error: this stage is not built yet (issue #3); no artifact was written");
-    ExitCode::from(2)
+    zonal_cli::main_wrapper("zonal-voxelize", || {
+        let a = Args::parse();
+        zonal_voxelize::run(&zonal_voxelize::Options { scene: a.scene, output: a.output, force: a.force, quiet: a.quiet }).map(|_| ())
+    })
 }

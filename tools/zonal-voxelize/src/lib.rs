@@ -1,0 +1,161 @@
+//! The `zonal-voxelize` stage: a scene into its ELEMENTS artifact (patches from `zonal-mesh`, zones
+//! from `zonal-media`) and the report `<artifact>.report.json` (fields: `schemas/voxelize-report.md`).
+//!
+//! The input hash covers exactly what the elements depend on: the scene's bands, materials,
+//! surfaces and media (as canonical JSON), `discretisation.patch_size`, `zone_size` and
+//! `vacuum_kt`, and the bytes of every OBJ and VDB file the scene refers to. Camera, estimator,
+//! solver and render settings are not in it, so changing them does not rerun this stage.
+#![deny(missing_docs)]
+
+use anyhow::Context;
+use std::path::PathBuf;
+use std::time::Instant;
+use zonal_core::Elements;
+use zonal_format::report::Report;
+use zonal_format::{Hasher, InputHash, Kind};
+use zonal_scene::{LoadedScene, Medium, Surface};
+
+/// The tool's name, as reports and artifacts record it.
+pub const TOOL: &str = "zonal-voxelize";
+
+/// What to do.
+#[derive(Clone, Debug)]
+pub struct Options {
+    /// The scene file.
+    pub scene: PathBuf,
+    /// The ELEMENTS artifact to write.
+    pub output: PathBuf,
+    /// Rebuild even when current.
+    pub force: bool,
+    /// No progress output.
+    pub quiet: bool,
+}
+
+/// What [`run`] did.
+#[derive(Clone, Debug)]
+pub enum Outcome {
+    /// The output was already current: nothing was built, its time was refreshed.
+    UpToDate,
+    /// Built and written; the report as written.
+    Built(serde_json::Value),
+}
+
+/// The files a scene refers to that the elements depend on, with the JSON path naming each.
+pub fn referenced_files(scene: &LoadedScene) -> Vec<(String, PathBuf)> {
+    let mut out = vec![];
+    for (i, s) in scene.scene.surfaces.iter().enumerate() {
+        if let Surface::Obj { file, .. } = s {
+            out.push((format!("surfaces[{i}].file"), scene.resolve(file)));
+        }
+    }
+    for (i, m) in scene.scene.media.iter().enumerate() {
+        if let Medium::Vdb { file, .. } = m {
+            out.push((format!("media[{i}].file"), scene.resolve(file)));
+        }
+    }
+    out
+}
+
+/// The input hash of the elements of `scene` (see the crate docs).
+pub fn input_hash(scene: &LoadedScene) -> anyhow::Result<InputHash> {
+    let s = &scene.scene;
+    let d = &s.discretisation;
+    let mut h = Hasher::new("zonal-voxelize elements v1");
+    h.json(&s.bands).json(&s.materials).json(&s.surfaces).json(&s.media);
+    h.f64s(&[d.patch_size, d.zone_size, d.vacuum_kt]);
+    for (at, path) in referenced_files(scene) {
+        h.str(&at);
+        h.file(&path).with_context(|| format!("{}: at {at}: cannot read {}", scene.path.display(), path.display()))?;
+    }
+    Ok(h.finish())
+}
+
+/// Builds the elements of a loaded scene and the report (without `seconds`).
+pub fn build(scene: &LoadedScene) -> anyhow::Result<(Elements, Report)> {
+    let mut e = Elements { bands: scene.band_names(), ..Default::default() };
+    let ms = zonal_mesh::build(scene, &mut e)?;
+    let zs = zonal_media::build(scene, &mut e)?;
+    e.check_shapes().map_err(|d| anyhow::anyhow!("internal error: inconsistent elements: {d}"))?;
+    let mut r = Report::new(TOOL);
+    let patch_area: f64 = e.patch_area.iter().sum();
+    r.set("bands", &e.bands)
+        .set("patches", e.patch_count())
+        .set("vertices", e.vertices.len())
+        .set("zones", e.zone_count())
+        .set("empty_zones_left_out", zs.empty_zones_left_out)
+        .set("dropped_triangles", ms.dropped_triangles)
+        .set("surface_area", ms.surface_area)
+        .set("patch_area", patch_area)
+        .set("max_quad_aspect", ms.max_quad_aspect)
+        .set("kt_integral_input", &zs.kt_integral_input)
+        .set("kt_integral_zones", &zs.kt_integral_zones)
+        .set("kt_integral_left_out", &zs.kt_integral_left_out)
+        .set(
+            "kt_integral_defect",
+            zs.kt_integral_input
+                .iter()
+                .zip(&zs.kt_integral_zones)
+                .zip(&zs.kt_integral_left_out)
+                .map(|((i, z), l)| if *i > 0.0 { (z + l - i).abs() / i } else { 0.0 })
+                .collect::<Vec<f64>>(),
+        )
+        .set("grid", zs.grid.map(|g| serde_json::json!({"origin": g.origin, "cell": g.cell, "dims": g.dims, "cells": g.cell_count()})))
+        .set(
+            "surfaces",
+            ms.surfaces
+                .iter()
+                .map(|s| serde_json::json!({"name": s.name, "patches": s.patches, "area": s.area, "dropped_triangles": s.dropped_triangles}))
+                .collect::<Vec<_>>(),
+        )
+        .set(
+            "media",
+            zs.media
+                .iter()
+                .map(|m| {
+                    serde_json::json!({
+                        "name": m.name, "kind": m.kind, "file": m.file,
+                        "voxels_read": m.voxels_read.iter().map(|(g, n)| (g.clone(), serde_json::json!(n))).collect::<serde_json::Map<_, _>>(),
+                        "voxels_kept": m.voxels_kept, "voxels_vacuum": m.voxels_vacuum,
+                        "kt_integral": m.kt_integral, "bounds": m.bounds, "voxel_size": m.voxel,
+                    })
+                })
+                .collect::<Vec<_>>(),
+        );
+    if let Some(why) = &zs.no_zones_because {
+        r.left_out("zones", why.clone());
+    }
+    if ms.dropped_triangles > 0 {
+        log::warn!("{}: dropped {} degenerate mesh triangles", scene.path.display(), ms.dropped_triangles);
+        r.left_out("triangles", format!("{} degenerate mesh triangles (zero area) were dropped", ms.dropped_triangles));
+    }
+    Ok((e, r))
+}
+
+/// Runs the stage: skips when current (unless forced), else builds, writes the artifact
+/// atomically, then the report.
+pub fn run(o: &Options) -> anyhow::Result<Outcome> {
+    let t0 = Instant::now();
+    let scene = LoadedScene::load(&o.scene)?;
+    let hash = input_hash(&scene)?;
+    let report_path = zonal_format::report::report_path(&o.output);
+    if !o.force && zonal_format::current::is_current(&o.output, Kind::Elements, &hash) {
+        eprintln!("{TOOL}: {} is up to date", o.output.display());
+        zonal_cli::touch(&o.output).with_context(|| format!("{}: cannot refresh its time", o.output.display()))?;
+        zonal_cli::touch(&report_path).with_context(|| format!("{}: cannot refresh its time", report_path.display()))?;
+        return Ok(Outcome::UpToDate);
+    }
+    let (e, report) = build(&scene)?;
+    zonal_format::elements::write(&o.output, &zonal_cli::writer(TOOL), hash, &e)?;
+    let seconds = t0.elapsed().as_secs_f64();
+    report.write(&o.output, seconds).with_context(|| format!("{}: cannot write the report", report_path.display()))?;
+    if !o.quiet {
+        log::info!(
+            "{}: {} patches, {} zones ({} vacuum cells left out) in {seconds:.3} s",
+            o.output.display(),
+            e.patch_count(),
+            e.zone_count(),
+            report.to_json(0.0)["empty_zones_left_out"]
+        );
+    }
+    Ok(Outcome::Built(report.to_json(seconds)))
+}
