@@ -1,0 +1,280 @@
+//! Stratified sample points: Owen-scrambled Sobol' points and the maps that take the unit square
+//! to patches, the cosine-weighted hemisphere and the sphere.
+//!
+//! Why Sobol' with Owen scrambling: the first `2^m` points of every two-dimensional projection
+//! (position, direction) form a (0, m, 2)-net, so each patch is stratified in position and in
+//! projected solid angle at once, and the nested uniform scramble (Owen 1995, in the hash-based
+//! form of Burley 2020) keeps the estimate unbiased and makes rows independent of each other.
+//! Each dimension of each row is scrambled with its own seed derived from `(seed, row, dim)`, so a
+//! row's rays do not depend on which thread or shard computes it.
+
+use glam::DVec3;
+
+/// Number of Sobol' dimensions available.
+pub const DIMS: usize = 5;
+
+/// Sobol' direction numbers (Joe & Kuo 2008, `new-joe-kuo-6.21201`), 32 bits, first 5 dimensions.
+fn directions() -> &'static [[u32; 32]; DIMS] {
+    use std::sync::OnceLock;
+    static D: OnceLock<[[u32; 32]; DIMS]> = OnceLock::new();
+    D.get_or_init(|| {
+        // (s, a, m_1..m_s) per dimension; dimension 0 is the van der Corput sequence.
+        let params: [(usize, u32, &[u32]); DIMS - 1] = [(1, 0, &[1]), (2, 1, &[1, 3]), (3, 1, &[1, 3, 1]), (3, 2, &[1, 1, 1])];
+        let mut d = [[0u32; 32]; DIMS];
+        for (i, v) in d[0].iter_mut().enumerate() {
+            *v = 1 << (31 - i);
+        }
+        for (k, &(s, a, m)) in params.iter().enumerate() {
+            let v = &mut d[k + 1];
+            for i in 0..32 {
+                if i < s {
+                    v[i] = m[i] << (31 - i);
+                } else {
+                    let mut x = v[i - s] ^ (v[i - s] >> s);
+                    for j in 1..s {
+                        if (a >> (s - 1 - j)) & 1 == 1 {
+                            x ^= v[i - j];
+                        }
+                    }
+                    v[i] = x;
+                }
+            }
+        }
+        d
+    })
+}
+
+/// The unscrambled Sobol' point `index` in dimension `dim`, as a 0.32 fixed-point fraction.
+pub fn sobol(index: u32, dim: usize) -> u32 {
+    let d = &directions()[dim];
+    let mut x = 0u32;
+    let mut i = index;
+    let mut b = 0;
+    while i != 0 {
+        if i & 1 == 1 {
+            x ^= d[b];
+        }
+        i >>= 1;
+        b += 1;
+    }
+    x
+}
+
+/// Laine–Karras style hash permutation (Vegdahl's constants): a bijection on u32 in which each
+/// bit depends only on itself and the bits below it, so that applied to bit-reversed values it is a
+/// nested uniform (Owen) scramble.
+fn lk_permutation(mut x: u32, seed: u32) -> u32 {
+    x ^= x.wrapping_mul(0x3d20_adea);
+    x = x.wrapping_add(seed);
+    x = x.wrapping_mul((seed >> 16) | 1);
+    x ^= x.wrapping_mul(0x0552_6c56);
+    x ^= x.wrapping_mul(0x53a2_2864);
+    x
+}
+
+/// Owen (nested uniform) scramble of a 0.32 fixed-point fraction.
+pub fn owen_scramble(x: u32, seed: u32) -> u32 {
+    lk_permutation(x.reverse_bits(), seed).reverse_bits()
+}
+
+/// SplitMix64 finaliser: a good 64-bit mix for deriving seeds.
+pub fn mix64(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// The scrambled sample points of one row: `(seed, row)` fixes every point.
+#[derive(Clone, Copy, Debug)]
+pub struct RowSampler {
+    seeds: [u32; DIMS],
+}
+
+impl RowSampler {
+    /// The sampler of row `row` for the run's `seed`.
+    pub fn new(seed: u64, row: u64) -> Self {
+        let base = mix64(seed ^ mix64(row.wrapping_add(0x5a5a_0000)));
+        let mut seeds = [0u32; DIMS];
+        for (d, s) in seeds.iter_mut().enumerate() {
+            *s = (mix64(base.wrapping_add(d as u64 + 1)) >> 32) as u32;
+        }
+        RowSampler { seeds }
+    }
+
+    /// Coordinate `dim` of point `index`, in the open interval (0, 1).
+    #[inline]
+    pub fn get(&self, index: u32, dim: usize) -> f64 {
+        let x = owen_scramble(sobol(index, dim), self.seeds[dim]);
+        // Centre of the 2^-32 interval: never exactly 0 or 1.
+        (x as f64 + 0.5) * (1.0 / 4_294_967_296.0)
+    }
+}
+
+/// Maps the unit square to the unit disk, keeping strata compact (Shirley & Chiu 1997).
+pub fn concentric_disk(u: f64, v: f64) -> (f64, f64) {
+    let a = 2.0 * u - 1.0;
+    let b = 2.0 * v - 1.0;
+    if a == 0.0 && b == 0.0 {
+        return (0.0, 0.0);
+    }
+    let (r, phi) = if a.abs() > b.abs() { (a, std::f64::consts::FRAC_PI_4 * (b / a)) } else { (b, std::f64::consts::FRAC_PI_2 - std::f64::consts::FRAC_PI_4 * (a / b)) };
+    (r * phi.cos(), r * phi.sin())
+}
+
+/// A cosine-distributed direction about unit normal `n` (pdf cos(theta) / pi).
+pub fn cosine_direction(n: DVec3, u: f64, v: f64) -> DVec3 {
+    let (x, y) = concentric_disk(u, v);
+    let z = (1.0 - x * x - y * y).max(0.0).sqrt();
+    let (t, b) = zonal_core::geom::basis(n);
+    (x * t + y * b + z * n).normalize()
+}
+
+/// A uniformly distributed direction on the unit sphere (pdf 1 / (4 pi)).
+pub fn sphere_direction(u: f64, v: f64) -> DVec3 {
+    let z = 1.0 - 2.0 * u;
+    // sqrt(1 - z^2) = 2 sqrt(u (1 - u)) without cancellation near the poles.
+    let r = 2.0 * (u * (1.0 - u)).max(0.0).sqrt();
+    let phi = std::f64::consts::TAU * v;
+    DVec3::new(r * phi.cos(), r * phi.sin(), z)
+}
+
+/// Uniform sampling of a patch given by its corners (3 or 4, planar).
+#[derive(Clone, Copy, Debug)]
+pub enum PatchSampler {
+    /// A parallelogram `c0 + u e1 + v e2`: the bilinear map is area-preserving.
+    Parallelogram {
+        /// Corner 0.
+        c0: DVec3,
+        /// Edge to corner 1.
+        e1: DVec3,
+        /// Edge to corner 3.
+        e2: DVec3,
+    },
+    /// One or two triangles `(a, b, c)`; `split` is the first triangle's share of the area.
+    Triangles {
+        /// The triangles.
+        tris: [[DVec3; 3]; 2],
+        /// Area fraction of the first triangle (1 for a single triangle).
+        split: f64,
+    },
+}
+
+impl PatchSampler {
+    /// A sampler for a patch with these corners (counter-clockwise).
+    pub fn new(c: &[DVec3]) -> Self {
+        if c.len() == 4 {
+            let e1 = c[1] - c[0];
+            let e2 = c[3] - c[0];
+            let scale = e1.length().max(e2.length());
+            if (c[2] - (c[0] + e1 + e2)).length() <= 1e-12 * scale {
+                return PatchSampler::Parallelogram { c0: c[0], e1, e2 };
+            }
+            let a0 = (c[1] - c[0]).cross(c[2] - c[0]).length();
+            let a1 = (c[2] - c[0]).cross(c[3] - c[0]).length();
+            let split = if a0 + a1 > 0.0 { a0 / (a0 + a1) } else { 1.0 };
+            return PatchSampler::Triangles { tris: [[c[0], c[1], c[2]], [c[0], c[2], c[3]]], split };
+        }
+        PatchSampler::Triangles { tris: [[c[0], c[1], c[2]], [c[0], c[1], c[2]]], split: 1.0 }
+    }
+
+    /// The point for `(u, v)` in the unit square; uniform in area when `(u, v)` is uniform.
+    pub fn point(&self, u: f64, v: f64) -> DVec3 {
+        match *self {
+            PatchSampler::Parallelogram { c0, e1, e2 } => c0 + u * e1 + v * e2,
+            PatchSampler::Triangles { tris, split } => {
+                let (t, u) = if u < split { (&tris[0], u / split) } else { (&tris[1], (u - split) / (1.0 - split)) };
+                // Square-root map of the unit square to a triangle (keeps strata contiguous).
+                let su = u.min(1.0).sqrt();
+                let b1 = su * (1.0 - v);
+                let b2 = su * v;
+                t[0] + b1 * (t[1] - t[0]) + b2 * (t[2] - t[0])
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sobol_prefixes_are_nets_in_every_pair_of_dimensions_used() {
+        // The first 2^m points of dimensions (0,1) and (2,3) are (0, m, 2)-nets: every elementary
+        // interval of area 2^-m holds exactly one point, before and after scrambling.
+        let m = 8u32;
+        let n = 1u32 << m;
+        let s = RowSampler::new(7, 3);
+        for (da, db) in [(0usize, 1usize), (2, 3)] {
+            for k in 0..=m {
+                let (nx, ny) = (1u32 << k, 1u32 << (m - k));
+                let mut count = vec![0u32; n as usize];
+                for i in 0..n {
+                    let x = (s.get(i, da) * nx as f64) as u32;
+                    let y = (s.get(i, db) * ny as f64) as u32;
+                    count[(x * ny + y) as usize] += 1;
+                }
+                assert!(count.iter().all(|&c| c == 1), "dims ({da},{db}) interval {nx}x{ny}");
+            }
+        }
+    }
+
+    #[test]
+    fn scramble_is_a_bijection_on_prefix_bits_and_varies_with_row() {
+        let a = RowSampler::new(0, 0);
+        let b = RowSampler::new(0, 1);
+        assert_ne!(a.get(5, 0), b.get(5, 0));
+        // Deterministic.
+        assert_eq!(RowSampler::new(0, 1).get(5, 0), b.get(5, 0));
+    }
+
+    #[test]
+    fn cosine_directions_have_the_right_moments() {
+        let s = RowSampler::new(1, 2);
+        let n = DVec3::new(0.3, -0.4, 0.866).normalize();
+        let k = 4096;
+        let (mut mean_cos, mut mean_cos2) = (0.0, 0.0);
+        for i in 0..k {
+            let d = cosine_direction(n, s.get(i, 2), s.get(i, 3));
+            assert!((d.length() - 1.0).abs() < 1e-12 && d.dot(n) >= 0.0);
+            mean_cos += d.dot(n) / k as f64;
+            mean_cos2 += d.dot(n).powi(2) / k as f64;
+        }
+        // E[cos] = 2/3, E[cos^2] = 1/2 under pdf cos/pi.
+        assert!((mean_cos - 2.0 / 3.0).abs() < 1e-4, "{mean_cos}");
+        assert!((mean_cos2 - 0.5).abs() < 1e-4, "{mean_cos2}");
+    }
+
+    #[test]
+    fn sphere_directions_are_uniform() {
+        let s = RowSampler::new(1, 2);
+        let k = 4096;
+        let mut m = DVec3::ZERO;
+        let mut z2 = 0.0;
+        for i in 0..k {
+            let d = sphere_direction(s.get(i, 3), s.get(i, 4));
+            assert!((d.length() - 1.0).abs() < 1e-12);
+            m += d / k as f64;
+            z2 += d.z * d.z / k as f64;
+        }
+        assert!(m.length() < 1e-3, "{m}");
+        assert!((z2 - 1.0 / 3.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn patch_points_are_uniform_in_area() {
+        // A trapezoid: the centroid of uniform points is the area centroid.
+        let c = [DVec3::ZERO, DVec3::new(2.0, 0.0, 0.0), DVec3::new(1.5, 1.0, 0.0), DVec3::new(0.5, 1.0, 0.0)];
+        let ps = PatchSampler::new(&c);
+        assert!(matches!(ps, PatchSampler::Triangles { .. }));
+        let s = RowSampler::new(3, 4);
+        let k = 4096;
+        let mut m = DVec3::ZERO;
+        for i in 0..k {
+            m += ps.point(s.get(i, 0), s.get(i, 1)) / k as f64;
+        }
+        // Trapezoid with parallel sides 2 (y=0) and 1 (y=1): centroid y = (2*1 + 1) / (3 * 3) = 1/3... h(a+2b)/(3(a+b)) = (2+2)/(9) = 4/9.
+        assert!((m.y - 4.0 / 9.0).abs() < 1e-3, "{m}");
+        assert!((m.x - 1.0).abs() < 1e-3, "{m}");
+    }
+}

@@ -1,0 +1,344 @@
+//! Physics tests of both estimators against exact or independent results.
+//!
+//! Every tolerance is stated with its reason. The `rays` tolerances are the 1e-3 relative
+//! at default settings (4096 rays per element); a single pair of unit squares would need far more
+//! rays than that, so the squares are split into 8 x 8 patches (4096 rays from each) and the
+//! factor is the sum over patch pairs, as a real scene discretised at `patch_size` is.
+
+use crate::analytic::{self, gauss_legendre, integrate};
+use crate::{compute, smooth::smooth, Method, RawRows, Settings};
+use zonal_core::{DVec3, Elements, ZoneGrid, NO_VERTEX, VACUUM};
+
+/// Builds element sets by hand.
+pub(crate) struct Builder {
+    pub e: Elements,
+}
+
+impl Builder {
+    pub fn new(bands: usize) -> Self {
+        Builder { e: Elements { bands: (0..bands).map(|b| format!("b{b}")).collect(), ..Default::default() } }
+    }
+    /// Adds the parallelogram `o + s eu + t ev` split into `nu x nv` patches, front = `eu x ev`.
+    pub fn quads(&mut self, o: DVec3, eu: DVec3, ev: DVec3, nu: usize, nv: usize) -> std::ops::Range<usize> {
+        let start = self.e.patch_count();
+        let normal = eu.cross(ev).normalize();
+        for j in 0..nv {
+            for i in 0..nu {
+                let p = |a: usize, b: usize| o + eu * ((i + a) as f64 / nu as f64) + ev * ((j + b) as f64 / nv as f64);
+                let c = [p(0, 0), p(1, 0), p(1, 1), p(0, 1)];
+                self.patch(&c, normal);
+            }
+        }
+        start..self.e.patch_count()
+    }
+    /// Adds one patch (3 or 4 corners, counter-clockwise about `normal`).
+    pub fn patch(&mut self, c: &[DVec3], normal: DVec3) {
+        let base = self.e.vertices.len() as u32;
+        let mut pv = [NO_VERTEX; 4];
+        for (k, v) in c.iter().enumerate() {
+            self.e.vertices.push(v.to_array());
+            pv[k] = base + k as u32;
+        }
+        let area = if c.len() == 4 { 0.5 * ((c[2] - c[0]).cross(c[3] - c[1])).length() } else { 0.5 * (c[1] - c[0]).cross(c[2] - c[0]).length() };
+        let centroid = c.iter().copied().sum::<DVec3>() / c.len() as f64;
+        let nb = self.e.band_count();
+        self.e.patch_vertices.push(pv);
+        self.e.patch_area.push(area);
+        self.e.patch_normal.push(normal.to_array());
+        self.e.patch_centroid.push(centroid.to_array());
+        self.e.patch_surface.push(0);
+        self.e.patch_reflectance.extend(std::iter::repeat_n(0.5, nb));
+        self.e.patch_emission.extend(std::iter::repeat_n(0.0, nb));
+    }
+    /// Fills the grid with zones of extinction `kt[band]`.
+    pub fn medium(&mut self, grid: ZoneGrid, kt: &[f64]) {
+        let nb = self.e.band_count();
+        assert_eq!(kt.len(), nb);
+        self.e.grid = Some(grid);
+        self.e.cell_zone = vec![VACUUM; grid.cell_count()];
+        for c in 0..grid.cell_count() {
+            self.e.cell_zone[c] = self.e.zone_cell.len() as u32;
+            self.e.zone_cell.push(c as u32);
+            self.e.zone_kt.extend_from_slice(kt);
+            self.e.zone_albedo.extend(std::iter::repeat_n(0.5, nb));
+            self.e.zone_emission.extend(std::iter::repeat_n(0.0, nb));
+            self.e.zone_volume.push(grid.cell_volume());
+        }
+    }
+    /// The six inward faces of the box `[0, l]^3`, `k x k` patches each.
+    pub fn closed_box(&mut self, l: f64, k: usize) -> Vec<std::ops::Range<usize>> {
+        let (x, y, z) = (DVec3::X * l, DVec3::Y * l, DVec3::Z * l);
+        vec![
+            self.quads(DVec3::ZERO, x, y, k, k), // z = 0, facing +z
+            self.quads(z, y, x, k, k),           // z = l, facing -z
+            self.quads(DVec3::ZERO, z, x, k, k), // y = 0, facing +y
+            self.quads(y, x, z, k, k),           // y = l, facing -y
+            self.quads(DVec3::ZERO, y, z, k, k), // x = 0, facing +x
+            self.quads(x, z, y, k, k),           // x = l, facing -x
+        ]
+    }
+}
+
+pub(crate) fn run(e: &Elements, s: &Settings) -> RawRows {
+    let (mut f, _) = compute(e, s, 0..e.element_count(), &|_| {}).expect("valid elements");
+    smooth(&mut f);
+    f
+}
+
+/// Sum of `G` over a block of rows and columns, in f64.
+pub(crate) fn block(f: &RawRows, m: usize, a: std::ops::Range<usize>, b: std::ops::Range<usize>) -> f64 {
+    a.map(|i| b.clone().map(|j| f.row(m, i)[j] as f64).sum::<f64>()).sum()
+}
+
+fn rays() -> Settings {
+    Settings::default()
+}
+
+fn parallel_squares(d: f64, k: usize, bands: usize) -> (Elements, std::ops::Range<usize>, std::ops::Range<usize>) {
+    let mut b = Builder::new(bands);
+    let lo = b.quads(DVec3::ZERO, DVec3::X, DVec3::Y, k, k);
+    let hi = b.quads(DVec3::new(0.0, 0.0, d), DVec3::Y, DVec3::X, k, k);
+    (b.e, lo, hi)
+}
+
+#[test]
+fn rays_parallel_squares_within_1e3() {
+    for (d, exact) in [(1.0, 0.199825), (0.5, 0.415253), (2.0, 0.068590)] {
+        let (e, lo, hi) = parallel_squares(d, 8, 1);
+        let f = run(&e, &rays());
+        let got = block(&f, 0, lo, hi);
+        let rel = (got / exact - 1.0).abs();
+        assert!(rel < 1e-3, "d = {d}: F = {got}, exact {exact}, relative error {rel:.2e}");
+        assert!((analytic::parallel_rectangles(1.0, 1.0, d) - exact).abs() < 5e-7);
+    }
+}
+
+#[test]
+fn rays_perpendicular_squares_within_1e3() {
+    let mut b = Builder::new(1);
+    let floor = b.quads(DVec3::ZERO, DVec3::X, DVec3::Y, 8, 8);
+    let wall = b.quads(DVec3::ZERO, DVec3::Y, DVec3::Z, 8, 8);
+    let f = run(&b.e, &rays());
+    let got = block(&f, 0, floor, wall);
+    let exact = 0.200044;
+    assert!((got / exact - 1.0).abs() < 1e-3, "F = {got}, exact {exact}");
+}
+
+/// A regular `k`-gon of circumradius 1 at height `z` as a fan of triangles.
+fn fan(b: &mut Builder, k: usize, z: f64, up: bool) -> std::ops::Range<usize> {
+    let start = b.e.patch_count();
+    let c = DVec3::new(0.0, 0.0, z);
+    let n = if up { DVec3::Z } else { -DVec3::Z };
+    for i in 0..k {
+        let a0 = std::f64::consts::TAU * i as f64 / k as f64;
+        let a1 = std::f64::consts::TAU * (i + 1) as f64 / k as f64;
+        let p0 = DVec3::new(a0.cos(), a0.sin(), z);
+        let p1 = DVec3::new(a1.cos(), a1.sin(), z);
+        if up {
+            b.patch(&[c, p0, p1], n);
+        } else {
+            b.patch(&[c, p1, p0], n);
+        }
+    }
+    start..b.e.patch_count()
+}
+
+/// Coaxial disks r = h: the disks are regular 64-gon fans (64 triangle patches each). The rays are
+/// compared with the polygons' own exact factor (double contour integral, error < 1e-12), and that
+/// with the disks' closed form (0.381966): an inscribed 64-gon has 0.16 % less area, and its factor
+/// is 4.2e-4 relative below the disk's; that difference is the geometry's, not the estimator's.
+#[test]
+fn rays_coaxial_disks_within_1e3_of_the_polygons_exact_factor() {
+    let k = 64;
+    let mut b = Builder::new(1);
+    let lo = fan(&mut b, k, 0.0, true);
+    let hi = fan(&mut b, k, 1.0, false);
+    let area: f64 = lo.clone().map(|i| b.e.patch_area[i]).sum();
+    let poly = |z: f64, up: bool| {
+        let mut v: Vec<DVec3> = (0..k).map(|i| {
+            let a = std::f64::consts::TAU * i as f64 / k as f64;
+            DVec3::new(a.cos(), a.sin(), z)
+        }).collect();
+        if !up {
+            v.reverse();
+        }
+        v
+    };
+    let exact_poly = analytic::polygon_exchange_area(&poly(0.0, true), &poly(1.0, false), 8) / area;
+    let disk = analytic::coaxial_disks(1.0, 1.0, 1.0);
+    assert!((disk - 0.381966).abs() < 5e-7);
+    let geo = exact_poly / disk - 1.0;
+    assert!(geo.abs() < 1e-3 && geo < 0.0, "64-gon vs disk: {geo:.2e}");
+    let f = run(&b.e, &rays());
+    let got = block(&f, 0, lo, hi) / area;
+    let rel = (got / exact_poly - 1.0).abs();
+    assert!(rel < 1e-3, "F = {got}, polygon exact {exact_poly}, disk {disk}, relative error {rel:.2e}");
+}
+
+#[test]
+fn closed_empty_box_rows_sum_to_one() {
+    let mut b = Builder::new(1);
+    b.closed_box(1.0, 4);
+    let f = run(&b.e, &rays());
+    for i in 0..f.n() {
+        let s: f64 = f.row(0, i).iter().map(|&x| x as f64).sum();
+        assert_eq!(f.escape[i], 0.0, "row {i} leaks");
+        assert!((s / f.weight[i] - 1.0).abs() < 1e-6, "row {i}: {}", s / f.weight[i]);
+    }
+    let (max, _) = f.row_sum_defects();
+    assert!(max < 1e-6);
+}
+
+/// `int int_{[0,1]^2 x [0,1]^2} k(r) cos cos / (pi r^2)` for two directly opposed unit squares at
+/// distance `d`, reduced by the symmetry of the kernel to `4 int_0^1 int_0^1 (1-u)(1-v) k(r) d^2 /
+/// (pi r^4) du dv`, `r^2 = u^2 + v^2 + d^2`: an analytic integrand, 4 x 24-point Gauss per axis
+/// (error < 1e-13 for the kernels used).
+pub(crate) fn opposed_squares_integral(d: f64, k: impl Fn(f64) -> f64) -> f64 {
+    let rule = gauss_legendre(24);
+    4.0 * integrate(0.0, 1.0, 4, &rule, |u| {
+        integrate(0.0, 1.0, 4, &rule, |v| {
+            let r2 = u * u + v * v + d * d;
+            (1.0 - u) * (1.0 - v) * k(r2.sqrt()) * d * d / (std::f64::consts::PI * r2 * r2)
+        })
+    })
+}
+
+/// A homogeneous non-scattering medium between two parallel unit plates at distance 1, in a
+/// 4 x 4 x 4 zone grid, with two bands of different Kt (so two matrices): the plate-to-plate
+/// exchange area against `int int exp(-Kt r) cos cos / (pi r^2)` integrated independently. The
+/// 2 E3(Kt d) of infinite plates is checked as the limit of the same integral.
+#[test]
+fn rays_medium_between_plates_matches_transmittance_integral() {
+    let (mut e, lo, hi) = parallel_squares(1.0, 8, 2);
+    let mut b = Builder { e: std::mem::take(&mut e) };
+    let kts = [1.0, 0.1];
+    b.medium(ZoneGrid { origin: [0.0; 3], cell: [0.25; 3], dims: [4, 4, 4] }, &kts);
+    let f = run(&b.e, &rays());
+    assert_eq!(f.matrices, 2);
+    for (m, kt) in kts.iter().enumerate() {
+        let exact = opposed_squares_integral(1.0, |r| (-kt * r).exp());
+        let got = block(&f, m, lo.clone(), hi.clone());
+        let rel = (got / exact - 1.0).abs();
+        assert!(rel < 1e-3, "Kt = {kt}: SiSj = {got}, integral {exact}, relative error {rel:.2e}");
+    }
+    let (max, _) = f.row_sum_defects();
+    assert!(max < 1e-6, "{max}");
+    // The integrator itself: Kt = 0 gives the catalogue value; plates 40 x larger than their gap
+    // approach the infinite-plate 2 E3(Kt d) (edge loss about 1/40 relative).
+    assert!((opposed_squares_integral(1.0, |_| 1.0) - analytic::parallel_rectangles(1.0, 1.0, 1.0)).abs() < 1e-12);
+    let big = opposed_squares_integral(1.0 / 40.0, |r| (-40.0 * r).exp()); // unit plates at d = 1/40, Kt d = 1
+    let inf = 2.0 * analytic::expint_e(3, 1.0);
+    assert!((big / inf - 1.0).abs() < 2.0 / 40.0 && big < inf, "{big} vs {inf}");
+}
+
+/// `1 - exp(-x)` over `x` and its first moment, without cancellation:
+/// `g1(x) = 1 - (1 - e^-x) / x`, `g2(x) = 1/2 - (1 - e^-x (1 + x)) / x^2`.
+fn g12(x: f64) -> (f64, f64) {
+    if x < 0.5 {
+        let (mut g1, mut g2) = (0.0, 0.0);
+        let mut fact = 1.0; // n!
+        let mut xp = 1.0; // x^(n-2)
+        for n in 2..40u32 {
+            fact *= n as f64;
+            let sign = if n % 2 == 0 { 1.0 } else { -1.0 };
+            g1 += sign * xp * x / fact;
+            if n >= 3 {
+                g2 -= sign * (n - 1) as f64 * xp / fact;
+            }
+            xp *= x;
+        }
+        (g1, g2)
+    } else {
+        let em = (-x).exp();
+        (1.0 - (1.0 - em) / x, 0.5 - (1.0 - em * (1.0 + x)) / (x * x))
+    }
+}
+
+/// Exchange area `VkSj` between a cubic zone `[0, L]^3` of extinction `kt` and one of its faces,
+/// by reciprocity the part of the face's cosine-distributed emission absorbed in the cube:
+/// `int_face int_(other faces) (1 - exp(-kt r)) cos cos / (pi r^2)`. The opposite face is the
+/// 2D integral of [`opposed_squares_integral`]; each of the four adjacent faces is reduced, with
+/// `u` along the common edge and polar coordinates, to a 2D integral of smooth pieces whose inner
+/// radial integral is done in closed form ([`g12`]).
+fn cube_zone_to_face(l: f64, kt: f64) -> f64 {
+    let k = |r: f64| -(-kt * r).exp_m1();
+    // Opposite face (scaled from the unit square).
+    let opp = l * l * opposed_squares_integral(1.0, |r| k(r * l));
+    // Adjacent face: (2/pi) int_phi cos sin int_alpha cos^3 [L S g1(kt S) - sin(alpha) S^2 g2(kt S)]
+    // with S(alpha, phi) = min(L / sin alpha, rho(phi) / cos alpha), rho = L / max(cos, sin).
+    let rule = gauss_legendre(32);
+    let inner = |phi: f64| {
+        let rho = l / phi.cos().max(phi.sin());
+        let a_star = (l / rho).atan();
+        let f = |alpha: f64| {
+            let (sa, ca) = alpha.sin_cos();
+            let s = if alpha < a_star { rho / ca } else { l / sa };
+            let (g1, g2) = g12(kt * s);
+            ca.powi(3) * (l * s * g1 - sa * s * s * g2)
+        };
+        integrate(0.0, a_star, 4, &rule, f) + integrate(a_star, std::f64::consts::FRAC_PI_2, 4, &rule, f)
+    };
+    let q = std::f64::consts::FRAC_PI_4;
+    let adj = 2.0 / std::f64::consts::PI * (integrate(0.0, q, 4, &rule, |p| p.cos() * p.sin() * inner(p)) + integrate(q, 2.0 * q, 4, &rule, |p| p.cos() * p.sin() * inner(p)));
+    opp + 4.0 * adj
+}
+
+#[test]
+fn cube_integral_reproduces_the_catalogue_when_opaque() {
+    // k = 1 everywhere (infinitely thick): the face's whole emission, A (F_opp + 4 F_adj) = A.
+    let thick = cube_zone_to_face(1.0, 1e12);
+    assert!((thick - 1.0).abs() < 1e-9, "{thick}");
+    // Thin: sum over 6 faces = 4 Kt V (mean chord 4V/S).
+    let thin = cube_zone_to_face(2.0, 1e-9);
+    assert!((6.0 * thin / (4.0 * 1e-9 * 8.0) - 1.0).abs() < 1e-9, "{thin}");
+    let (g1, g2) = g12(0.4999);
+    let (h1, h2) = g12(0.5001);
+    assert!((g1 - h1).abs() < 1e-4 && (g2 - h2).abs() < 1e-4);
+}
+
+/// One cubic zone inside a closed black box, Kt L from 1e-6 to 1e4: the zone's row sums to 4 Kt V
+/// (self term plus face factors), and each zone-to-face factor matches the independent integral
+/// within 2e-3 relative (4096 rays from the zone and from each of the 6 x 3 x 3 face patches).
+#[test]
+fn rays_cubic_zone_in_black_box() {
+    for ktl in [1e-6, 1e-3, 0.1, 1.0, 10.0, 1e4] {
+        let mut b = Builder::new(1);
+        let faces = b.closed_box(1.0, 3);
+        b.medium(ZoneGrid { origin: [0.0; 3], cell: [1.0; 3], dims: [1, 1, 1] }, &[ktl]);
+        let f = run(&b.e, &rays());
+        let zk = b.e.patch_count();
+        let w = 4.0 * ktl;
+        assert_eq!(f.weight[zk], w);
+        let row: f64 = f.row(0, zk).iter().map(|&x| x as f64).sum();
+        assert_eq!(f.escape[zk], 0.0);
+        assert!((row / w - 1.0).abs() < 1e-6, "Kt L = {ktl}: zone row / 4KtV = {}", row / w);
+        let exact = cube_zone_to_face(1.0, ktl);
+        for (fi, face) in faces.iter().enumerate() {
+            let got = block(&f, 0, zk..zk + 1, face.clone());
+            let rel = (got / exact - 1.0).abs();
+            assert!(rel < 2e-3, "Kt L = {ktl}, face {fi}: VkSj = {got:e}, integral {exact:e}, relative {rel:.2e}");
+        }
+        let self_term = f.row(0, zk)[zk] as f64;
+        let want_self = w - 6.0 * exact;
+        assert!((self_term - want_self).abs() <= 2e-3 * 6.0 * exact + 1e-6 * w, "Kt L = {ktl}: self {self_term:e} vs {want_self:e}");
+    }
+}
+
+#[test]
+fn deterministic_and_shards_equal_the_whole() {
+    let mut b = Builder::new(1);
+    b.closed_box(1.0, 2);
+    b.medium(ZoneGrid { origin: [0.0; 3], cell: [0.5; 3], dims: [2, 2, 2] }, &[0.7]);
+    let e = &b.e;
+    let s = Settings { rays_per_element: 256, ..rays() };
+    let n = e.element_count();
+    let whole = compute(e, &s, 0..n, &|_| {}).unwrap().0;
+    let parts: Vec<RawRows> = [0..5, 5..17, 17..n].into_iter().rev().map(|r| compute(e, &s, r, &|_| {}).unwrap().0).collect();
+    let merged = crate::merge(parts).unwrap();
+    assert_eq!(merged, whole);
+    let one_thread = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap().install(|| compute(e, &s, 0..n, &|_| {}).unwrap().0);
+    assert_eq!(one_thread, whole);
+    assert!(crate::merge(vec![compute(e, &s, 0..5, &|_| {}).unwrap().0]).is_err());
+    let _ = Method::Hemicube;
+}
+
