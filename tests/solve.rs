@@ -129,3 +129,69 @@ fn solve_refuses_singular_and_reports_shortfall() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--band Q: the scene has no such band; its bands are R"));
 }
+
+/// Real ELEMENTS from zonal-voxelize (a closed box holding a medium, isothermal sources), with
+/// exchange areas made here: a symmetric kernel scaled (symmetric Sinkhorn) so that every row
+/// sums to the element's own `A_i` or `4 Kt V`, rounded to f32. zonal-solve must accept them
+/// (its weight check compares with the elements), restore the f32 rows and give B = Eb to 1e-6
+/// at reflectance = albedo = 0.999999.
+#[test]
+fn solve_on_voxelized_elements_gives_eb() {
+    let dir = tempdir("solve-voxelized");
+    let d = dir.path();
+    let (rho, om, eb) = (0.999999, 0.999999, 1.5);
+    let scene = serde_json::json!({
+        "bands": [{"name": "R"}, {"name": "G"}],
+        "materials": {"wall": {"reflectance": rho, "emission": (1.0 - rho) * eb}},
+        "surfaces": [{"type": "box", "min": [0, 0, 0], "max": [2, 2, 2], "material": "wall", "facing": "inward"}],
+        "media": [{"type": "homogeneous", "min": [0, 0, 0], "max": [2, 2, 2], "kt": [0.7, 3.0], "albedo": om, "emission": eb}],
+        "discretisation": {"patch_size": 1.0, "zone_size": 1.0}
+    });
+    std::fs::write(d.join("scene.json"), serde_json::to_string_pretty(&scene).unwrap()).unwrap();
+    run_ok(d, "zonal-voxelize", &["--scene", "scene.json", "-o", "elements.zel", "--quiet"]);
+    let ef = elements::read(&d.join("elements.zel"), None).unwrap();
+    let e = &ef.elements;
+    let (n, p) = (e.element_count(), e.patch_count());
+    assert!(p == 24 && n == 32, "{p} patches, {n} elements");
+    // Two bands of different Kt: two matrices.
+    let centre = |i: usize| if i < p { e.patch_centroid[i] } else { e.grid.unwrap().cell_center(e.zone_cell[i - p]).to_array() };
+    let mut g = vec![];
+    let mut weight = vec![];
+    for b in 0..2 {
+        let w: Vec<f64> = (0..n).map(|i| e.weight(i, b)).collect();
+        let kernel = |i: usize, j: usize| {
+            if i < p && j < p && (i == j || e.patch_normal[i] == e.patch_normal[j]) {
+                return 0.0; // coplanar patches exchange nothing
+            }
+            let (a, c) = (centre(i), centre(j));
+            let r2: f64 = (0..3).map(|k| (a[k] - c[k]).powi(2)).sum();
+            1.0 / (1.0 + r2)
+        };
+        let mut x = vec![1.0f64; n];
+        for _ in 0..5000 {
+            for i in 0..n {
+                let kx: f64 = (0..n).map(|j| kernel(i, j) * x[j]).sum();
+                x[i] = (x[i] * w[i] / kx).sqrt();
+            }
+        }
+        for i in 0..n {
+            let row: Vec<f64> = (0..n).map(|j| x[i] * kernel(i, j) * x[j]).collect();
+            let sum: f64 = row.iter().sum();
+            assert!((sum - w[i]).abs() < 1e-9 * w[i], "Sinkhorn did not converge: row {i} {sum} vs {}", w[i]);
+            g.extend(row.iter().map(|&v| v as f32));
+        }
+        weight.extend(w);
+    }
+    let info = FactorsInfo { method: "rays".into(), patches: p as u64, zones: (n - p) as u64, matrices: 2, band_matrix: vec![0, 1], row_start: 0, row_end: n as u64, elements_geometry_hash: ef.info.geometry_hash.clone() };
+    factors::write(&d.join("factors.zff"), "test", Hasher::new("factors").finish(), &e.bands, &info, &g, &weight, &vec![0.0; 2 * n]).unwrap();
+    for band in ["R", "G"] {
+        let out = format!("solution-{band}.zsol");
+        run_ok(d, "zonal-solve", &["--scene", "scene.json", "--elements", "elements.zel", "--factors", "factors.zff", "--band", band, "-o", &out, "--quiet"]);
+        let s = solution::read(&d.join(&out), None).unwrap();
+        let err = s.radiosity.iter().map(|b| (b - eb).abs() / eb).fold(0.0, f64::max);
+        assert!(err < 1e-6, "band {band}: max |B - Eb| / Eb = {err:.2e}");
+        let r = read_json(&d.join(format!("{out}.report.json")));
+        assert_eq!(r["summation_restored"], true);
+        assert_eq!(r["factors_matrix"], if band == "R" { 0 } else { 1 });
+    }
+}
