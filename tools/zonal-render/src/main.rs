@@ -1,7 +1,54 @@
-//! zonal-render: not built yet (issue #6). It says so and exits non-zero, so that nothing pretends to work.
+//! zonal-render: images of one solve for every camera and camera-path frame of a scene (or of one
+//! camera path file), as linear EXR and sRGB PNG, then the report. See `schemas/images.md` and
+//! `schemas/render-report.md`.
+use clap::Parser;
+use std::path::PathBuf;
 use std::process::ExitCode;
 
+/// Render every camera and camera path of a scene from its elements and solutions.
+#[derive(Parser)]
+#[command(name = "zonal-render", version, about)]
+struct Args {
+    /// The scene file (cameras, camera paths and render settings).
+    #[arg(long)]
+    scene: PathBuf,
+    /// The ELEMENTS artifact (zonal-voxelize).
+    #[arg(long)]
+    elements: PathBuf,
+    /// The directory holding solution-<BAND>.zsol for every band (zonal-solve).
+    #[arg(long)]
+    solutions: PathBuf,
+    /// Render only this camera path file (instead of the scene's cameras and camera paths).
+    #[arg(long)]
+    cameras: Option<PathBuf>,
+    /// Root of the image folders: IMAGES/<view>/NNNN.exr and .png.
+    #[arg(long)]
+    images: PathBuf,
+    /// The report file (written last).
+    #[arg(long)]
+    report: PathBuf,
+    /// Render even when the images are current.
+    #[arg(long)]
+    force: bool,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
 fn main() -> ExitCode {
-    eprintln!("zonal-render: error: this stage is not built yet (issue #6); no artifact was written");
-    ExitCode::from(2)
+    zonal_cli::main_wrapper("zonal-render", || {
+        let a = Args::parse();
+        let args = zonal_renderer::RenderArgs {
+            scene: a.scene,
+            elements: a.elements,
+            solutions: a.solutions,
+            cameras: a.cameras,
+            images: a.images,
+            report: a.report,
+            force: a.force,
+            quiet: a.quiet,
+        };
+        zonal_renderer::run_stage(&args)?;
+        Ok(())
+    })
 }

@@ -1,0 +1,334 @@
+//! The radiosity field the renderer shows: per element (`flat`) or interpolated (`smooth`).
+//!
+//! Everything here is built once per run from the elements and the solution, then shared by every
+//! frame: per-patch-corner radiosities for the surfaces and per-grid-corner radiosities for the
+//! zones.
+//!
+//! **Surfaces (smooth).** The radiosity at a patch corner is the area-weighted mean of the
+//! radiosities of the patches that share that vertex, come from the same scene surface, and face
+//! the same way to within [`CREASE_COS`] (so that the two sides of a two-sided surface, or two
+//! faces of a box that share an edge, are never blended). Inside the patch it is interpolated with
+//! the hit's corner weights (bilinear on quads, barycentric on triangles). On a plane meshed into
+//! patches of a regular grid, a linear radiosity sampled at the patch centroids is reproduced exactly
+//! at interior vertices.
+//!
+//! **Zones (smooth, seed eq. 33).** The radiosity at a grid corner is the mean of the non-empty
+//! zones among the (up to) eight cells around it. Inside a zone it is trilinear in those corners;
+//! along a ray segment through the zone it is taken linear between the segment's entry and exit
+//! values, which eq. 33 integrates in closed form ([`crate::integrate`]). A field that is linear
+//! in the zone centres is reproduced exactly wherever all eight cells around each corner of the
+//! cell are zones (the grid interior).
+
+use crate::RenderError;
+use zonal_core::{DVec3, Elements, ZoneGrid, NO_VERTEX, VACUUM};
+use zonal_scene::RenderMode;
+
+/// Patches sharing a vertex are averaged only when their normals' dot product is at least this
+/// (cos 45°): a crease angle that keeps opposite sides and box edges apart.
+pub const CREASE_COS: f64 = std::f64::consts::FRAC_1_SQRT_2;
+
+/// The radiosity field of one solve, ready for rendering.
+#[derive(Clone, Debug)]
+pub struct Field {
+    /// Number of bands.
+    pub bands: usize,
+    /// Flat or smooth.
+    pub mode: RenderMode,
+    /// Per patch and band: B (W/m^2).
+    pub patch_b: Vec<f64>,
+    /// Per patch, corner (4) and band: interpolated B at the corner (smooth mode).
+    pub patch_corner_b: Vec<f64>,
+    /// The zone grid, if any.
+    pub grid: Option<ZoneGrid>,
+    /// Per grid cell: zone index or [`VACUUM`].
+    pub cell_zone: Vec<u32>,
+    /// Per zone and band: Kt (1/m).
+    pub zone_kt: Vec<f64>,
+    /// Per zone and band: B (W/m^2).
+    pub zone_b: Vec<f64>,
+    /// Per grid corner (`(nx+1) (ny+1) (nz+1)`, x fastest) and band: mean B of the zones around it.
+    pub grid_corner_b: Vec<f64>,
+}
+
+impl Field {
+    /// Builds the field from `e` and one radiosity vector `[P + Z]` per band.
+    pub fn new(e: &Elements, radiosity: &[Vec<f64>], mode: RenderMode) -> Result<Field, RenderError> {
+        let nb = e.band_count();
+        let (np, nz) = (e.patch_count(), e.zone_count());
+        if radiosity.len() != nb {
+            return Err(RenderError::Input(format!("{} radiosity vectors for {nb} bands", radiosity.len())));
+        }
+        if let Some((b, v)) = radiosity.iter().enumerate().find(|(_, v)| v.len() != np + nz) {
+            return Err(RenderError::Input(format!("band {b}: {} radiosities for {} elements (P {np} + Z {nz})", v.len(), np + nz)));
+        }
+        e.check_shapes().map_err(RenderError::Input)?;
+        // Element-major, band-fastest copies.
+        let mut patch_b = vec![0.0; np * nb];
+        let mut zone_b = vec![0.0; nz * nb];
+        for (b, v) in radiosity.iter().enumerate() {
+            for i in 0..np {
+                patch_b[i * nb + b] = v[i];
+            }
+            for k in 0..nz {
+                zone_b[k * nb + b] = v[np + k];
+            }
+        }
+        let (patch_corner_b, grid_corner_b) = match mode {
+            RenderMode::Flat => (vec![], vec![]),
+            RenderMode::Smooth => (patch_corners(e, &patch_b), grid_corners(e, &zone_b)),
+        };
+        Ok(Field { bands: nb, mode, patch_b, patch_corner_b, grid: e.grid, cell_zone: e.cell_zone.clone(), zone_kt: e.zone_kt.clone(), zone_b, grid_corner_b })
+    }
+
+    /// Writes B at a surface point of `patch` with corner `weights` into `out` (one per band).
+    #[inline]
+    pub fn surface_b(&self, patch: u32, weights: &[f64; 4], out: &mut [f64]) {
+        let nb = self.bands;
+        let p = patch as usize;
+        match self.mode {
+            RenderMode::Flat => out.copy_from_slice(&self.patch_b[p * nb..(p + 1) * nb]),
+            RenderMode::Smooth => {
+                out.fill(0.0);
+                for (c, &w) in weights.iter().enumerate() {
+                    if w != 0.0 {
+                        let base = (p * 4 + c) * nb;
+                        for (o, &v) in out.iter_mut().zip(&self.patch_corner_b[base..base + nb]) {
+                            *o += w * v;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Writes the trilinear B at point `p` of grid cell `cell` into `out` (smooth mode).
+    #[inline]
+    pub fn zone_b_at(&self, grid: &ZoneGrid, cell: u32, p: DVec3, out: &mut [f64]) {
+        let nb = self.bands;
+        let c = grid.coords(cell);
+        let f = ((p - grid.cell_min(cell)) / DVec3::from(grid.cell)).clamp(DVec3::ZERO, DVec3::ONE);
+        let (cx, cy) = (grid.dims[0] as usize + 1, grid.dims[1] as usize + 1);
+        let base = c[0] as usize + cx * (c[1] as usize + cy * c[2] as usize);
+        out.fill(0.0);
+        for dz in 0..2 {
+            let wz = if dz == 1 { f.z } else { 1.0 - f.z };
+            for dy in 0..2 {
+                let wy = if dy == 1 { f.y } else { 1.0 - f.y };
+                for dx in 0..2 {
+                    let w = wz * wy * if dx == 1 { f.x } else { 1.0 - f.x };
+                    let i = (base + dx + cx * (dy + cy * dz)) * nb;
+                    for (o, &v) in out.iter_mut().zip(&self.grid_corner_b[i..i + nb]) {
+                        *o += w * v;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Per patch corner and band: the area-weighted mean B over the patches that share the corner's
+/// vertex, the surface and (within the crease angle) the facing.
+fn patch_corners(e: &Elements, patch_b: &[f64]) -> Vec<f64> {
+    let nb = e.band_count();
+    let np = e.patch_count();
+    // Incidence lists vertex -> patches (CSR).
+    let mut start = vec![0usize; e.vertices.len() + 1];
+    for pv in &e.patch_vertices {
+        for &v in pv.iter().filter(|&&v| v != NO_VERTEX) {
+            start[v as usize + 1] += 1;
+        }
+    }
+    for v in 0..e.vertices.len() {
+        start[v + 1] += start[v];
+    }
+    let mut fill = start.clone();
+    let mut incident = vec![0u32; start[e.vertices.len()]];
+    for (p, pv) in e.patch_vertices.iter().enumerate() {
+        for &v in pv.iter().filter(|&&v| v != NO_VERTEX) {
+            incident[fill[v as usize]] = p as u32;
+            fill[v as usize] += 1;
+        }
+    }
+    let mut out = vec![0.0; np * 4 * nb];
+    let mut sum = vec![0.0; nb];
+    for p in 0..np {
+        let n = DVec3::from(e.patch_normal[p]);
+        for (c, &v) in e.patch_vertices[p].iter().enumerate() {
+            if v == NO_VERTEX {
+                continue;
+            }
+            sum.fill(0.0);
+            let mut area = 0.0;
+            for &q in &incident[start[v as usize]..start[v as usize + 1]] {
+                let q = q as usize;
+                if e.patch_surface[q] != e.patch_surface[p] || DVec3::from(e.patch_normal[q]).dot(n) < CREASE_COS {
+                    continue;
+                }
+                let a = e.patch_area[q];
+                area += a;
+                for (s, &b) in sum.iter_mut().zip(&patch_b[q * nb..(q + 1) * nb]) {
+                    *s += a * b;
+                }
+            }
+            let dst = &mut out[(p * 4 + c) * nb..(p * 4 + c + 1) * nb];
+            if area > 0.0 {
+                for (d, s) in dst.iter_mut().zip(&sum) {
+                    *d = s / area;
+                }
+            } else {
+                // A degenerate (zero-area) patch: show its own value.
+                dst.copy_from_slice(&patch_b[p * nb..(p + 1) * nb]);
+            }
+        }
+    }
+    out
+}
+
+/// Per grid corner and band: the mean B of the zones among the up to eight cells around it
+/// (0 where all of them are vacuum; such corners are never interpolated from).
+fn grid_corners(e: &Elements, zone_b: &[f64]) -> Vec<f64> {
+    let nb = e.band_count();
+    let Some(g) = e.grid else { return vec![] };
+    let [nx, ny, nz] = g.dims.map(|d| d as usize);
+    let (cx, cy, cz) = (nx + 1, ny + 1, nz + 1);
+    let mut out = vec![0.0; cx * cy * cz * nb];
+    let mut count = vec![0u32; cx * cy * cz];
+    // Scatter every zone's B to its cell's eight corners, then divide by the counts.
+    for k in 0..e.zone_count() {
+        let cell = e.zone_cell[k];
+        let [i, j, l] = g.coords(cell).map(|c| c as usize);
+        for dz in 0..2 {
+            for dy in 0..2 {
+                for dx in 0..2 {
+                    let corner = (i + dx) + cx * ((j + dy) + cy * (l + dz));
+                    count[corner] += 1;
+                    for b in 0..nb {
+                        out[corner * nb + b] += zone_b[k * nb + b];
+                    }
+                }
+            }
+        }
+    }
+    for (corner, &n) in count.iter().enumerate() {
+        if n > 0 {
+            for b in 0..nb {
+                out[corner * nb + b] /= n as f64;
+            }
+        }
+    }
+    debug_assert!(e.zone_cell.iter().all(|&c| e.cell_zone[c as usize] != VACUUM));
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synthetic::{box_medium, plane, with_vacuum};
+
+    #[test]
+    fn constant_fields_stay_constant() {
+        let mut e = box_medium([4, 3, 5], [0.0; 3], [0.25; 3], 1.0, 2);
+        // Knock out a few zones: the corner means must still be the constant.
+        e = with_vacuum(e, &[0, 7, 13]);
+        let np = e.patch_count();
+        let nz = e.zone_count();
+        let rad = vec![vec![3.5; np + nz], vec![0.25; np + nz]];
+        let f = Field::new(&e, &rad, RenderMode::Smooth).unwrap();
+        let g = e.grid.unwrap();
+        let mut out = [0.0; 2];
+        for &cell in &e.zone_cell {
+            for p in [g.cell_min(cell), g.cell_center(cell), g.cell_min(cell) + DVec3::new(0.25, 0.1, 0.2)] {
+                f.zone_b_at(&g, cell, p, &mut out);
+                assert!((out[0] - 3.5).abs() < 1e-14 && (out[1] - 0.25).abs() < 1e-15, "{out:?}");
+            }
+        }
+        let pl = plane(5, 4, 2);
+        let rad = vec![vec![7.0; pl.patch_count()], vec![0.5; pl.patch_count()]];
+        let f = Field::new(&pl, &rad, RenderMode::Smooth).unwrap();
+        for p in 0..pl.patch_count() as u32 {
+            f.surface_b(p, &[0.1, 0.2, 0.3, 0.4], &mut out);
+            assert!((out[0] - 7.0).abs() < 1e-14 && (out[1] - 0.5).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn linear_zone_field_is_exact_in_the_grid_interior() {
+        let dims = [5, 4, 6];
+        let e = box_medium(dims, [0.1, -0.2, 0.3], [0.2, 0.25, 0.15], 1.0, 1);
+        let g = e.grid.unwrap();
+        let lin = |p: DVec3| 2.0 + 3.0 * p.x - 1.5 * p.y + 0.5 * p.z;
+        let np = e.patch_count();
+        let mut rad = vec![0.0; np + e.zone_count()];
+        for (k, &c) in e.zone_cell.iter().enumerate() {
+            rad[np + k] = lin(g.cell_center(c));
+        }
+        let f = Field::new(&e, &[rad], RenderMode::Smooth).unwrap();
+        let mut out = [0.0];
+        let mut checked = 0;
+        for &cell in &e.zone_cell {
+            let c = g.coords(cell);
+            // Interior cells: every corner has all eight cells around it.
+            if (0..3).all(|a| c[a] >= 1 && c[a] + 2 <= g.dims[a]) {
+                for r in [DVec3::new(0.1, 0.7, 0.3), DVec3::new(0.9, 0.0, 1.0), DVec3::splat(0.5)] {
+                    let p = g.cell_min(cell) + r * DVec3::from(g.cell);
+                    f.zone_b_at(&g, cell, p, &mut out);
+                    assert!((out[0] - lin(p)).abs() < 1e-13, "{out:?} vs {}", lin(p));
+                    checked += 1;
+                }
+            }
+        }
+        assert_eq!(checked, 3 * 3 * 2 * 4);
+    }
+
+    #[test]
+    fn linear_surface_field_is_exact_at_interior_vertices_and_sides_stay_apart() {
+        let e = plane(6, 5, 1);
+        let lin = |p: DVec3| 1.0 + 2.0 * p.x + 0.5 * p.y;
+        let rad: Vec<f64> = e.patch_centroid.iter().map(|&c| lin(DVec3::from(c))).collect();
+        let f = Field::new(&e, &[rad.clone()], RenderMode::Smooth).unwrap();
+        let mut out = [0.0];
+        for p in 0..e.patch_count() {
+            for (c, &v) in e.patch_vertices[p].iter().enumerate() {
+                let x = e.vertex(v);
+                if x.x > 1e-9 && x.x < 1.0 - 1e-9 && x.y > 1e-9 && x.y < 1.0 - 1e-9 {
+                    let mut w = [0.0; 4];
+                    w[c] = 1.0;
+                    f.surface_b(p as u32, &w, &mut out);
+                    assert!((out[0] - lin(x)).abs() < 1e-13);
+                }
+            }
+        }
+        // The same plane made two-sided: a second patch per cell with the reversed normal sharing
+        // the vertices, radiosity 100. Neither side leaks into the other.
+        let mut two = e.clone();
+        let n = e.patch_count();
+        for p in 0..n {
+            let [a, b, c, d] = e.patch_vertices[p];
+            two.patch_vertices.push([a, d, c, b]);
+            two.patch_normal.push([0.0, 0.0, -1.0]);
+            two.patch_area.push(e.patch_area[p]);
+            two.patch_centroid.push(e.patch_centroid[p]);
+            two.patch_surface.push(e.patch_surface[p]);
+            two.patch_reflectance.push(0.5);
+            two.patch_emission.push(0.0);
+        }
+        let mut rad2 = rad.clone();
+        rad2.extend(std::iter::repeat_n(100.0, n));
+        let f = Field::new(&two, &[rad2], RenderMode::Smooth).unwrap();
+        for p in 0..n {
+            f.surface_b(p as u32, &[0.25; 4], &mut out);
+            assert!(out[0] < 10.0);
+            f.surface_b((p + n) as u32, &[0.25; 4], &mut out);
+            assert!((out[0] - 100.0).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn mismatched_solutions_are_refused() {
+        let e = plane(2, 2, 1);
+        let err = Field::new(&e, &[vec![1.0; 3]], RenderMode::Flat).unwrap_err();
+        assert!(err.to_string().contains("3 radiosities for 4 elements"), "{err}");
+        let err = Field::new(&e, &[vec![1.0; 4], vec![1.0; 4]], RenderMode::Flat).unwrap_err();
+        assert!(err.to_string().contains("2 radiosity vectors for 1 bands"), "{err}");
+    }
+}

@@ -1,0 +1,390 @@
+//! Radiance along camera rays (`SPEC.md` section 4) and whole frames.
+//!
+//! For a ray from the eye with first opaque hit at `t_s` (infinity when it escapes):
+//!
+//! ```text
+//!   L = tau(0, t_s) B_s / pi  +  sum over zone segments [t_a, t_b] of tau(0, t_a) I_k / pi
+//! ```
+//!
+//! with `I_k` the closed-form segment integral of [`crate::integrate`] (constant B in flat mode,
+//! linear B in smooth mode, seed eq. 33). A ray that escapes sees black (no environment); the
+//! back face of a one-sided patch is black (`B_s = 0`), though the medium in front of it still
+//! shows. A two-sided surface is two coincident patches with opposite normals: when the first
+//! hit is a back face, a coincident front face found at the same distance is taken instead.
+
+use crate::camera::PinholeCamera;
+use crate::field::Field;
+use crate::integrate::{flat_segment, linear_segment};
+use crate::RenderError;
+use rayon::prelude::*;
+use std::f64::consts::FRAC_1_PI;
+use zonal_core::{DVec3, Elements, Ray, NO_VERTEX, VACUUM};
+use zonal_scene::{Camera, RenderMode};
+use zonal_trace::{Hit, Tracer};
+
+/// One rendered frame: linear radiance (W m^-2 sr^-1), pixel-major, band-fastest, rows from the
+/// top: band `b` of pixel `(i, j)` is at `(j * width + i) * bands + b`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Frame {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Number of bands.
+    pub bands: usize,
+    /// The pixel values.
+    pub pixels: Vec<f32>,
+}
+
+impl Frame {
+    /// Band `b` of pixel `(i, j)`.
+    pub fn get(&self, i: u32, j: u32, b: usize) -> f32 {
+        self.pixels[(j as usize * self.width as usize + i as usize) * self.bands + b]
+    }
+}
+
+/// Per-ray working storage (one per band), reused across the rays of a row.
+struct Scratch {
+    tau: Vec<f64>,
+    ba: Vec<f64>,
+    bb: Vec<f64>,
+    bs: Vec<f64>,
+    sample: Vec<f64>,
+    pixel: Vec<f64>,
+}
+
+impl Scratch {
+    fn new(nb: usize) -> Scratch {
+        Scratch { tau: vec![0.0; nb], ba: vec![0.0; nb], bb: vec![0.0; nb], bs: vec![0.0; nb], sample: vec![0.0; nb], pixel: vec![0.0; nb] }
+    }
+}
+
+/// Everything that does not depend on the camera: the BVH and the radiosity field. Build it once
+/// per run and render any number of frames with it.
+pub struct Renderer {
+    tracer: Tracer,
+    /// A second BVH over the patches grown slightly about their centroids, asked only when
+    /// `tracer` finds nothing. obvhs tests its (f32) boxes without padding, so a ray that meets
+    /// an edge or a corner of a flat patch's box exactly (the Cornell camera looks along the
+    /// room's edges on its image diagonals) can slip between two patches that share the edge.
+    /// The grown patches overlap their neighbours by about 64 f32 ulps of the scene's size and
+    /// close those cracks; a hit found this way has the grown patch's corner weights (off by
+    /// that relative amount), which is invisible.
+    padded: Tracer,
+    field: Field,
+    samples_per_axis: u32,
+}
+
+/// A copy of the patch geometry of `e` with every patch grown about its centroid: each corner
+/// moves outward by `64 f32::EPSILON` times the largest vertex coordinate (at least 1e-12 m).
+/// Vertices are not shared between patches in the copy.
+fn padded_patches(e: &Elements) -> Elements {
+    let scale = e.vertices.iter().flatten().fold(0.0f64, |m, &c| m.max(c.abs()));
+    let grow = (64.0 * f32::EPSILON as f64 * scale).max(1e-12);
+    let mut p = Elements { bands: e.bands.clone(), patch_normal: e.patch_normal.clone(), ..Default::default() };
+    for pv in &e.patch_vertices {
+        let corners: Vec<DVec3> = pv.iter().filter(|&&v| v != NO_VERTEX).map(|&v| e.vertex(v)).collect();
+        let c = corners.iter().sum::<DVec3>() / corners.len() as f64;
+        let mut q = [NO_VERTEX; 4];
+        for (k, &x) in corners.iter().enumerate() {
+            q[k] = p.vertices.len() as u32;
+            p.vertices.push((x + (x - c).normalize_or_zero() * grow).to_array());
+        }
+        p.patch_vertices.push(q);
+    }
+    p
+}
+
+impl Renderer {
+    /// Prepares rendering of `e` with one radiosity vector `[P + Z]` per band.
+    pub fn new(e: &Elements, radiosity: &[Vec<f64>], mode: RenderMode, samples_per_axis: u32) -> Result<Renderer, RenderError> {
+        if samples_per_axis == 0 {
+            return Err(RenderError::Input("samples_per_axis must be at least 1".into()));
+        }
+        let field = Field::new(e, radiosity, mode)?;
+        Ok(Renderer { tracer: Tracer::new(e), padded: Tracer::new(&padded_patches(e)), field, samples_per_axis })
+    }
+
+    /// Number of bands.
+    pub fn bands(&self) -> usize {
+        self.field.bands
+    }
+
+    /// Rays cast per pixel.
+    pub fn rays_per_pixel(&self) -> u64 {
+        (self.samples_per_axis as u64).pow(2)
+    }
+
+    /// The first surface hit, preferring a coincident front face over a back face.
+    fn surface_hit(&self, ray: &Ray) -> Option<Hit> {
+        let h = self.tracer.closest_hit(ray, 0.0, f64::INFINITY).or_else(|| self.padded.closest_hit(ray, 0.0, f64::INFINITY))?;
+        if h.front {
+            return Some(h);
+        }
+        let eps = 1e-9 * h.t;
+        match self.tracer.closest_hit_skip(ray, h.t - eps, h.t + eps, h.patch) {
+            Some(f) if f.front => Some(f),
+            _ => Some(h),
+        }
+    }
+
+    /// Radiance along `ray` (unit direction) into `out`, one value per band.
+    pub fn radiance(&self, ray: &Ray, out: &mut [f64]) {
+        let mut s = Scratch::new(self.bands());
+        self.radiance_with(ray, out, &mut s);
+    }
+
+    fn radiance_with(&self, ray: &Ray, out: &mut [f64], s: &mut Scratch) {
+        let f = &self.field;
+        let nb = f.bands;
+        out.fill(0.0);
+        s.tau.fill(1.0);
+        let hit = self.surface_hit(ray);
+        let t_s = hit.map_or(f64::INFINITY, |h| h.t);
+        // March the zone grid from the eye to the surface: each zone segment adds its own emitted
+        // and in-scattered radiance, attenuated by everything in front of it.
+        if let Some(grid) = &f.grid {
+            grid.walk(ray, 0.0, t_s, |seg| {
+                let z = f.cell_zone[seg.cell as usize];
+                if z == VACUUM {
+                    return true;
+                }
+                let z = z as usize;
+                let d = seg.t1 - seg.t0;
+                match f.mode {
+                    RenderMode::Flat => {
+                        for b in 0..nb {
+                            // Constant B_k: tau(0, t_a) B_k (1 - exp(-Kt d)).
+                            let (w, t) = flat_segment(f.zone_kt[z * nb + b] * d);
+                            out[b] += s.tau[b] * w * f.zone_b[z * nb + b];
+                            s.tau[b] *= t;
+                        }
+                    }
+                    RenderMode::Smooth => {
+                        // B at the segment's entry and exit (trilinear in the cell), linear
+                        // between them: eq. 33 in closed form.
+                        f.zone_b_at(grid, seg.cell, ray.at(seg.t0), &mut s.ba);
+                        f.zone_b_at(grid, seg.cell, ray.at(seg.t1), &mut s.bb);
+                        for b in 0..nb {
+                            let (wa, wb, t) = linear_segment(f.zone_kt[z * nb + b] * d);
+                            out[b] += s.tau[b] * (wa * s.ba[b] + wb * s.bb[b]);
+                            s.tau[b] *= t;
+                        }
+                    }
+                }
+                // Stop once nothing behind can be seen in any band.
+                s.tau.iter().any(|&t| t > 0.0)
+            });
+        }
+        // The surface, seen through the medium; back faces of one-sided patches are black.
+        if let Some(h) = hit.filter(|h| h.front) {
+            f.surface_b(h.patch, &h.weights, &mut s.bs);
+            for b in 0..nb {
+                out[b] += s.tau[b] * s.bs[b];
+            }
+        }
+        for o in out.iter_mut() {
+            *o *= FRAC_1_PI;
+        }
+    }
+
+    /// Renders one frame: `samples_per_axis^2` stratified samples per pixel, box filter, rows in
+    /// parallel.
+    pub fn render(&self, camera: &Camera) -> Result<Frame, RenderError> {
+        let cam = PinholeCamera::new(camera).ok_or_else(|| {
+            RenderError::Input(format!("camera {:?}: degenerate frame (eye on look_at, up parallel to the view, empty image or field of view outside (0, 180) degrees)", camera.name))
+        })?;
+        let nb = self.bands();
+        let (w, h) = (cam.width as usize, cam.height as usize);
+        let n = self.samples_per_axis;
+        let inv = 1.0 / (n * n) as f64;
+        let mut pixels = vec![0f32; w * h * nb];
+        pixels.par_chunks_mut(w * nb).enumerate().for_each(|(j, row)| {
+            let mut s = Scratch::new(nb);
+            let mut sample = std::mem::take(&mut s.sample);
+            let mut pixel = std::mem::take(&mut s.pixel);
+            for i in 0..w {
+                pixel.fill(0.0);
+                for b in 0..n {
+                    for a in 0..n {
+                        let (u, v) = cam.sample_uv(i as u32, j as u32, a, b, n);
+                        self.radiance_with(&cam.ray(u, v), &mut sample, &mut s);
+                        for (p, x) in pixel.iter_mut().zip(&sample) {
+                            *p += x;
+                        }
+                    }
+                }
+                for (o, p) in row[i * nb..(i + 1) * nb].iter_mut().zip(&pixel) {
+                    *o = (p * inv) as f32;
+                }
+            }
+        });
+        Ok(Frame { width: cam.width, height: cam.height, bands: nb, pixels })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synthetic::{box_medium, cornell, radiosity_from};
+    use zonal_core::geom::ray_box;
+
+    fn head_on_camera(w: u32, h: u32) -> Camera {
+        Camera { name: "c".into(), eye: [0.5, 0.5, 3.0], look_at: [0.5, 0.5, 0.5], up: [0.0, 1.0, 0.0], vfov_deg: 20.0, width: w, height: h }
+    }
+
+    /// An emitting, non-scattering homogeneous box in vacuum, seen head on: each ray sees
+    /// L = (E / pi) (1 - exp(-Kt d)) for its path length d through the box (B_k = E_k when
+    /// Om = 0).
+    #[test]
+    fn emitting_box_matches_beer_lambert() {
+        let kt = 2.5;
+        let e_k = 4.0;
+        let e = box_medium([4, 4, 4], [0.0; 3], [0.25; 3], kt, 1);
+        let rad = vec![vec![e_k; e.zone_count()]];
+        for mode in [RenderMode::Flat, RenderMode::Smooth] {
+            let r = Renderer::new(&e, &rad, mode, 1).unwrap();
+            let cam = head_on_camera(48, 32);
+            let frame = r.render(&cam).unwrap();
+            let pc = PinholeCamera::new(&cam).unwrap();
+            let g = e.grid.unwrap();
+            let mut seen = 0;
+            for j in 0..32 {
+                for i in 0..48 {
+                    let (u, v) = pc.sample_uv(i, j, 0, 0, 1);
+                    let ray = pc.ray(u, v);
+                    let d = ray_box(&ray, g.min(), g.max(), 0.0, f64::INFINITY).map_or(0.0, |(a, b)| (b - a).max(0.0));
+                    let want = e_k / std::f64::consts::PI * (1.0 - (-kt * d).exp());
+                    let got = frame.get(i, j, 0) as f64;
+                    // f32 storage: 1e-6 relative.
+                    assert!((got - want).abs() <= 1e-6 * want + 1e-9, "{mode:?} ({i},{j}) d {d}: {got} vs {want}");
+                    seen += usize::from(d > 0.0);
+                }
+            }
+            assert!(seen > 400 && seen < 48 * 32, "the box fills part of the image: {seen}");
+            // The centre ray crosses exactly d = 1 head on, in f64.
+            let mut l = [0.0];
+            r.radiance(&Ray::new(DVec3::new(0.5, 0.5, 3.0), DVec3::new(0.0, 0.0, -1.0)), &mut l);
+            let want = e_k / std::f64::consts::PI * -(-kt).exp_m1();
+            assert!((l[0] - want).abs() < 1e-14, "{l:?} vs {want}");
+        }
+    }
+
+    /// A room of uniform radiosity (walls, light and medium all at B) shows B / pi everywhere,
+    /// whatever the medium's transmittance: tau B/pi + (1 - tau) B/pi.
+    #[test]
+    fn uniform_radiosity_renders_b_over_pi_in_both_modes() {
+        for medium in [None, Some((5, 1.5)), Some((4, 40.0))] {
+            let e = cornell(4, 2, medium);
+            let rad = radiosity_from(&e, |_, b, _| [2.0, 3.0, 5.0][b], |_, b, _| [2.0, 3.0, 5.0][b]);
+            for mode in [RenderMode::Flat, RenderMode::Smooth] {
+                let r = Renderer::new(&e, &rad, mode, 2).unwrap();
+                let cam = Camera { width: 40, height: 40, ..crate::camera::tests::cornell() };
+                let f = r.render(&cam).unwrap();
+                for (k, &v) in f.pixels.iter().enumerate() {
+                    let want = [2.0, 3.0, 5.0][k % 3] / std::f64::consts::PI;
+                    assert!((v as f64 - want).abs() < 1e-6 * want, "{medium:?} {mode:?} pixel {}: {v} vs {want}", k / 3);
+                }
+            }
+        }
+    }
+
+    /// The light seen directly shows its emission: L = B / pi = E / pi = 10.
+    #[test]
+    fn emitter_seen_directly_shows_its_radiance() {
+        let e = cornell(4, 2, None);
+        let rad = radiosity_from(&e, |i, b, _| e.patch_emission[i * 3 + b] + 0.3, |_, _, _| 0.0);
+        let r = Renderer::new(&e, &rad, RenderMode::Smooth, 1).unwrap();
+        let mut l = [0.0; 3];
+        r.radiance(&Ray::new(DVec3::new(0.5, 0.5, 0.5), DVec3::Y), &mut l);
+        for v in l {
+            assert!((v - (10.0 + 0.3 / std::f64::consts::PI)).abs() < 1e-12, "{l:?}");
+        }
+        // Its upper (back) face is black; an escaping ray is black.
+        r.radiance(&Ray::new(DVec3::new(0.5, 0.9995, 0.5), -DVec3::Y), &mut l);
+        assert_eq!(l, [0.0; 3]);
+        r.radiance(&Ray::new(DVec3::new(0.5, 0.5, 0.5), DVec3::Z), &mut l);
+        assert_eq!(l, [0.0; 3]);
+    }
+
+    /// cornell with a mirror-symmetric radiosity field (same colour on both side walls) renders
+    /// mirror-symmetric images; the left wall lands on image left.
+    #[test]
+    fn cornell_renders_mirror_symmetric() {
+        let e = cornell(6, 2, Some((5, 1.5)));
+        let sym = |p: DVec3| 1.0 + (p.x - 0.5).abs() * 2.0 + p.y * 0.5 + p.z * p.z;
+        let rad = radiosity_from(&e, |_, b, p| sym(p) * (b + 1) as f64, |_, b, p| 0.5 * sym(p) * (b + 1) as f64);
+        // The image diagonals of the Cornell camera run exactly along the room's edges, where
+        // two surfaces meet and either may win the tie. With 3 x 3 samples and width - height
+        // odd no sample ray lies exactly on such an edge (the centre column, which mirrors onto
+        // itself, is left out).
+        for mode in [RenderMode::Smooth, RenderMode::Flat] {
+            let r = Renderer::new(&e, &rad, mode, 3).unwrap();
+            let cam = Camera { width: 63, height: 48, ..crate::camera::tests::cornell() };
+            let f = r.render(&cam).unwrap();
+            let (mut worst, mut off) = (0.0f64, 0);
+            for j in 0..48 {
+                for i in 0..31 {
+                    let rel = (0..3).map(|b| {
+                        let (a, m) = (f.get(i, j, b) as f64, f.get(62 - i, j, b) as f64);
+                        (a - m).abs() / a.max(m)
+                    });
+                    let rel = rel.fold(0.0, f64::max);
+                    if rel > 1e-6 {
+                        off += 1;
+                    } else {
+                        worst = worst.max(rel);
+                    }
+                }
+            }
+            match mode {
+                // Smooth shading is continuous inside each surface: only rounding (f64 rays,
+                // f32 pixels) separates mirror pixels.
+                RenderMode::Smooth => assert_eq!(off, 0, "asymmetric pixels"),
+                // Flat shading jumps at patch edges, and the rational geometry puts a few sample
+                // rays exactly on one (e.g. x = 1/6 on the ceiling), where either patch may win.
+                RenderMode::Flat => assert!(off <= 31 * 48 / 50, "{off} asymmetric pixels"),
+            }
+            assert!(worst <= 1e-6);
+        }
+        // Left and right: mark the red (left) wall bright and check image left.
+        let e = cornell(6, 2, None);
+        let rad = radiosity_from(&e, |i, _, _| if e.patch_surface[i] == 3 { 50.0 } else { 1.0 }, |_, _, _| 0.0);
+        let r = Renderer::new(&e, &rad, RenderMode::Flat, 1).unwrap();
+        let f = r.render(&Camera { width: 64, height: 64, ..crate::camera::tests::cornell() }).unwrap();
+        let pi = std::f64::consts::PI as f32;
+        assert_eq!((f.get(2, 32, 0), f.get(61, 32, 0)), (50.0 / pi, 1.0 / pi));
+    }
+
+    #[test]
+    fn linear_zone_field_integrates_exactly_along_interior_rays() {
+        // A ray inside the interior of a grid with B linear in the zone centres: the renderer's
+        // segment-by-segment eq. 33 equals the exact integral of the linear field.
+        let (kt, dims) = (1.3, [6, 6, 6]);
+        let e = box_medium(dims, [0.0; 3], [1.0 / 6.0; 3], kt, 1);
+        let lin = |p: DVec3| 2.0 + p.x - 0.7 * p.y + 0.4 * p.z;
+        let rad = radiosity_from(&e, |_, _, _| 0.0, |_, _, p| lin(p));
+        let f = Field::new(&e, &rad, RenderMode::Smooth).unwrap();
+        let g = e.grid.unwrap();
+        // From (0.2, 0.25, 0.3) to (0.8, 0.7, 0.75): inside the cells whose corners are interior.
+        let (p0, p1) = (DVec3::new(0.2, 0.25, 0.3), DVec3::new(0.8, 0.7, 0.78));
+        let ray = Ray::new(p0, (p1 - p0).normalize());
+        let len = (p1 - p0).length();
+        let mut got = 0.0;
+        let mut tau = 1.0;
+        let (mut ba, mut bb) = ([0.0], [0.0]);
+        g.walk(&ray, 0.0, len, |s| {
+            f.zone_b_at(&g, s.cell, ray.at(s.t0), &mut ba);
+            f.zone_b_at(&g, s.cell, ray.at(s.t1), &mut bb);
+            let (wa, wb, t) = linear_segment(kt * (s.t1 - s.t0));
+            got += tau * (wa * ba[0] + wb * bb[0]);
+            tau *= t;
+            true
+        });
+        // Exact: int_0^len kt (B0 + c t) exp(-kt t) dt.
+        let (b0, c) = (lin(p0), (lin(p1) - lin(p0)) / len);
+        let x = kt * len;
+        let want = b0 * (1.0 - (-x).exp()) + c * (1.0 - (-x).exp() * (1.0 + x)) / kt;
+        assert!((got - want).abs() < 1e-13, "{got} vs {want}");
+    }
+}

@@ -1,0 +1,290 @@
+//! The `zonal-render` stage: scene, elements and per-band solutions in; one EXR and one PNG per
+//! frame of every view out; the report last.
+//!
+//! Inputs are checked against each other before any work: the elements' bands must be the
+//! scene's, and `solution-<BAND>.zsol` must exist for every band with that band's name and the
+//! elements' patch and zone counts. A mismatch names the file and the stage to rerun.
+//!
+//! **Input hash.** The run hash covers the elements' and every solution's input hash (which
+//! identify their contents), the band names and the render settings (mode, samples, exposure).
+//! Each frame's hash adds the view name, the frame index and the camera; the report's
+//! `input_hash` adds every view. With the same report `input_hash` and every image present, the
+//! stage prints "up to date", touches the report and exits. Otherwise a frame whose hash is
+//! recorded in the previous report's `frame_hashes` and whose EXR and PNG both exist is not
+//! rendered again (so adding a camera path to a scene renders only the new path).
+
+use crate::image::{exr_bytes, png_bytes, write_file, PngMapping};
+use crate::{RenderError, Renderer};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use zonal_format::report::Report;
+use zonal_format::{Hasher, InputHash};
+use zonal_scene::{Camera, LoadedScene};
+
+/// Command-line inputs of the stage (`zonal-render --help`).
+#[derive(Clone, Debug)]
+pub struct RenderArgs {
+    /// The scene file (views and render settings).
+    pub scene: PathBuf,
+    /// The `ELEMENTS` artifact.
+    pub elements: PathBuf,
+    /// The directory holding `solution-<BAND>.zsol`, one per band.
+    pub solutions: PathBuf,
+    /// Render only this camera path file instead of the scene's views.
+    pub cameras: Option<PathBuf>,
+    /// Root of the image folders: `<images>/<view>/NNNN.exr` and `.png`.
+    pub images: PathBuf,
+    /// The report file, written last.
+    pub report: PathBuf,
+    /// Render even when the output is current.
+    pub force: bool,
+    /// No progress bar.
+    pub quiet: bool,
+}
+
+/// What a run did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RenderSummary {
+    /// True when everything was current and nothing was rendered.
+    pub up_to_date: bool,
+    /// Frames in all views.
+    pub frames: usize,
+    /// Frames rendered in this run.
+    pub frames_rendered: usize,
+    /// Pixels rendered in this run.
+    pub pixels: u64,
+    /// Camera rays cast in this run.
+    pub rays: u64,
+}
+
+/// The path of frame `index` of `view` under `images`, with extension `ext`.
+pub fn frame_path(images: &Path, view: &str, index: usize, ext: &str) -> PathBuf {
+    images.join(view).join(format!("{index:04}.{ext}"))
+}
+
+/// One view to render: folder name and frames.
+struct View {
+    name: String,
+    frames: Vec<Camera>,
+}
+
+fn check_view_name(name: &str, whence: &Path) -> Result<(), RenderError> {
+    let bad = name.is_empty() || name == "." || name == ".." || name.contains(['/', '\\']) || name.chars().any(char::is_control);
+    if bad {
+        return Err(RenderError::Input(format!(
+            "{}: view name {name:?} cannot be an image folder name: give the camera or camera path a plain non-empty name without slashes",
+            whence.display()
+        )));
+    }
+    Ok(())
+}
+
+/// The views of this run: the camera path file given with `--cameras`, else every camera and
+/// camera path of the scene.
+fn views(scene: &LoadedScene, cameras: Option<&Path>) -> Result<Vec<View>, RenderError> {
+    let (list, whence) = match cameras {
+        Some(p) => {
+            let f = zonal_scene::load_camera_path(p)?;
+            (vec![(f.name, f.frames)], p.to_path_buf())
+        }
+        None => (scene.views()?, scene.path.clone()),
+    };
+    let mut seen = std::collections::BTreeSet::new();
+    let mut out = vec![];
+    for (name, frames) in list {
+        check_view_name(&name, &whence)?;
+        if !seen.insert(name.clone()) {
+            return Err(RenderError::Input(format!("{}: two views are named {name:?}: their images would overwrite each other; rename one", whence.display())));
+        }
+        out.push(View { name, frames });
+    }
+    Ok(out)
+}
+
+/// The solved inputs: elements, per-band radiosities and the run hash.
+struct Inputs {
+    elements: zonal_core::Elements,
+    radiosity: Vec<Vec<f64>>,
+    elements_hash: InputHash,
+    solution_hashes: Vec<InputHash>,
+    solution_files: Vec<PathBuf>,
+}
+
+fn read_inputs(scene: &LoadedScene, args: &RenderArgs) -> Result<Inputs, RenderError> {
+    let ef = zonal_format::elements::read(&args.elements, None)?;
+    let bands = scene.band_names();
+    if ef.elements.bands != bands {
+        return Err(RenderError::Input(format!(
+            "{}: the elements have bands {:?} but the scene {} has {:?}: rerun zonal-voxelize",
+            args.elements.display(),
+            ef.elements.bands,
+            scene.path.display(),
+            bands
+        )));
+    }
+    let (np, nz) = (ef.elements.patch_count() as u64, ef.elements.zone_count() as u64);
+    let mut radiosity = vec![];
+    let mut solution_hashes = vec![];
+    let mut solution_files = vec![];
+    for (b, band) in bands.iter().enumerate() {
+        let path = args.solutions.join(format!("solution-{band}.zsol"));
+        let rerun = format!("rerun zonal-solve --band {band} on these elements");
+        if !path.exists() {
+            return Err(RenderError::Input(format!("{}: no solution for band {band} (every band needs one): {rerun}", path.display())));
+        }
+        let s = zonal_format::solution::read(&path, None)?;
+        let info = &s.info;
+        let why = if info.band != *band {
+            Some(format!("it is the solution of band {:?}, expected {band:?}", info.band))
+        } else if info.band_index != b as u64 {
+            Some(format!("its band index is {}, expected {b}", info.band_index))
+        } else if (info.patches, info.zones) != (np, nz) {
+            Some(format!("it has {} patches and {} zones but the elements {} have {np} and {nz}", info.patches, info.zones, args.elements.display()))
+        } else if s.artifact.meta().bands != bands {
+            Some(format!("it was solved for bands {:?}, the scene has {bands:?}", s.artifact.meta().bands))
+        } else {
+            None
+        };
+        if let Some(why) = why {
+            return Err(RenderError::Input(format!("{}: {why}: {rerun}", path.display())));
+        }
+        if let Some(i) = s.radiosity.iter().position(|v| !v.is_finite()) {
+            return Err(RenderError::Input(format!("{}: radiosity of element {i} is {}: {rerun}", path.display(), s.radiosity[i])));
+        }
+        solution_hashes.push(s.artifact.input_hash());
+        solution_files.push(path);
+        radiosity.push(s.radiosity);
+    }
+    Ok(Inputs { elements_hash: ef.artifact.input_hash(), elements: ef.elements, radiosity, solution_hashes, solution_files })
+}
+
+/// The hash of everything every frame depends on except its camera.
+fn run_hash(inputs: &Inputs, scene: &LoadedScene) -> InputHash {
+    let r = &scene.scene.discretisation.render;
+    let mut h = Hasher::new("zonal-render run v1");
+    h.hash(&inputs.elements_hash);
+    for s in &inputs.solution_hashes {
+        h.hash(s);
+    }
+    h.json(&inputs.elements.bands).json(&r.mode).u64(r.samples_per_axis as u64).f64s(&[r.png_exposure]);
+    h.finish()
+}
+
+fn frame_hash(run: &InputHash, view: &str, index: usize, cam: &Camera) -> InputHash {
+    Hasher::new("zonal-render frame v1").hash(run).str(view).u64(index as u64).json(cam).finish()
+}
+
+fn frame_key(view: &str, index: usize) -> String {
+    format!("{view}/{index:04}")
+}
+
+/// The previous report, if it parses: (`input_hash`, `frame_hashes`).
+fn previous_report(path: &Path) -> Option<(String, BTreeMap<String, String>)> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    let hash = v.get("input_hash")?.as_str()?.to_string();
+    let frames = v.get("frame_hashes").and_then(|f| serde_json::from_value(f.clone()).ok()).unwrap_or_default();
+    Some((hash, frames))
+}
+
+/// Runs the stage.
+pub fn run_stage(args: &RenderArgs) -> Result<RenderSummary, RenderError> {
+    let start = Instant::now();
+    let scene = LoadedScene::load(&args.scene)?;
+    let settings = scene.scene.discretisation.render.clone();
+    let views = views(&scene, args.cameras.as_deref())?;
+    let inputs = read_inputs(&scene, args)?;
+    let run = run_hash(&inputs, &scene);
+    // Frame hashes, and the whole render's hash over them.
+    let mut all = Hasher::new("zonal-render v1");
+    all.hash(&run);
+    let mut jobs: Vec<(usize, usize, InputHash)> = vec![];
+    for (v, view) in views.iter().enumerate() {
+        all.str(&view.name).u64(view.frames.len() as u64);
+        for (i, cam) in view.frames.iter().enumerate() {
+            let h = frame_hash(&run, &view.name, i, cam);
+            all.hash(&h);
+            jobs.push((v, i, h));
+        }
+    }
+    let input_hash = all.finish();
+    let frames_total = jobs.len();
+    let present = |v: usize, i: usize| ["exr", "png"].iter().all(|ext| frame_path(&args.images, &views[v].name, i, ext).exists());
+
+    // Skip: the whole render when nothing changed, else every frame that is already current.
+    let previous = if args.force { None } else { previous_report(&args.report) };
+    if let Some((h, _)) = &previous {
+        if *h == input_hash.hex() && jobs.iter().all(|&(v, i, _)| present(v, i)) {
+            eprintln!("zonal-render: {} is up to date", args.report.display());
+            zonal_cli::touch(&args.report).map_err(|e| RenderError::Io { path: args.report.clone(), source: e })?;
+            return Ok(RenderSummary { up_to_date: true, frames: frames_total, frames_rendered: 0, pixels: 0, rays: 0 });
+        }
+    }
+    let old_frames = previous.map(|p| p.1).unwrap_or_default();
+    let todo: Vec<(usize, usize, InputHash)> = jobs
+        .iter()
+        .copied()
+        .filter(|&(v, i, h)| !(old_frames.get(&frame_key(&views[v].name, i)) == Some(&h.hex()) && present(v, i)))
+        .collect();
+
+    // Everything frame-independent, once: the BVH and the corner radiosities.
+    let setup = Instant::now();
+    let renderer = Renderer::new(&inputs.elements, &inputs.radiosity, settings.mode, settings.samples_per_axis)?;
+    let setup_seconds = setup.elapsed().as_secs_f64();
+    let mapping = PngMapping::for_bands(&inputs.elements.bands);
+
+    let bar = zonal_cli::progress(todo.len() as u64, "rendering", args.quiet);
+    let (mut pixels, mut rays, mut render_seconds) = (0u64, 0u64, 0.0f64);
+    for &(v, i, _) in &todo {
+        let cam = &views[v].frames[i];
+        let t = Instant::now();
+        let frame = renderer.render(cam).map_err(|e| match e {
+            RenderError::Input(m) => RenderError::Input(format!("view {:?} frame {i}: {m}", views[v].name)),
+            e => e,
+        })?;
+        render_seconds += t.elapsed().as_secs_f64();
+        let n = cam.width as u64 * cam.height as u64;
+        pixels += n;
+        rays += n * renderer.rays_per_pixel();
+        write_file(&frame_path(&args.images, &views[v].name, i, "exr"), &exr_bytes(&frame, &inputs.elements.bands)?)?;
+        write_file(&frame_path(&args.images, &views[v].name, i, "png"), &png_bytes(&frame, mapping, settings.png_exposure)?)?;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+
+    // The report, last: Make takes it as the target.
+    let mut rep = Report::new("zonal-render");
+    rep.set("input_hash", input_hash.hex())
+        .set("elements", args.elements.display().to_string())
+        .set("solutions", inputs.solution_files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>())
+        .set("images", args.images.display().to_string())
+        .set("bands", &inputs.elements.bands)
+        .set("mode", settings.mode)
+        .set("samples_per_axis", settings.samples_per_axis)
+        .set("png_exposure", settings.png_exposure)
+        .set("png_channels", mapping.describe(&inputs.elements.bands))
+        .set(
+            "views",
+            views.iter().map(|v| serde_json::json!({"name": v.name, "frames": v.frames.len(), "folder": args.images.join(&v.name).display().to_string()})).collect::<Vec<_>>(),
+        )
+        .set("frames", frames_total)
+        .set("frames_rendered", todo.len())
+        .set("frames_skipped", frames_total - todo.len())
+        .set("pixels", pixels)
+        .set("rays", rays)
+        .set("setup_seconds", setup_seconds)
+        .set("render_seconds", render_seconds)
+        .set("mpix_per_second", if render_seconds > 0.0 { Some(pixels as f64 / render_seconds / 1e6) } else { None })
+        .set("frame_hashes", jobs.iter().map(|&(v, i, h)| (frame_key(&views[v].name, i), h.hex())).collect::<BTreeMap<_, _>>());
+    if inputs.elements.grid.is_none() {
+        rep.left_out("volume integration", "the scene has no medium (no zone grid)");
+    }
+    if todo.len() < frames_total {
+        rep.left_out(format!("{} of {frames_total} frames", frames_total - todo.len()), "their images are current (same frame hash in the previous report)");
+    }
+    let mut text = serde_json::to_string_pretty(&rep.to_json(start.elapsed().as_secs_f64())).map_err(|e| RenderError::Input(format!("report: {e}")))?;
+    text.push('\n');
+    write_file(&args.report, text.as_bytes())?;
+    Ok(RenderSummary { up_to_date: false, frames: frames_total, frames_rendered: todo.len(), pixels, rays })
+}
