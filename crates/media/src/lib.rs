@@ -236,8 +236,8 @@ pub fn build(scene: &LoadedScene, e: &mut Elements) -> Result<MediaStats, MediaE
         // A cell no source reaches is vacuum even when vacuum_kt is 0.
         if kt.iter().all(|&x| x <= 0.0 || x / v < d.vacuum_kt) {
             stats.empty_zones_left_out += 1;
-            for b in 0..nb {
-                stats.kt_integral_left_out[b] += kt[b];
+            for (l, x) in stats.kt_integral_left_out.iter_mut().zip(kt) {
+                *l += x;
             }
             continue;
         }
@@ -358,7 +358,7 @@ fn overlaps(lo: f64, hi: f64, origin: f64, cell: f64, n: u32, out: &mut Vec<(u32
 fn mapped_grid(f: &mut VdbFile, name: &str, kt_map: Option<&vdb::IndexMap>, ms: &mut MediumStats) -> Result<FloatGrid, MediaError> {
     let g = f.read_float_grid(name)?;
     let gerr = |message: String| MediaError::Grid { file: f.path().to_path_buf(), grid: name.to_string(), message };
-    if let Some(it) = g.items.iter().find(|it| !(it.value >= 0.0)) {
+    if let Some(it) = g.items.iter().find(|it| it.value.is_nan() || it.value < 0.0) {
         return Err(gerr(format!(
             "value {} at voxel {:?}: a grid mapped to Kt, albedo or emission must be finite and at least 0",
             it.value, it.index

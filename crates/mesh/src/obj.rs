@@ -29,6 +29,8 @@ pub(crate) struct Mesh {
 pub(crate) fn load(path: &Path, placement: &Placement) -> Result<Mesh, MeshError> {
     let err = |message: String| MeshError::Obj { file: path.to_path_buf(), message };
     let bytes = std::fs::read(path).map_err(|e| err(format!("cannot read the OBJ file: {e}")))?;
+    // `..Default::default()`: features other crates enable on tobj may add fields.
+    #[allow(clippy::needless_update)]
     let opts = tobj::LoadOptions { single_index: true, triangulate: true, ignore_points: true, ignore_lines: true, ..Default::default() };
     // Materials come from the scene; never open the mtllib the file names.
     let (models, _) = tobj::load_obj_buf(&mut std::io::Cursor::new(bytes), &opts, |_| Err(tobj::LoadError::OpenFileFailed))
@@ -40,6 +42,8 @@ pub(crate) fn load(path: &Path, placement: &Placement) -> Result<Mesh, MeshError
     for m in &models {
         let pos = &m.mesh.positions;
         let nv = pos.len() / 3;
+        // tobj's float is f32 or f64 depending on the features the workspace enables.
+        #[allow(clippy::unnecessary_cast)]
         let world: Vec<DVec3> = (0..nv).map(|i| DVec3::from(placement.apply([pos[3 * i] as f64, pos[3 * i + 1] as f64, pos[3 * i + 2] as f64]))).collect();
         if let Some(i) = world.iter().position(|p| !p.is_finite()) {
             return Err(err(format!("object {:?}: vertex {} is not finite: fix the file", m.name, i + 1)));
@@ -52,7 +56,8 @@ pub(crate) fn load(path: &Path, placement: &Placement) -> Result<Mesh, MeshError
             let p = [world[ia as usize], world[ib as usize], world[ic as usize]];
             let longest = (p[1] - p[0]).length_squared().max((p[2] - p[1]).length_squared()).max((p[0] - p[2]).length_squared());
             let area2 = (p[1] - p[0]).cross(p[2] - p[0]).length();
-            if !(area2 > 1e-12 * longest) {
+            // Written so that a NaN area also counts as degenerate.
+            if area2.partial_cmp(&(1e-12 * longest)) != Some(std::cmp::Ordering::Greater) {
                 dropped += 1;
                 continue;
             }
