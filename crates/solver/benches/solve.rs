@@ -7,7 +7,30 @@ use std::time::Instant;
 use zonal_solver::synthetic::closed_box;
 use zonal_solver::{solve, BandInput, Limits, Method, Settings};
 
+/// The bare product `sum_j G_ij (x_i - x_j)` over every row of an N = 4096 matrix (64 MiB, far
+/// beyond the caches): matrix bytes per second, to compare with LIMITS.md (22 GB/s on 2 threads).
+fn matvec() {
+    let n = 4096;
+    let g: Vec<f32> = (0..n * n).map(|k| ((k % 97) as f32) * 1e-3).collect();
+    let (w, e) = (vec![1.0; n], vec![0.0; n]);
+    let ex = zonal_solver::Exchange::new(n, &g, &w, &e).expect("shapes");
+    let x: Vec<f64> = (0..n).map(|j| 1.0 + j as f64 * 1e-4).collect();
+    let rows: Vec<usize> = (0..n).collect();
+    let mut y = vec![0.0; n];
+    let mut times = vec![];
+    for _ in 0..7 {
+        let t = Instant::now();
+        for _ in 0..10 {
+            ex.diff_rows(&rows, &x, &mut y);
+        }
+        times.push(t.elapsed().as_secs_f64() / 10.0);
+    }
+    times.sort_by(f64::total_cmp);
+    println!("{{\"case\":\"matvec-diff\",\"n\":{n},\"threads\":{},\"seconds_median\":{:.5},\"matrix_gb_per_s\":{:.2}}}", rayon::current_num_threads(), times[3], (n * n * 4) as f64 / times[3] / 1e9);
+}
+
 fn main() {
+    matvec();
     let fog = closed_box(9, 10, 1.5, 1.0, true);
     let stiff = closed_box(9, 10, 1.0, 1.0, false);
     let lit = |s: &zonal_solver::synthetic::Synthetic, rho: f64, om: f64| {

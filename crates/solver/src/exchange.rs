@@ -64,6 +64,47 @@ pub fn dot_diff(g: &[f32], x: &[f64], xi: f64) -> f64 {
     s
 }
 
+/// Four rows at once against one pass over x (`diff`: the difference form with `xi[r]`; else
+/// the plain product): x is read once for four rows, which lifts a memory-bound product.
+#[inline]
+fn dot4(g: [&[f32]; 4], x: &[f64], xi: Option<[f64; 4]>) -> [f64; 4] {
+    let n = x.len();
+    let mut acc = [[0.0f64; 4]; 4];
+    let m = n - n % 4;
+    let mut k = 0;
+    match xi {
+        None => {
+            while k < m {
+                for r in 0..4 {
+                    for l in 0..4 {
+                        acc[r][l] += g[r][k + l] as f64 * x[k + l];
+                    }
+                }
+                k += 4;
+            }
+        }
+        Some(c) => {
+            while k < m {
+                for r in 0..4 {
+                    for l in 0..4 {
+                        acc[r][l] += g[r][k + l] as f64 * (c[r] - x[k + l]);
+                    }
+                }
+                k += 4;
+            }
+        }
+    }
+    let mut out = [0.0; 4];
+    for r in 0..4 {
+        let mut s = (acc[r][0] + acc[r][2]) + (acc[r][1] + acc[r][3]);
+        for j in m..n {
+            s += g[r][j] as f64 * xi.map_or(x[j], |c| c[r] - x[j]);
+        }
+        out[r] = s;
+    }
+    out
+}
+
 /// What one pass over the stored rows found.
 #[derive(Clone, Debug, Default)]
 pub struct RowStats {
@@ -102,23 +143,31 @@ impl<'a> Exchange<'a> {
 
     /// `y_i = (G x)_i` for every `i` in `rows` (y is indexed by position in `rows`).
     pub fn mul_rows(&self, rows: &[usize], x: &[f64], y: &mut [f64]) {
-        if rows.len() >= PARALLEL_ROWS {
-            y.par_iter_mut().zip(rows.par_iter()).for_each(|(y, &i)| *y = dot(self.row(i), x));
-        } else {
-            for (y, &i) in y.iter_mut().zip(rows) {
-                *y = dot(self.row(i), x);
-            }
-        }
+        self.rows_kernel(rows, x, y, false)
     }
 
     /// `y_i = sum_j G_ij (x_i - x_j)` for every `i` in `rows` (the off-diagonal Laplacian of G).
     pub fn diff_rows(&self, rows: &[usize], x: &[f64], y: &mut [f64]) {
-        if rows.len() >= PARALLEL_ROWS {
-            y.par_iter_mut().zip(rows.par_iter()).for_each(|(y, &i)| *y = dot_diff(self.row(i), x, x[i]));
-        } else {
-            for (y, &i) in y.iter_mut().zip(rows) {
-                *y = dot_diff(self.row(i), x, x[i]);
+        self.rows_kernel(rows, x, y, true)
+    }
+
+    fn rows_kernel(&self, rows: &[usize], x: &[f64], y: &mut [f64], diff: bool) {
+        debug_assert_eq!(rows.len(), y.len());
+        let block = |(y, rows): (&mut [f64], &[usize])| {
+            if rows.len() == 4 {
+                let g = [self.row(rows[0]), self.row(rows[1]), self.row(rows[2]), self.row(rows[3])];
+                let xi = diff.then(|| [x[rows[0]], x[rows[1]], x[rows[2]], x[rows[3]]]);
+                y.copy_from_slice(&dot4(g, x, xi));
+            } else {
+                for (y, &i) in y.iter_mut().zip(rows) {
+                    *y = if diff { dot_diff(self.row(i), x, x[i]) } else { dot(self.row(i), x) };
+                }
             }
+        };
+        if rows.len() >= PARALLEL_ROWS {
+            y.par_chunks_mut(4).zip(rows.par_chunks(4)).for_each(block);
+        } else {
+            y.chunks_mut(4).zip(rows.chunks(4)).for_each(block);
         }
     }
 
@@ -219,6 +268,23 @@ mod tests {
         let xi = 1.3;
         let naive_d: f64 = g.iter().zip(&x).map(|(a, b)| *a as f64 * (xi - b)).sum();
         assert!((dot_diff(&g, &x, xi) - naive_d).abs() < 1e-13);
+    }
+
+    #[test]
+    fn four_row_kernels_match_one_row_kernels() {
+        let n = 23;
+        let g: Vec<f32> = (0..n * n).map(|k| ((k * 7919) % 101) as f32 / 101.0).collect();
+        let (w, e) = (vec![1.0; n], vec![0.0; n]);
+        let ex = Exchange::new(n, &g, &w, &e).unwrap();
+        let x: Vec<f64> = (0..n).map(|j| 0.5 + (j as f64).sqrt()).collect();
+        let rows: Vec<usize> = (0..n).filter(|i| i % 3 != 1).collect();
+        let (mut y, mut d) = (vec![0.0; rows.len()], vec![0.0; rows.len()]);
+        ex.mul_rows(&rows, &x, &mut y);
+        ex.diff_rows(&rows, &x, &mut d);
+        for (p, &i) in rows.iter().enumerate() {
+            assert!((y[p] - dot(ex.row(i), &x)).abs() < 1e-12 * y[p].abs());
+            assert!((d[p] - dot_diff(ex.row(i), &x, x[i])).abs() < 1e-12 * y[p].abs());
+        }
     }
 
     #[test]
