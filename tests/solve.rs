@@ -195,3 +195,33 @@ fn solve_on_voxelized_elements_gives_eb() {
         assert_eq!(r["factors_matrix"], if band == "R" { 0 } else { 1 });
     }
 }
+
+/// `make stability`'s grid through the real zonal-voxelize, zonal-formfactors and zonal-solve:
+/// every reflectance x albedo in {0, 0.5, 0.99, 0.999999} and Kt L in {1e-6, 1e-2, 1, 1e2, 1e4},
+/// B = Eb to 1e-6 relative (zonal-stability exits 1 otherwise), and the CSV holds all 80 cases.
+#[test]
+fn stability_grid_through_the_real_tools() {
+    let dir = tempdir("stability");
+    let d = dir.path();
+    let bin_dir = crate::util::bin("zonal-solve").parent().unwrap().to_path_buf();
+    let o = run(d, "zonal-stability", &["--out", "grid", "--bin-dir", bin_dir.to_str().unwrap(), "--rays", "1024"]);
+    let (out, err) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    if err.contains("zonal-formfactors: error: this stage is not built yet") {
+        // FIXME(issue #4): zonal-formfactors is not built yet; until it is, the grid stops at the
+        // first case's factors. Remove this branch when it lands.
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(d.join("grid/ktl1e-6/rho0-om0-ktl1e-6.zel").exists(), "zonal-voxelize ran first");
+        return;
+    }
+    assert!(o.status.success(), "zonal-stability failed ({}):\n{out}\n{err}", o.status);
+    let csv = std::fs::read_to_string(d.join("grid/stability.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some("case,reflectance,albedo,kt_l,method,iterations,relative_residual,max_rel_error,energy_balance_error,summation_defect,passed"));
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 80);
+    for r in &rows {
+        let err: f64 = r[7].parse().unwrap();
+        assert!(err <= 1e-6 && r[10] == "true", "{r:?}");
+    }
+    assert!(out.contains("80 of 80 cases within 1e-6"), "{out}");
+}

@@ -147,7 +147,11 @@ pub fn run(req: &Request) -> anyhow::Result<()> {
         rep.left_out("zones", "the scene has no medium");
     }
     if !o.converged {
-        // No artifact: a shortfall must not look current to Make or to the next run.
+        // No artifact: a shortfall must not look current to Make or to the next run, and a
+        // solution left from earlier inputs must not be rendered as if it were this one.
+        if req.output.exists() {
+            std::fs::remove_file(&req.output).with_context(|| format!("{}: removing the stale solution", req.output.display()))?;
+        }
         rep.write(&req.output, t0.elapsed().as_secs_f64()).with_context(|| req.output.display().to_string())?;
         return Err(zonal_cli::Shortfall(format!(
             "band {}: {} stopped after {} iterations at relative residual {:.3e}, above the tolerance {:.1e}; no solution written (raise discretisation.solve.max_iterations, or try --method cg); the residual history is in {}",
