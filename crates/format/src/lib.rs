@@ -28,6 +28,8 @@ pub mod factors;
 pub mod hash;
 pub mod report;
 pub mod solution;
+#[doc(hidden)]
+pub mod testing;
 
 pub use container::{Artifact, ArtifactWriter, Dtype, Kind, SectionInfo};
 pub use error::{FormatError, FormatErrorKind};

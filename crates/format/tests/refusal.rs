@@ -2,31 +2,10 @@
 //! wrong-kind files, each with a message that names the stage to rerun.
 
 use std::path::Path;
-use zonal_core::{Elements, ZoneGrid, VACUUM};
+use zonal_format::testing::tiny_elements;
 use zonal_format::factors::{self, FactorsInfo};
 use zonal_format::solution::{self, SolutionInfo};
 use zonal_format::{elements, Artifact, Hasher, InputHash, Kind};
-
-fn tiny_elements() -> Elements {
-    Elements {
-        bands: vec!["R".into(), "G".into()],
-        vertices: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 0.0, 1.0], [0.0, 0.0, 1.0]],
-        patch_vertices: vec![[0, 3, 2, 1]],
-        patch_area: vec![1.0],
-        patch_normal: vec![[0.0, 1.0, 0.0]],
-        patch_centroid: vec![[0.5, 0.0, 0.5]],
-        patch_surface: vec![0],
-        patch_reflectance: vec![0.5, 0.6],
-        patch_emission: vec![0.0, 1.0],
-        grid: Some(ZoneGrid { origin: [0.0; 3], cell: [0.5, 1.0, 1.0], dims: [2, 1, 1] }),
-        zone_cell: vec![1],
-        zone_kt: vec![1.5, 1.5],
-        zone_albedo: vec![0.8, 0.8],
-        zone_emission: vec![0.0, 0.0],
-        zone_volume: vec![0.5],
-        cell_zone: vec![VACUUM, 0],
-    }
-}
 
 /// Writes one artifact of `kind` made from inputs hashing to `h`.
 fn write(kind: Kind, path: &Path, h: InputHash) {
