@@ -225,3 +225,44 @@ fn stability_grid_through_the_real_tools() {
     }
     assert!(out.contains("80 of 80 cases within 1e-6"), "{out}");
 }
+
+/// The whole scene scaled by 1e-3 and 1e3 (geometry by s, Kt by 1/s) through the real tools: B is
+/// unchanged. The estimator samples in parametric coordinates with a fixed seed, so its factors
+/// scale as s^2 up to rounding; 1e-6 allows for f32 storage at R = 0.9 (6e-8 x 1/(1 - R)).
+#[test]
+fn scale_through_the_real_tools_leaves_b_unchanged() {
+    let dir = tempdir("solve-scale");
+    let d = dir.path();
+    let mut solutions = vec![];
+    for (k, s) in [1.0, 1e-3, 1e3].into_iter().enumerate() {
+        let scene = serde_json::json!({
+            "bands": [{"name": "R"}],
+            "materials": {"wall": {"reflectance": 0.9}, "lamp": {"reflectance": 0.0, "emission": 10.0}},
+            "surfaces": [
+                {"type": "box", "min": [0, 0, 0], "max": [s, s, s], "material": "wall", "facing": "inward", "omit": ["+z"]},
+                {"type": "quad", "origin": [0.25 * s, 0.999 * s, 0.25 * s], "edge_u": [0.5 * s, 0, 0], "edge_v": [0, 0, 0.5 * s], "material": "lamp"}
+            ],
+            "media": [{"type": "homogeneous", "min": [0, 0, 0], "max": [s, s, s], "kt": 1.5 / s, "albedo": 0.9}],
+            "discretisation": {"patch_size": 0.5 * s, "zone_size": 0.5 * s, "vacuum_kt": 1e-6 / s, "formfactors": {"rays_per_element": 1024}}
+        });
+        let sub = d.join(format!("s{k}"));
+        std::fs::create_dir_all(&sub).unwrap();
+        std::fs::write(sub.join("scene.json"), serde_json::to_string_pretty(&scene).unwrap()).unwrap();
+        run_ok(&sub, "zonal-voxelize", &["--scene", "scene.json", "-o", "elements.zel", "--quiet"]);
+        let o = run(&sub, "zonal-formfactors", &["--scene", "scene.json", "--elements", "elements.zel", "-o", "factors.zff", "--quiet"]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        if err.contains("this stage is not built yet") {
+            // FIXME(issue #4): zonal-formfactors is not built yet; remove this branch when it lands.
+            assert_eq!(o.status.code(), Some(2));
+            return;
+        }
+        assert!(o.status.success(), "zonal-formfactors: {err}");
+        run_ok(&sub, "zonal-solve", &["--scene", "scene.json", "--elements", "elements.zel", "--factors", "factors.zff", "--band", "R", "-o", "solution-R.zsol", "--quiet"]);
+        solutions.push(solution::read(&sub.join("solution-R.zsol"), None).unwrap().radiosity);
+    }
+    let scale = solutions[0].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    for (k, s) in solutions.iter().enumerate().skip(1) {
+        let d = s.iter().zip(&solutions[0]).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max) / scale;
+        assert!(d < 1e-6, "scale #{k}: B differs by {d:.2e} of the largest radiosity");
+    }
+}
