@@ -8,22 +8,23 @@
 //!   [`World::zone_radiosity`] are one sample of an element's radiosity. The module [`world`]
 //!   states the estimators (regular tracking, collision estimator, next-event estimation, Russian
 //!   roulette).
-//! - [`camera::PinholeCamera`]: SCENES.md's exact film-to-ray mapping.
 //! - [`render`]: images with per-pixel standard errors, element radiosity estimates, in parallel.
-//! - [`exrio`]: the EXR layout shared with zonal-render (one f32 channel per band).
+//!   The camera (SCENES.md's exact film-to-ray mapping) and the EXR layout are zonal-render's
+//!   ([`zonal_renderer::camera::PinholeCamera`], [`zonal_renderer::image::exr_bytes`]): one piece
+//!   of code for both, so that the images compare pixel for pixel.
 //! - [`closed`]: closed-form answers (van de Hulst's slab, `1 - 2 E3(tau)`, emitting paths).
+//! - [`stage`]: the `zonal-reference` tool's work (views, EXR files, radiosity JSON, report).
 //! - [`rng::Rng`]: seeded, per-sample streams: results are deterministic for a seed.
 //!
 //! Useful for: reference images and radiosities, the exact-solution tests, the convergence study.
 //! Not useful for: production rendering (it is slow by design: no denoising, no caching).
 #![deny(missing_docs)]
 
-pub mod camera;
 pub mod closed;
-pub mod exrio;
 pub mod render;
 pub mod rng;
 pub mod sampling;
+pub mod stage;
 pub mod world;
 
 pub use world::{BandGroup, Spec, Start, World, MAX_GROUP};

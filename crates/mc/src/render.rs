@@ -3,8 +3,8 @@
 //! Every pixel (and every element) draws its samples from its own random stream keyed by the
 //! seed and its coordinates, so results do not depend on the number of threads.
 
-use crate::camera::PinholeCamera;
-use crate::exrio::BandImage;
+use zonal_renderer::camera::PinholeCamera;
+use zonal_renderer::Frame as Image;
 use crate::rng::Rng;
 use crate::world::{Spec, Start, World, MAX_GROUP};
 use rayon::prelude::*;
@@ -39,17 +39,17 @@ impl Moments {
 #[derive(Clone, Debug)]
 pub struct Frame {
     /// Mean radiance per pixel and band (W m^-2 sr^-1).
-    pub mean: BandImage,
+    pub mean: Image,
     /// Standard error of each pixel's mean.
-    pub stderr: BandImage,
+    pub stderr: Image,
 }
 
 impl Frame {
     /// Mean of the per-pixel standard errors, per band.
     pub fn mean_stderr(&self) -> Vec<f64> {
-        let nb = self.stderr.bands.len();
+        let nb = self.stderr.bands;
         let px = (self.stderr.width * self.stderr.height) as f64;
-        (0..nb).map(|b| self.stderr.data.iter().skip(b).step_by(nb).map(|&v| v as f64).sum::<f64>() / px).collect()
+        (0..nb).map(|b| self.stderr.pixels.iter().skip(b).step_by(nb).map(|&v| v as f64).sum::<f64>() / px).collect()
     }
 }
 
@@ -70,7 +70,7 @@ pub fn render_frame(w: &World, cam: &PinholeCamera, spp: u32, seed: u64, ids: [u
                 for (gi, g) in w.groups.iter().enumerate() {
                     let mut rng = Rng::stream(&[seed, ids[0], ids[1], (j * wd + i) as u64, gi as u64]);
                     for _ in 0..spp {
-                        let ray = cam.pixel_ray(i as u32, j as u32, rng.f64(), rng.f64());
+                        let ray = cam.ray((i as f64 + rng.f64()) / wd as f64, (j as f64 + rng.f64()) / ht as f64);
                         let l = w.radiance(g, ray, Start::CAMERA, &mut rng);
                         for (s, &b) in g.bands.iter().enumerate() {
                             mo.s[b] += l[s];
@@ -94,8 +94,8 @@ pub fn render_frame(w: &World, cam: &PinholeCamera, spp: u32, seed: u64, ids: [u
         mean.extend(m);
         se.extend(e);
     }
-    let bands = w.elements.bands.clone();
-    Frame { mean: BandImage { width: wd, height: ht, bands: bands.clone(), data: mean }, stderr: BandImage { width: wd, height: ht, bands, data: se } }
+    let (width, height) = (cam.width, cam.height);
+    Frame { mean: Image { width, height, bands: nb, pixels: mean }, stderr: Image { width, height, bands: nb, pixels: se } }
 }
 
 /// The estimated mean radiosity of one element.
@@ -169,7 +169,7 @@ mod tests {
     }
 
     fn cam() -> PinholeCamera {
-        PinholeCamera::new(&zonal_scene::Camera { name: "in".into(), eye: [0.5, 0.5, 0.9], look_at: [0.5, 0.5, 0.0], up: [0.0, 1.0, 0.0], vfov_deg: 60.0, width: 8, height: 6 })
+        PinholeCamera::new(&zonal_scene::Camera { name: "in".into(), eye: [0.5, 0.5, 0.9], look_at: [0.5, 0.5, 0.0], up: [0.0, 1.0, 0.0], vfov_deg: 60.0, width: 8, height: 6 }).unwrap()
     }
 
     #[test]
@@ -179,8 +179,8 @@ mod tests {
         let want = 1.5 / std::f64::consts::PI;
         // The image mean over 48 independent pixels, with the standard error of that mean.
         for b in 0..2 {
-            let vals: Vec<f64> = f.mean.data.iter().skip(b).step_by(2).map(|&v| v as f64).collect();
-            let ses: Vec<f64> = f.stderr.data.iter().skip(b).step_by(2).map(|&v| v as f64).collect();
+            let vals: Vec<f64> = f.mean.pixels.iter().skip(b).step_by(2).map(|&v| v as f64).collect();
+            let ses: Vec<f64> = f.stderr.pixels.iter().skip(b).step_by(2).map(|&v| v as f64).collect();
             let n = vals.len() as f64;
             let m = vals.iter().sum::<f64>() / n;
             let se = (ses.iter().map(|s| s * s).sum::<f64>()).sqrt() / n;
