@@ -3,6 +3,7 @@
 mod util;
 
 mod formats;
+mod render;
 mod scenes;
 mod solve;
 mod voxelize;

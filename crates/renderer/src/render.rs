@@ -41,6 +41,18 @@ impl Frame {
     pub fn get(&self, i: u32, j: u32, b: usize) -> f32 {
         self.pixels[(j as usize * self.width as usize + i as usize) * self.bands + b]
     }
+
+    /// Per band: `(min, max, mean)` over the pixels.
+    pub fn stats(&self) -> Vec<(f64, f64, f64)> {
+        let n = (self.pixels.len() / self.bands.max(1)).max(1) as f64;
+        (0..self.bands)
+            .map(|b| {
+                let it = self.pixels.iter().skip(b).step_by(self.bands).map(|&v| v as f64);
+                let (lo, hi, sum) = it.fold((f64::INFINITY, f64::NEG_INFINITY, 0.0), |(lo, hi, s), v| (lo.min(v), hi.max(v), s + v));
+                (lo, hi, sum / n)
+            })
+            .collect()
+    }
 }
 
 /// Per-ray working storage (one per band), reused across the rays of a row.

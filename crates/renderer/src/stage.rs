@@ -236,6 +236,7 @@ pub fn run_stage(args: &RenderArgs) -> Result<RenderSummary, RenderError> {
 
     let bar = zonal_cli::progress(todo.len() as u64, "rendering", args.quiet);
     let (mut pixels, mut rays, mut render_seconds) = (0u64, 0u64, 0.0f64);
+    let mut stats = BTreeMap::new();
     for &(v, i, _) in &todo {
         let cam = &views[v].frames[i];
         let t = Instant::now();
@@ -247,6 +248,15 @@ pub fn run_stage(args: &RenderArgs) -> Result<RenderSummary, RenderError> {
         let n = cam.width as u64 * cam.height as u64;
         pixels += n;
         rays += n * renderer.rays_per_pixel();
+        let st = frame.stats();
+        stats.insert(
+            frame_key(&views[v].name, i),
+            serde_json::json!({
+                "min": st.iter().map(|s| s.0).collect::<Vec<_>>(),
+                "max": st.iter().map(|s| s.1).collect::<Vec<_>>(),
+                "mean": st.iter().map(|s| s.2).collect::<Vec<_>>(),
+            }),
+        );
         write_file(&frame_path(&args.images, &views[v].name, i, "exr"), &exr_bytes(&frame, &inputs.elements.bands)?)?;
         write_file(&frame_path(&args.images, &views[v].name, i, "png"), &png_bytes(&frame, mapping, settings.png_exposure)?)?;
         bar.inc(1);
@@ -276,6 +286,7 @@ pub fn run_stage(args: &RenderArgs) -> Result<RenderSummary, RenderError> {
         .set("setup_seconds", setup_seconds)
         .set("render_seconds", render_seconds)
         .set("mpix_per_second", if render_seconds > 0.0 { Some(pixels as f64 / render_seconds / 1e6) } else { None })
+        .set("frame_stats", &stats)
         .set("frame_hashes", jobs.iter().map(|&(v, i, h)| (frame_key(&views[v].name, i), h.hex())).collect::<BTreeMap<_, _>>());
     if inputs.elements.grid.is_none() {
         rep.left_out("volume integration", "the scene has no medium (no zone grid)");

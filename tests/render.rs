@@ -1,0 +1,222 @@
+//! zonal-render end to end: the real binary on real zonal-voxelize elements with solutions
+//! written here (their radiosities known exactly), then cornell-clear through voxelize,
+//! formfactors, solve and render. Image values are checked in the renderer's unit tests (this
+//! package has no EXR or PNG decoder); here: the folder layout, the file headers and EXR channel
+//! list, the report, the skips, and the refusals.
+
+use crate::util::{read_json, root, run, run_ok, tempdir};
+use std::path::Path;
+use zonal_format::solution::{self, SolutionInfo};
+use zonal_format::Hasher;
+
+/// cornell-clear with coarse patches, a small main camera and a 3-frame inline camera path.
+fn small_cornell(dir: &Path, width: u32, height: u32) -> serde_json::Value {
+    let text = std::fs::read_to_string(root().join("scenes/cornell-clear.json")).unwrap();
+    let mut s: serde_json::Value = serde_json::from_str(&text).unwrap();
+    s["discretisation"]["patch_size"] = 0.25.into();
+    s["discretisation"]["formfactors"] = serde_json::json!({"rays_per_element": 1024});
+    let cam = |z: f64| serde_json::json!({"eye": [0.5, 0.5, z], "look_at": [0.5, 0.5, 0.5], "vfov_deg": 40, "width": width, "height": height});
+    s["cameras"][0]["width"] = width.into();
+    s["cameras"][0]["height"] = height.into();
+    s["camera_paths"] = serde_json::json!([{"name": "orbit", "frames": [cam(2.2), cam(2.1), cam(2.0)]}]);
+    write_scene(dir, &s);
+    s
+}
+
+fn write_scene(dir: &Path, s: &serde_json::Value) {
+    std::fs::write(dir.join("scene.json"), serde_json::to_string_pretty(s).unwrap()).unwrap();
+}
+
+/// Writes `solution-<BAND>.zsol` for the elements in `dir`: B = E + `extra` on patches, `extra`
+/// on zones. Returns (P, Z).
+fn hand_solutions(dir: &Path, extra: f64) -> (u64, u64) {
+    let ef = zonal_format::elements::read(&dir.join("elements.zel"), None).unwrap();
+    let e = &ef.elements;
+    let nb = e.band_count();
+    for (b, band) in e.bands.iter().enumerate() {
+        let mut rad: Vec<f64> = (0..e.patch_count()).map(|i| e.patch_emission[i * nb + b] + extra).collect();
+        rad.extend(std::iter::repeat_n(extra, e.zone_count()));
+        let info = SolutionInfo { band: band.clone(), band_index: b as u64, patches: e.patch_count() as u64, zones: e.zone_count() as u64, method: "hand".into() };
+        let h = Hasher::new("hand solution").str(band).f64s(&[extra]).finish();
+        solution::write(&dir.join(format!("solution-{band}.zsol")), "test", h, &e.bands, &info, &rad).unwrap();
+    }
+    (e.patch_count() as u64, e.zone_count() as u64)
+}
+
+const RENDER: [&str; 10] = ["--scene", "scene.json", "--elements", "elements.zel", "--solutions", ".", "--images", "images", "--report", "images/render.report.json"];
+
+fn render_args(extra: &[&'static str]) -> Vec<&'static str> {
+    RENDER.iter().copied().chain(extra.iter().copied()).collect()
+}
+
+/// Width, height and colour type of a PNG, after checking its signature.
+fn png_header(p: &Path) -> (u32, u32, u8) {
+    let b = std::fs::read(p).unwrap();
+    assert_eq!(&b[..8], b"\x89PNG\r\n\x1a\n", "{}", p.display());
+    assert_eq!(&b[12..16], b"IHDR");
+    let be = |o: usize| u32::from_be_bytes(b[o..o + 4].try_into().unwrap());
+    assert_eq!(b[24], 8, "bit depth");
+    (be(16), be(20), b[25])
+}
+
+/// The channel list of an EXR file as (name, pixel type), after checking the magic number.
+fn exr_channels(p: &Path) -> Vec<(String, i32)> {
+    let b = std::fs::read(p).unwrap();
+    assert_eq!(&b[..4], &[0x76, 0x2f, 0x31, 0x01], "{}: EXR magic", p.display());
+    let key = b"channels\0chlist\0";
+    let at = b.windows(key.len()).position(|w| w == key).expect("channels attribute") + key.len() + 4;
+    let mut out = vec![];
+    let mut o = at;
+    while b[o] != 0 {
+        let end = o + b[o..].iter().position(|&c| c == 0).unwrap();
+        let name = String::from_utf8(b[o..end].to_vec()).unwrap();
+        let ty = i32::from_le_bytes(b[end + 1..end + 5].try_into().unwrap());
+        out.push((name, ty));
+        o = end + 1 + 16;
+    }
+    out
+}
+
+fn mtime(p: &Path) -> std::time::SystemTime {
+    std::fs::metadata(p).unwrap().modified().unwrap()
+}
+
+#[test]
+fn render_hand_solutions_layout_report_and_skips() {
+    let dir = tempdir("render");
+    let d = dir.path();
+    let mut scene = small_cornell(d, 16, 16);
+    run_ok(d, "zonal-voxelize", &["--scene", "scene.json", "-o", "elements.zel", "--quiet"]);
+    hand_solutions(d, 1.0);
+    run_ok(d, "zonal-render", &render_args(&["--quiet"]));
+
+    // Layout: <images>/<view>/NNNN.exr and .png; one channel per band, f32 (EXR type 2).
+    let views = [("main", 1), ("orbit", 3)];
+    for (view, n) in views {
+        for f in 0..n {
+            let stem = d.join(format!("images/{view}/{f:04}"));
+            assert_eq!(png_header(&stem.with_extension("png")), (16, 16, 2), "{view}/{f}: RGB 16 x 16");
+            let ch = exr_channels(&stem.with_extension("exr"));
+            assert_eq!(ch, [("B".to_string(), 2), ("G".to_string(), 2), ("R".to_string(), 2)]);
+        }
+    }
+    let rep = read_json(&d.join("images/render.report.json"));
+    assert_eq!(rep["stage"], "zonal-render");
+    assert_eq!(rep["frames"], 4);
+    assert_eq!(rep["frames_rendered"], 4);
+    assert_eq!(rep["pixels"], 4 * 16 * 16);
+    // Default samples_per_axis 2: 4 rays per pixel.
+    assert_eq!(rep["rays"], 4 * 4 * 16 * 16);
+    assert!(rep["mpix_per_second"].as_f64().unwrap() > 0.0);
+    assert!(rep["seconds"].as_f64().unwrap() > 0.0);
+    assert_eq!(rep["mode"], "smooth");
+    assert_eq!(rep["png_channels"], serde_json::json!(["R", "G", "B"]));
+    assert_eq!(rep["input_hash"].as_str().unwrap().len(), 64);
+    // The main camera sees the light (B = E + 1): its brightest pixels show (E + 1) / pi =
+    // 10 + 1/pi in every band, and no pixel is darker than the walls' 1/pi (every ray hits a
+    // wall or the light; f32 pixels).
+    let st = &rep["frame_stats"]["main/0000"];
+    for b in 0..3 {
+        let (lo, hi) = (st["min"][b].as_f64().unwrap(), st["max"][b].as_f64().unwrap());
+        let pi = std::f64::consts::PI;
+        assert!((hi - (10.0 + 1.0 / pi)).abs() < 1e-5, "max {hi}");
+        assert!((lo - 1.0 / pi).abs() < 1e-6, "min {lo}");
+    }
+
+    // Nothing changed: up to date, no image rewritten.
+    let exr = d.join("images/orbit/0001.exr");
+    let before = mtime(&exr);
+    let o = run_ok(d, "zonal-render", &render_args(&[]));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("up to date"));
+    assert_eq!(mtime(&exr), before);
+
+    // One more frame on the path: only it is rendered.
+    let first = scene["camera_paths"][0]["frames"][0].clone();
+    scene["camera_paths"][0]["frames"].as_array_mut().unwrap().push(first);
+    write_scene(d, &scene);
+    run_ok(d, "zonal-render", &render_args(&["--quiet"]));
+    let rep = read_json(&d.join("images/render.report.json"));
+    assert_eq!((rep["frames"].as_u64(), rep["frames_rendered"].as_u64(), rep["frames_skipped"].as_u64()), (Some(5), Some(1), Some(4)));
+    assert!(d.join("images/orbit/0003.exr").exists());
+    assert_eq!(mtime(&exr), before);
+
+    // A new solution: everything is rendered again. --force renders even when current.
+    hand_solutions(d, 2.0);
+    run_ok(d, "zonal-render", &render_args(&["--quiet"]));
+    assert_eq!(read_json(&d.join("images/render.report.json"))["frames_rendered"], 5);
+    run_ok(d, "zonal-render", &render_args(&["--quiet", "--force"]));
+    assert_eq!(read_json(&d.join("images/render.report.json"))["frames_rendered"], 5);
+
+    // --cameras: only that camera path file, into a folder named after it.
+    let path = serde_json::json!({"name": "closeup", "frames": [scene["camera_paths"][0]["frames"][2]]});
+    std::fs::write(d.join("closeup.json"), path.to_string()).unwrap();
+    let mut args: Vec<&str> = RENDER[..8].to_vec();
+    args.extend(["--cameras", "closeup.json", "--report", "images/closeup.report.json", "--quiet"]);
+    run_ok(d, "zonal-render", &args);
+    assert!(d.join("images/closeup/0000.png").exists());
+    let rep = read_json(&d.join("images/closeup.report.json"));
+    assert_eq!(rep["frames"], 1);
+    assert_eq!(rep["views"][0]["name"], "closeup");
+}
+
+#[test]
+fn render_refuses_solutions_that_do_not_fit() {
+    let dir = tempdir("render-refuse");
+    let d = dir.path();
+    small_cornell(d, 8, 8);
+    run_ok(d, "zonal-voxelize", &["--scene", "scene.json", "-o", "elements.zel", "--quiet"]);
+    let (p, z) = hand_solutions(d, 1.0);
+    // A solution for other elements (one patch fewer).
+    let bands: Vec<String> = ["R", "G", "B"].map(String::from).to_vec();
+    let info = SolutionInfo { band: "G".into(), band_index: 1, patches: p - 1, zones: z, method: "hand".into() };
+    solution::write(&d.join("solution-G.zsol"), "test", Hasher::new("x").finish(), &bands, &info, &vec![1.0; (p - 1 + z) as usize]).unwrap();
+    let o = run(d, "zonal-render", &render_args(&["--quiet"]));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("solution-G.zsol") && err.contains(&format!("{} patches", p - 1)) && err.contains("rerun zonal-solve --band G"), "{err}");
+    assert!(!d.join("images/render.report.json").exists(), "no report after a refusal");
+    // A missing band.
+    std::fs::remove_file(d.join("solution-G.zsol")).unwrap();
+    let o = run(d, "zonal-render", &render_args(&["--quiet"]));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(err.contains("no solution for band G"), "{err}");
+    // The wrong band in the file.
+    hand_solutions(d, 1.0);
+    std::fs::copy(d.join("solution-R.zsol"), d.join("solution-B.zsol")).unwrap();
+    let o = run(d, "zonal-render", &render_args(&["--quiet"]));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("solution-B.zsol: it is the solution of band \"R\""), "{err}");
+}
+
+/// cornell-clear (coarse, small image) through the four real stages. The light's solved
+/// radiosity is its emission (reflectance 0), so the brightest pixels show L = 10 exactly.
+#[test]
+fn cornell_clear_through_the_real_pipeline() {
+    let dir = tempdir("render-pipeline");
+    let d = dir.path();
+    small_cornell(d, 32, 32);
+    run_ok(d, "zonal-voxelize", &["--scene", "scene.json", "-o", "elements.zel", "--quiet"]);
+    let o = run(d, "zonal-formfactors", &["--scene", "scene.json", "--elements", "elements.zel", "-o", "factors.zff", "--quiet"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    if err.contains("this stage is not built yet") {
+        // FIXME(issue #4): zonal-formfactors is not built yet; remove this branch when it lands.
+        assert_eq!(o.status.code(), Some(2));
+        return;
+    }
+    assert!(o.status.success(), "zonal-formfactors: {err}");
+    for band in ["R", "G", "B"] {
+        let out = format!("solution-{band}.zsol");
+        run_ok(d, "zonal-solve", &["--scene", "scene.json", "--elements", "elements.zel", "--factors", "factors.zff", "--band", band, "-o", &out, "--quiet"]);
+    }
+    run_ok(d, "zonal-render", &render_args(&["--quiet"]));
+    let rep = read_json(&d.join("images/render.report.json"));
+    assert_eq!(rep["frames_rendered"], 4);
+    let st = &rep["frame_stats"]["main/0000"];
+    for b in 0..3 {
+        let hi = st["max"][b].as_f64().unwrap();
+        assert!((hi - 10.0).abs() < 1e-5, "band {b}: brightest pixel {hi}, want the light's L = 10");
+        let mean = st["mean"][b].as_f64().unwrap();
+        assert!(mean > 0.05 && mean < 10.0, "band {b}: mean {mean}");
+    }
+}
