@@ -1,0 +1,38 @@
+//! zonal-study: error against run time. Runs the zonal pipeline at a ladder of settings and the
+//! reference path tracer at a ladder of sample counts, and writes `DIR/study.csv`,
+//! `DIR/study.json` and `DIR/study.png`. See `schemas/study.md`.
+use clap::Parser;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+mod metrics;
+mod plot;
+mod study;
+
+/// Error against run time of the zonal pipeline and the Monte Carlo reference.
+#[derive(Parser)]
+#[command(name = "zonal-study", version, about)]
+struct Args {
+    /// The scene file.
+    #[arg(long)]
+    scene: PathBuf,
+    /// Output folder (scene copies, artifacts, images, study.csv, study.json, study.png).
+    #[arg(long)]
+    out: PathBuf,
+    /// A short ladder on small images (minutes, not hours).
+    #[arg(long)]
+    quick: bool,
+    /// Samples per pixel of the converged reference (default 1024, 128 with --quick).
+    #[arg(long)]
+    reference_spp: Option<u32>,
+    /// No progress output from the tools.
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn main() -> ExitCode {
+    zonal_cli::main_wrapper("zonal-study", || {
+        let a = Args::parse();
+        study::run(&study::StudyArgs { scene: a.scene, out: a.out, quick: a.quick, reference_spp: a.reference_spp, quiet: a.quiet })
+    })
+}
