@@ -156,9 +156,14 @@ impl Renderer {
         // March the zone grid from the eye to the surface: each zone segment adds its own emitted
         // and in-scattered radiance, attenuated by everything in front of it.
         if let Some(grid) = &f.grid {
+            // End of the previous zone segment whose exit B is in `s.bb` (smooth mode): the
+            // trilinear field is continuous across the face two zones share, so it is the next
+            // segment's entry B.
+            let mut carried = f64::NAN;
             grid.walk(ray, 0.0, t_s, |seg| {
                 let z = f.cell_zone[seg.cell as usize];
                 if z == VACUUM {
+                    carried = f64::NAN;
                     return true;
                 }
                 let z = z as usize;
@@ -175,8 +180,13 @@ impl Renderer {
                     RenderMode::Smooth => {
                         // B at the segment's entry and exit (trilinear in the cell), linear
                         // between them: eq. 33 in closed form.
-                        f.zone_b_at(grid, seg.cell, ray.at(seg.t0), &mut s.ba);
+                        if carried == seg.t0 {
+                            std::mem::swap(&mut s.ba, &mut s.bb);
+                        } else {
+                            f.zone_b_at(grid, seg.cell, ray.at(seg.t0), &mut s.ba);
+                        }
                         f.zone_b_at(grid, seg.cell, ray.at(seg.t1), &mut s.bb);
+                        carried = seg.t1;
                         for b in 0..nb {
                             let (wa, wb, t) = linear_segment(f.zone_kt[z * nb + b] * d);
                             out[b] += s.tau[b] * (wa * s.ba[b] + wb * s.bb[b]);
