@@ -6,4 +6,5 @@ mod formats;
 mod render;
 mod scenes;
 mod solve;
+mod study;
 mod voxelize;
