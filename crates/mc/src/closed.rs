@@ -79,7 +79,7 @@ mod tests {
         // The recurrence n E_{n+1}(x) = exp(-x) - x E_n(x) ties the two branches together.
         for x in [0.3, 0.99, 1.01, 4.0] {
             let lhs = 2.0 * expint(3, x);
-            let rhs = (-x as f64).exp() - x * expint(2, x);
+            let rhs = (-x).exp() - x * expint(2, x);
             assert!((lhs - rhs).abs() < 1e-13, "{x}: {lhs} vs {rhs}");
         }
     }
