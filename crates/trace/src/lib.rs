@@ -11,10 +11,10 @@
 
 use glam::Vec3A;
 use obvhs::{
-    cwbvh::builder::build_cwbvh_from_tris,
+    aabb::Aabb,
+    cwbvh::builder::build_cwbvh,
     ray::{Ray as BRay, RayHit},
-    triangle::Triangle,
-    BvhBuildParams,
+    Boundable, BvhBuildParams,
 };
 use zonal_core::{geom::ray_triangle, DVec3, Elements, Ray, NO_VERTEX};
 
@@ -47,6 +47,18 @@ pub struct Tracer {
     quad: Vec<bool>,
 }
 
+/// A triangle's bounding box grown by a margin. obvhs tests its f32 boxes without padding, so a
+/// ray that runs exactly along a box face (the edge of a flat patch: an axis-aligned wall's box
+/// has zero thickness, and a direction component of 0 meets `0 * inf = NaN` in the slab test)
+/// would miss; the Cornell camera's image diagonals run exactly along the room's edges.
+struct PaddedBox(Aabb);
+
+impl Boundable for PaddedBox {
+    fn aabb(&self) -> Aabb {
+        self.0
+    }
+}
+
 fn v3a(v: DVec3) -> Vec3A {
     Vec3A::new(v.x as f32, v.y as f32, v.z as f32)
 }
@@ -66,11 +78,29 @@ impl Tracer {
             }
             quad.push(is_quad);
         }
-        let btris: Vec<Triangle> = tris.iter().map(|t| Triangle { v0: v3a(t.v[0]), v1: v3a(t.v[1]), v2: v3a(t.v[2]) }).collect();
-        let bvh = if btris.is_empty() {
+        // The margin: 64 f32 ulps of the scene's size (about 4e-6 of it), so that f32 rounding of
+        // the coordinates and of the slab test can never lose a hit that the f64 test finds.
+        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        for t in &tris {
+            for v in t.v {
+                lo = lo.min(v);
+                hi = hi.max(v);
+            }
+        }
+        let size = (hi - lo).max_element().max(lo.abs().max_element()).max(hi.abs().max_element());
+        let pad = DVec3::splat(size * 4e-6 + f64::from(f32::MIN_POSITIVE));
+        let boxes: Vec<PaddedBox> = tris
+            .iter()
+            .map(|t| {
+                let l = t.v[0].min(t.v[1]).min(t.v[2]) - pad;
+                let h = t.v[0].max(t.v[1]).max(t.v[2]) + pad;
+                PaddedBox(Aabb::new(v3a(l), v3a(h)))
+            })
+            .collect();
+        let bvh = if boxes.is_empty() {
             obvhs::cwbvh::CwBvh::default()
         } else {
-            build_cwbvh_from_tris(&btris, BvhBuildParams::medium_build(), &mut std::time::Duration::default())
+            build_cwbvh(&boxes, BvhBuildParams::medium_build(), &mut std::time::Duration::default())
         };
         let normals = e.patch_normal.iter().map(|&n| DVec3::from(n)).collect();
         Tracer { bvh, tris, normals, quad }
@@ -194,6 +224,23 @@ mod tests {
         assert_eq!(t.closest_hit_skip(&nz, 0.0, f64::INFINITY, 4).map(|h| h.patch), Some(0));
         let miss = Ray::new(DVec3::new(5.0, 5.0, 0.5), -DVec3::Z);
         assert!(t.closest_hit(&miss, 0.0, f64::INFINITY).is_none());
+    }
+
+    #[test]
+    fn rays_along_patch_edges_hit() {
+        // The unit square's patches have boxes of zero thickness in z; rays exactly on their edges
+        // (x = 0, x = 0.5, y = 1) with direction components of exactly 0 must still hit.
+        let t = Tracer::new(&scene());
+        for (o, want) in [([0.0, 0.3, 0.5], 0u32), ([0.5, 0.3, 0.5], 0), ([0.3, 1.0, 0.5], 2), ([1.0, 1.0, 0.5], 3), ([0.0, 0.0, 0.5], 0)] {
+            let r = Ray::new(DVec3::from(o), DVec3::new(0.0, 0.0, -1.0));
+            let h = t.closest_hit_skip(&r, 0.0, f64::INFINITY, 4).unwrap_or_else(|| panic!("ray at {o:?} missed"));
+            // On a shared edge either neighbour is right; the corner weights put the hit on it.
+            assert!(h.patch == want || h.weights.iter().filter(|&&w| w.abs() < 1e-12).count() >= 2, "{o:?}: {h:?}");
+            assert!((h.t - 0.5).abs() < 1e-12);
+        }
+        // A ray in the plane of the square, along its edge y = 0, grazes it: no spurious hit of
+        // zero-area intersections is required, but nothing may panic either.
+        let _ = t.closest_hit(&Ray::new(DVec3::new(-1.0, 0.0, 0.0), DVec3::X), 0.0, f64::INFINITY);
     }
 
     #[test]
