@@ -5,6 +5,7 @@ mod util;
 mod formats;
 mod render;
 mod scenes;
+mod formfactors;
 mod solve;
 mod study;
 mod voxelize;

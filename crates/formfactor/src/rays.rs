@@ -194,15 +194,15 @@ pub(crate) fn row_weights(t: &Transport, i: usize) -> Vec<f64> {
 /// Shoots row `i`'s rays into `s` (fractions of the ray count).
 fn shoot_row(t: &Transport, st: &Settings, i: usize, s: &mut Scratch) {
     let nr = st.rays_per_element;
-    let smp = RowSampler::new(st.seed, i as u64);
+    let smp = RowSampler::new(st.seed, i as u64, nr);
     let w = 1.0 / nr as f64;
     if i < t.p {
         let corners: Vec<DVec3> = t.e.patch_corners(i).collect();
         let ps = PatchSampler::new(&corners);
         let nrm = DVec3::from(t.e.patch_normal[i]);
         for r in 0..nr {
-            let o = ps.point(smp.get(r, 0), smp.get(r, 1));
-            let d = cosine_direction(nrm, smp.get(r, 2), smp.get(r, 3));
+            let o = ps.point(smp.position(r, 0), smp.position(r, 1));
+            let d = cosine_direction(nrm, smp.direction(r, 0), smp.direction(r, 1));
             t.carry(&Ray::new(o, d), i as u32, w, true, s);
         }
     } else {
@@ -212,8 +212,8 @@ fn shoot_row(t: &Transport, st: &Settings, i: usize, s: &mut Scratch) {
         let lo = grid.cell_min(cell);
         let size = DVec3::from(grid.cell);
         for r in 0..nr {
-            let o = lo + size * DVec3::new(smp.get(r, 0), smp.get(r, 1), smp.get(r, 2));
-            let d = sphere_direction(smp.get(r, 3), smp.get(r, 4));
+            let o = lo + size * DVec3::new(smp.position(r, 0), smp.position(r, 1), smp.position(r, 2));
+            let d = sphere_direction(smp.direction(r, 0), smp.direction(r, 1));
             t.carry(&Ray::new(o, d), u32::MAX, w, true, s);
         }
     }

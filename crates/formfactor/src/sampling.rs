@@ -85,29 +85,75 @@ pub fn mix64(mut z: u64) -> u64 {
     z ^ (z >> 31)
 }
 
+/// A bijection of `0..n` from a hash, by cycle-walking a bijection of `0..2^b >= n`.
+fn permute(mut i: u32, n: u32, seed: u32) -> u32 {
+    if n <= 1 {
+        return 0;
+    }
+    let bits = 32 - (n - 1).leading_zeros();
+    let mask = if bits == 32 { u32::MAX } else { (1u32 << bits) - 1 };
+    let half = bits.div_ceil(2);
+    loop {
+        // Each step is a bijection modulo 2^bits.
+        i ^= seed & mask;
+        i = i.wrapping_mul(0x9e37_79b1 | 1) & mask;
+        i ^= i >> half;
+        i = i.wrapping_mul((seed >> 8) | 1) & mask;
+        i ^= i >> half;
+        if i < n {
+            return i;
+        }
+    }
+}
+
 /// The scrambled sample points of one row: `(seed, row)` fixes every point.
+///
+/// Positions use Sobol' dimensions 0, 1 (and 2 for zones) of point `index`; directions use
+/// dimensions 0, 1 of point `perm(index)`, a hashed permutation of `0..n`, each with its own Owen
+/// scramble ("padding", Burley 2020). For `n = 2^m` both the positions and the directions are
+/// then (0, m, 2)-nets (every elementary interval of area 1/n holds one point), which dimensions
+/// 2, 3 of one Sobol' point would not be, while the pairing of positions with directions is random.
 #[derive(Clone, Copy, Debug)]
 pub struct RowSampler {
     seeds: [u32; DIMS],
+    perm_seed: u32,
+    n: u32,
 }
 
 impl RowSampler {
-    /// The sampler of row `row` for the run's `seed`.
-    pub fn new(seed: u64, row: u64) -> Self {
+    /// The sampler of row `row` for the run's `seed`, for `n` points.
+    pub fn new(seed: u64, row: u64, n: u32) -> Self {
         let base = mix64(seed ^ mix64(row.wrapping_add(0x5a5a_0000)));
         let mut seeds = [0u32; DIMS];
         for (d, s) in seeds.iter_mut().enumerate() {
             *s = (mix64(base.wrapping_add(d as u64 + 1)) >> 32) as u32;
         }
-        RowSampler { seeds }
+        RowSampler { seeds, perm_seed: (mix64(base ^ 0xfeed) >> 32) as u32, n }
     }
 
-    /// Coordinate `dim` of point `index`, in the open interval (0, 1).
     #[inline]
-    pub fn get(&self, index: u32, dim: usize) -> f64 {
-        let x = owen_scramble(sobol(index, dim), self.seeds[dim]);
+    fn unit(x: u32) -> f64 {
         // Centre of the 2^-32 interval: never exactly 0 or 1.
         (x as f64 + 0.5) * (1.0 / 4_294_967_296.0)
+    }
+
+    /// Coordinate `dim` (0, 1 or 2) of the position of point `index`, in (0, 1).
+    #[inline]
+    pub fn position(&self, index: u32, dim: usize) -> f64 {
+        Self::unit(owen_scramble(sobol(index, dim), self.seeds[dim]))
+    }
+
+    /// Coordinate `dim` (0 or 1) of the direction of point `index`, in (0, 1).
+    #[inline]
+    pub fn direction(&self, index: u32, dim: usize) -> f64 {
+        let j = permute(index, self.n, self.perm_seed);
+        Self::unit(owen_scramble(sobol(j, dim), self.seeds[3 + dim]))
+    }
+
+    /// Coordinate `dim` of point `index` of the plain scrambled 5D Sobol' sequence, in (0, 1).
+    #[inline]
+    pub fn get(&self, index: u32, dim: usize) -> f64 {
+        Self::unit(owen_scramble(sobol(index, dim), self.seeds[dim]))
     }
 }
 
@@ -199,43 +245,53 @@ mod tests {
     use super::*;
 
     #[test]
-    fn sobol_prefixes_are_nets_in_every_pair_of_dimensions_used() {
-        // The first 2^m points of dimensions (0,1) and (2,3) are (0, m, 2)-nets: every elementary
-        // interval of area 2^-m holds exactly one point, before and after scrambling.
+    fn positions_and_directions_are_nets() {
+        // The first 2^m positions and the first 2^m directions are (0, m, 2)-nets: every
+        // elementary interval of area 2^-m holds exactly one point, after scrambling.
         let m = 8u32;
         let n = 1u32 << m;
-        let s = RowSampler::new(7, 3);
-        for (da, db) in [(0usize, 1usize), (2, 3)] {
+        let s = RowSampler::new(7, 3, n);
+        for pair in 0..2 {
             for k in 0..=m {
                 let (nx, ny) = (1u32 << k, 1u32 << (m - k));
                 let mut count = vec![0u32; n as usize];
                 for i in 0..n {
-                    let x = (s.get(i, da) * nx as f64) as u32;
-                    let y = (s.get(i, db) * ny as f64) as u32;
+                    let (u, v) = if pair == 0 { (s.position(i, 0), s.position(i, 1)) } else { (s.direction(i, 0), s.direction(i, 1)) };
+                    let x = (u * nx as f64) as u32;
+                    let y = (v * ny as f64) as u32;
                     count[(x * ny + y) as usize] += 1;
                 }
-                assert!(count.iter().all(|&c| c == 1), "dims ({da},{db}) interval {nx}x{ny}");
+                assert!(count.iter().all(|&c| c == 1), "pair {pair} interval {nx}x{ny}");
             }
         }
     }
 
     #[test]
     fn scramble_is_a_bijection_on_prefix_bits_and_varies_with_row() {
-        let a = RowSampler::new(0, 0);
-        let b = RowSampler::new(0, 1);
+        let a = RowSampler::new(0, 0, 100);
+        let b = RowSampler::new(0, 1, 100);
         assert_ne!(a.get(5, 0), b.get(5, 0));
         // Deterministic.
-        assert_eq!(RowSampler::new(0, 1).get(5, 0), b.get(5, 0));
+        assert_eq!(RowSampler::new(0, 1, 100).get(5, 0), b.get(5, 0));
+        // The direction permutation is a bijection of 0..n for any n.
+        for n in [1u32, 2, 3, 100, 4096, 5000] {
+            let mut seen = vec![false; n as usize];
+            for i in 0..n {
+                let j = permute(i, n, 12345) as usize;
+                assert!(!seen[j]);
+                seen[j] = true;
+            }
+        }
     }
 
     #[test]
     fn cosine_directions_have_the_right_moments() {
-        let s = RowSampler::new(1, 2);
+        let s = RowSampler::new(1, 2, 4096);
         let n = DVec3::new(0.3, -0.4, 0.866).normalize();
         let k = 4096;
         let (mut mean_cos, mut mean_cos2) = (0.0, 0.0);
         for i in 0..k {
-            let d = cosine_direction(n, s.get(i, 2), s.get(i, 3));
+            let d = cosine_direction(n, s.direction(i, 0), s.direction(i, 1));
             assert!((d.length() - 1.0).abs() < 1e-12 && d.dot(n) >= 0.0);
             mean_cos += d.dot(n) / k as f64;
             mean_cos2 += d.dot(n).powi(2) / k as f64;
@@ -247,12 +303,12 @@ mod tests {
 
     #[test]
     fn sphere_directions_are_uniform() {
-        let s = RowSampler::new(1, 2);
+        let s = RowSampler::new(1, 2, 4096);
         let k = 4096;
         let mut m = DVec3::ZERO;
         let mut z2 = 0.0;
         for i in 0..k {
-            let d = sphere_direction(s.get(i, 3), s.get(i, 4));
+            let d = sphere_direction(s.direction(i, 0), s.direction(i, 1));
             assert!((d.length() - 1.0).abs() < 1e-12);
             m += d / k as f64;
             z2 += d.z * d.z / k as f64;
@@ -267,13 +323,13 @@ mod tests {
         let c = [DVec3::ZERO, DVec3::new(2.0, 0.0, 0.0), DVec3::new(1.5, 1.0, 0.0), DVec3::new(0.5, 1.0, 0.0)];
         let ps = PatchSampler::new(&c);
         assert!(matches!(ps, PatchSampler::Triangles { .. }));
-        let s = RowSampler::new(3, 4);
+        let s = RowSampler::new(3, 4, 4096);
         let k = 4096;
         let mut m = DVec3::ZERO;
         for i in 0..k {
             m += ps.point(s.get(i, 0), s.get(i, 1)) / k as f64;
         }
-        // Trapezoid with parallel sides 2 (y=0) and 1 (y=1): centroid y = (2*1 + 1) / (3 * 3) = 1/3... h(a+2b)/(3(a+b)) = (2+2)/(9) = 4/9.
+        // Parallel sides a = 2 (y = 0) and b = 1 (y = 1): centroid y = h (a + 2b) / (3 (a + b)) = 4/9.
         assert!((m.y - 4.0 / 9.0).abs() < 1e-3, "{m}");
         assert!((m.x - 1.0).abs() < 1e-3, "{m}");
     }

@@ -1,7 +1,71 @@
-//! zonal-formfactors: not built yet (issue #4). It says so and exits non-zero, so that nothing pretends to work.
-use std::process::ExitCode;
+//! zonal-formfactors: the direct exchange areas of every pair of elements (SPEC section 2).
+//!
+//! ```text
+//! zonal-formfactors --scene S.json --elements OUT/elements.zel -o OUT/factors.zff [--method rays|hemicube] [--rows A..B] [--force] [--quiet]
+//! zonal-formfactors merge -o OUT/factors.zff SHARD...
+//! ```
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
 
-fn main() -> ExitCode {
-    eprintln!("zonal-formfactors: error: this stage is not built yet (issue #4); no artifact was written");
-    ExitCode::from(2)
+mod stage;
+
+#[derive(Parser)]
+#[command(name = "zonal-formfactors", version, about = "Exchange factors SiSj, SiVk, VkVm with transmittance (rays or hemicube)", args_conflicts_with_subcommands = true)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Option<Cmd>,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Join shards made with --rows into one factors file (and smooth it).
+    Merge {
+        /// Output factors file.
+        #[arg(short = 'o', long = "output")]
+        output: PathBuf,
+        /// Shard files, any order; together they must cover every row once.
+        #[arg(required = true)]
+        shards: Vec<PathBuf>,
+        /// Hide the progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+}
+
+/// Flags of the estimation run.
+#[derive(Args)]
+pub struct RunArgs {
+    /// The scene file (its discretisation.formfactors settings).
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    /// The ELEMENTS file from zonal-voxelize.
+    #[arg(long)]
+    pub elements: Option<PathBuf>,
+    /// Output factors file.
+    #[arg(short = 'o', long = "output")]
+    pub output: Option<PathBuf>,
+    /// Estimator: rays (default, or the scene's) or hemicube.
+    #[arg(long)]
+    pub method: Option<String>,
+    /// Compute only rows A..B (a shard, unsmoothed; join shards with `merge`).
+    #[arg(long)]
+    pub rows: Option<String>,
+    /// Recompute even when the output is current.
+    #[arg(long)]
+    pub force: bool,
+    /// Hide the progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+fn main() -> std::process::ExitCode {
+    zonal_cli::main_wrapper("zonal-formfactors", || {
+        let cli = Cli::parse();
+        match cli.cmd {
+            Some(Cmd::Merge { output, shards, quiet }) => stage::merge(&output, &shards, quiet),
+            None => stage::run(&cli.run),
+        }
+    })
 }

@@ -1,0 +1,174 @@
+//! The stage: settings and input hash, the up-to-date check, estimation, smoothing, the file and
+//! its report. Shards (`--rows`) hold raw rows (method `rays-shard` / `hemicube-shard`) and are
+//! smoothed only when merged, so that merged shards equal an unsharded run bit for bit.
+
+use crate::RunArgs;
+use anyhow::{anyhow, bail, Context, Result};
+use std::path::{Path, PathBuf};
+use zonal_format::factors::{Factors, FactorsInfo};
+use zonal_format::report::Report;
+use zonal_format::{Hasher, InputHash, Kind};
+use zonal_formfactor::{Method, RawRows, Settings};
+
+const TOOL: &str = "zonal-formfactors";
+const SHARD_SUFFIX: &str = "-shard";
+
+/// The input hash: geometry hash of the elements, estimator settings, row range.
+fn input_hash(geometry_hash: &str, s: &Settings, rows: std::ops::Range<usize>) -> InputHash {
+    let mut h = Hasher::new("zonal-formfactors v1");
+    h.str(geometry_hash).str(s.method.name());
+    match s.method {
+        Method::Rays => h.u64(s.rays_per_element as u64).u64(s.seed),
+        Method::Hemicube => h.u64(s.hemicube_resolution as u64),
+    };
+    h.u64(rows.start as u64).u64(rows.end as u64);
+    h.finish()
+}
+
+fn parse_rows(text: &str, n: usize) -> Result<std::ops::Range<usize>> {
+    let (a, b) = text.split_once("..").ok_or_else(|| anyhow!("--rows {text:?}: give a range A..B, e.g. --rows 0..{n}"))?;
+    let a: usize = a.trim().parse().with_context(|| format!("--rows {text:?}: A is not a row number"))?;
+    let b: usize = b.trim().parse().with_context(|| format!("--rows {text:?}: B is not a row number"))?;
+    if a >= b || b > n {
+        bail!("--rows {text:?}: need A < B <= {n} (the elements have {n} rows)");
+    }
+    Ok(a..b)
+}
+
+fn required<'a>(v: &'a Option<PathBuf>, flag: &str) -> Result<&'a Path> {
+    v.as_deref().ok_or_else(|| anyhow!("{flag} is required (zonal-formfactors --scene S.json --elements E.zel -o F.zff)"))
+}
+
+/// `zonal-formfactors --scene ... --elements ... -o ...`
+pub fn run(a: &RunArgs) -> Result<()> {
+    let t0 = std::time::Instant::now();
+    let scene_path = required(&a.scene, "--scene")?;
+    let elements_path = required(&a.elements, "--elements")?;
+    let out = required(&a.output, "-o")?;
+    let scene = zonal_scene::LoadedScene::load(scene_path)?;
+    let ff = &scene.scene.discretisation.formfactors;
+    let method = match &a.method {
+        Some(m) => Method::from_name(m).ok_or_else(|| anyhow!("--method {m:?} is unknown; use one of: {}", Method::ALL.iter().map(|m| m.name()).collect::<Vec<_>>().join(", ")))?,
+        None => match ff.method {
+            zonal_scene::FormFactorMethod::Rays => Method::Rays,
+            zonal_scene::FormFactorMethod::Hemicube => Method::Hemicube,
+        },
+    };
+    let settings = Settings { method, rays_per_element: ff.rays_per_element, seed: ff.seed, hemicube_resolution: ff.hemicube_resolution };
+    let ef = zonal_format::elements::read(elements_path, None)?;
+    let e = &ef.elements;
+    let n = e.element_count();
+    let full = 0..n;
+    let rows = match &a.rows {
+        Some(t) => parse_rows(t, n)?,
+        None => full.clone(),
+    };
+    let shard = a.rows.is_some();
+    let hash = input_hash(&ef.info.geometry_hash, &settings, rows.clone());
+    if !a.force && zonal_format::current::is_current(out, Kind::Factors, &hash) {
+        eprintln!("{TOOL}: {} is up to date", out.display());
+        zonal_cli::touch(out)?;
+        zonal_cli::touch(&zonal_format::report::report_path(out))?;
+        return Ok(());
+    }
+    let pb = zonal_cli::progress(rows.len() as u64, "factors", a.quiet);
+    let (mut f, stats) = zonal_formfactor::compute(e, &settings, rows.clone(), &|k| pb.inc(k)).with_context(|| format!("{}", elements_path.display()))?;
+    pb.finish_and_clear();
+    let mut report = Report::new(TOOL);
+    report.set("method", method.name());
+    report.set("rays_per_element", settings.rays_per_element).set("seed", settings.seed);
+    report.set("rays", stats.rays).set("grid_steps", stats.grid_steps);
+    report.set("rays_per_second", if stats.seconds > 0.0 { stats.rays as f64 / stats.seconds } else { 0.0 });
+    report.set("estimate_seconds", stats.seconds);
+    report.set("standard_error_estimate", stats.standard_error);
+    report.set("row_start", rows.start).set("row_end", rows.end).set("shard", shard);
+    if e.zone_count() == 0 {
+        report.left_out("volume factors (SiVk, VkVm)", "the scene has no medium");
+    }
+    if f.matrices == 1 && e.band_count() > 1 {
+        report.left_out("one matrix per band", "the media are grey (or absent): one matrix serves every band");
+    }
+    if shard {
+        report.left_out("smoothing", "a shard holds raw rows; `zonal-formfactors merge` smooths the joined rows");
+    } else {
+        let sm = zonal_formfactor::smooth::smooth(&mut f);
+        add_smooth(&mut report, &sm);
+    }
+    finish(out, &ef.info.geometry_hash, hash, &e.bands, &f, method.name(), shard, report, t0)
+}
+
+fn add_smooth(report: &mut Report, sm: &zonal_formfactor::smooth::SmoothStats) {
+    report.set("reciprocity_defect_max_before", sm.reciprocity_defect_max_before);
+    report.set("reciprocity_defect_max_after", sm.reciprocity_defect_max_after);
+    report.set("smoothing_adjustment_max", sm.adjustment_max).set("smoothing_iterations", sm.iterations).set("smoothing_clamped", sm.clamped);
+}
+
+#[allow(clippy::too_many_arguments)]
+fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], f: &RawRows, method: &str, shard: bool, mut report: Report, t0: std::time::Instant) -> Result<()> {
+    let (dmax, dmean) = f.row_sum_defects();
+    report.set("row_sum_defect_max", dmax).set("row_sum_defect_mean", dmean);
+    report.set("matrices", f.matrices).set("patches", f.patches).set("zones", f.zones);
+    let info = FactorsInfo {
+        method: if shard { format!("{method}{SHARD_SUFFIX}") } else { method.to_string() },
+        patches: f.patches as u64,
+        zones: f.zones as u64,
+        matrices: f.matrices as u64,
+        band_matrix: f.band_matrix.clone(),
+        row_start: f.rows.start as u64,
+        row_end: f.rows.end as u64,
+        elements_geometry_hash: geometry_hash.to_string(),
+    };
+    zonal_format::factors::write(out, &zonal_cli::writer(TOOL), hash, bands, &info, &f.g, &f.weight, &f.escape)?;
+    report.write(out, t0.elapsed().as_secs_f64()).with_context(|| format!("{}: cannot write the report", out.display()))?;
+    Ok(())
+}
+
+/// `zonal-formfactors merge -o OUT SHARD...`
+pub fn merge(out: &Path, shards: &[PathBuf], _quiet: bool) -> Result<()> {
+    let t0 = std::time::Instant::now();
+    let mut parts = vec![];
+    let mut first: Option<(FactorsInfo, Vec<String>, String)> = None;
+    for p in shards {
+        let fa = Factors::open(p, None)?;
+        let info = fa.info.clone();
+        let Some(method) = info.method.strip_suffix(SHARD_SUFFIX) else {
+            bail!("{}: not a shard (method {:?}); merge joins files made with --rows", p.display(), info.method);
+        };
+        let bands = fa.artifact.meta().bands.clone();
+        if let Some((f0, b0, m0)) = &first {
+            if f0.elements_geometry_hash != info.elements_geometry_hash || *b0 != bands || m0 != method {
+                bail!("{}: made from other elements, bands or method than {}; recompute the shards from one ELEMENTS file", p.display(), shards[0].display());
+            }
+        } else {
+            first = Some((info.clone(), bands, method.to_string()));
+        }
+        let m = info.matrices as usize;
+        parts.push(RawRows {
+            patches: info.patches as usize,
+            zones: info.zones as usize,
+            matrices: m,
+            band_matrix: info.band_matrix.clone(),
+            rows: info.row_start as usize..info.row_end as usize,
+            g: (0..m).flat_map(|k| fa.g(k).to_vec()).collect(),
+            weight: (0..m).flat_map(|k| fa.weight(k).to_vec()).collect(),
+            escape: (0..m).flat_map(|k| fa.escape(k).to_vec()).collect(),
+        });
+    }
+    let (info0, bands, method) = first.ok_or_else(|| anyhow!("merge: give at least one shard"))?;
+    let mut f = zonal_formfactor::merge(parts)?;
+    let sm = zonal_formfactor::smooth::smooth(&mut f);
+    let mut report = Report::new(TOOL);
+    report.set("method", method.as_str()).set("merged_shards", shards.len());
+    add_smooth(&mut report, &sm);
+    // The merged file's hash covers the geometry and the sorted shard hashes (which cover the
+    // settings and row ranges). It differs from an unsharded run's hash, so an unsharded run does
+    // not take a merged file as current; the factors themselves are identical.
+    let mut h = Hasher::new("zonal-formfactors merge v1");
+    h.str(&info0.elements_geometry_hash);
+    let mut hs: Vec<String> = shards.iter().map(|p| Factors::open(p, None).map(|f| f.artifact.meta().input_hash.clone())).collect::<Result<_, _>>()?;
+    hs.sort();
+    for x in &hs {
+        h.str(x);
+    }
+    finish(out, &info0.elements_geometry_hash, h.finish(), &bands, &f, &method, false, report, t0)
+}
