@@ -111,6 +111,11 @@ pub struct Outcome {
 
 /// Solves one band: `x` its exchange matrix, `input` its materials.
 pub fn solve(x: Exchange, input: &BandInput, settings: &Settings) -> Result<Outcome, SolveError> {
+    solve_observed(x, input, settings, &|_, _| {})
+}
+
+/// [`solve`], calling `observe(iteration, relative_residual)` after every iteration.
+pub fn solve_observed(x: Exchange, input: &BandInput, settings: &Settings, observe: &dyn Fn(usize, f64)) -> Result<Outcome, SolveError> {
     let sys = System::new(x, input)?;
     let reciprocity_defect = x.reciprocity_defect();
     let symmetric = reciprocity_defect <= SYMMETRY_LIMIT;
@@ -130,9 +135,9 @@ pub fn solve(x: Exchange, input: &BandInput, settings: &Settings) -> Result<Outc
         methods::Run { radiosity: sys.start(), iterations: 0, relative_residual: 0.0, converged: true, history: vec![] }
     } else {
         match method {
-            Method::GaussSeidel => methods::gauss_seidel(&sys, settings.limits),
-            Method::Jacobi => methods::jacobi(&sys, settings.limits),
-            Method::Cg | Method::Auto => methods::cg(&sys, settings.limits)?,
+            Method::GaussSeidel => methods::gauss_seidel(&sys, settings.limits, observe),
+            Method::Jacobi => methods::jacobi(&sys, settings.limits, observe),
+            Method::Cg | Method::Auto => methods::cg(&sys, settings.limits, observe)?,
         }
     };
     let energy = sys.energy(&run.radiosity, input.patches);

@@ -9,6 +9,9 @@ use crate::exchange::dot;
 use crate::system::System;
 use crate::SolveError;
 
+/// Every method calls its `observe(iteration, relative_residual)` after each iteration (for a
+/// progress bar).
+///
 /// Iteration limits and the tolerance.
 #[derive(Clone, Copy, Debug)]
 pub struct Limits {
@@ -36,7 +39,7 @@ pub struct Run {
 
 /// Gauss-Seidel: `B_i <- (b_i + R_i sum_{j != i} G_ij B_j) / A_ii`, in element order. The
 /// residual estimate of a sweep is `A_ii (B_i_new - B_i_old)` per row.
-pub fn gauss_seidel(s: &System, lim: Limits) -> Run {
+pub fn gauss_seidel(s: &System, lim: Limits, observe: &dyn Fn(usize, f64)) -> Run {
     let mut bv = s.start();
     let mut history = vec![];
     let w = s.x.weight;
@@ -61,6 +64,7 @@ pub fn gauss_seidel(s: &System, lim: Limits) -> Run {
         }
         let est = if s.b_norm > 0.0 { sq.sqrt() / s.b_norm } else { sq.sqrt() };
         history.push(est);
+        observe(it, est);
         if est < lim.tolerance {
             truth = s.true_residual(&bv);
             if truth < lim.tolerance {
@@ -77,7 +81,7 @@ pub fn gauss_seidel(s: &System, lim: Limits) -> Run {
 
 /// Jacobi: `B <- B + D^-1 (b - A B)`, the residual computed exactly each iteration in the
 /// difference form.
-pub fn jacobi(s: &System, lim: Limits) -> Run {
+pub fn jacobi(s: &System, lim: Limits, observe: &dyn Fn(usize, f64)) -> Run {
     let mut bv = s.start();
     let m = s.active.len();
     let (mut r, mut l) = (vec![0.0; m], vec![0.0; m]);
@@ -88,6 +92,7 @@ pub fn jacobi(s: &System, lim: Limits) -> Run {
         let rel = s.relative(&r);
         if it > 0 {
             history.push(rel);
+            observe(it, rel);
         }
         if rel < lim.tolerance || it >= lim.max_iterations {
             return Run { radiosity: bv, iterations: it, relative_residual: rel, converged: rel < lim.tolerance, history };
@@ -104,7 +109,7 @@ pub fn jacobi(s: &System, lim: Limits) -> Run {
 /// eliminated ones). S is symmetric when G is, and positive definite unless the system is
 /// singular (refused before). The recursive residual is checked against the true one before
 /// stopping; when they part, CG restarts from the current iterate.
-pub fn cg(s: &System, lim: Limits) -> Result<Run, SolveError> {
+pub fn cg(s: &System, lim: Limits, observe: &dyn Fn(usize, f64)) -> Result<Run, SolveError> {
     let n = s.n();
     let m = s.active.len();
     let w = s.x.weight;
@@ -151,6 +156,7 @@ pub fn cg(s: &System, lim: Limits) -> Result<Run, SolveError> {
             }
             let est = if s.b_norm > 0.0 { sq.sqrt() / s.b_norm } else { sq.sqrt() };
             history.push(est);
+            observe(it, est);
             if est < lim.tolerance {
                 break;
             }

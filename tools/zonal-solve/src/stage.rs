@@ -9,6 +9,7 @@ use zonal_format::report::Report;
 use zonal_format::{Hasher, InputHash, Kind};
 use zonal_solver::{BandInput, Eliminated, Limits, Method, Settings};
 
+
 const TOOL: &str = "zonal-solve";
 
 /// What to do.
@@ -92,7 +93,15 @@ pub fn run(req: &Request) -> anyhow::Result<()> {
         log::info!("band {}: {} elements ({} patches, {} zones), method {}", req.band, el.element_count(), el.patch_count(), el.zone_count(), method.name());
     }
     let ts = Instant::now();
-    let o = zonal_solver::solve(x, &input, &settings).with_context(|| format!("band {}", req.band))?;
+    // Progress in decades of residual: from 1 down to the tolerance.
+    let decades = (-settings.limits.tolerance.log10()).ceil().max(1.0) as u64;
+    let bar = zonal_cli::progress(decades, &format!("solve {}", req.band), req.quiet);
+    let observe = |it: usize, rel: f64| {
+        bar.set_position(((-rel.max(1e-300).log10()).max(0.0) as u64).min(decades));
+        bar.set_message(format!("solve {} it {it}", req.band));
+    };
+    let o = zonal_solver::solve_observed(x, &input, &settings, &observe).with_context(|| format!("band {}", req.band))?;
+    bar.finish_and_clear();
     let solve_seconds = ts.elapsed().as_secs_f64();
 
     // The residual history, beside the artifact.
