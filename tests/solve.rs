@@ -1,6 +1,7 @@
 //! zonal-solve end to end: the real binary on ELEMENTS and FACTORS artifacts written here (a wall
-//! pair and a zone forming a closed enclosure whose solution is known exactly), then, when the
-//! voxelize and formfactors stages are built, the isothermal box through all three tools.
+//! pair and a zone forming a closed enclosure whose solution is known exactly), on real
+//! zonal-voxelize elements, then the isothermal grid and a scale change through zonal-voxelize,
+//! zonal-formfactors and zonal-solve.
 
 use crate::util::{read_json, run, run_ok, tempdir};
 use std::path::Path;
@@ -206,13 +207,6 @@ fn stability_grid_through_the_real_tools() {
     let bin_dir = crate::util::bin("zonal-solve").parent().unwrap().to_path_buf();
     let o = run(d, "zonal-stability", &["--out", "grid", "--bin-dir", bin_dir.to_str().unwrap(), "--rays", "1024"]);
     let (out, err) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
-    if err.contains("zonal-formfactors: error: this stage is not built yet") {
-        // FIXME(issue #4): zonal-formfactors is not built yet; until it is, the grid stops at the
-        // first case's factors. Remove this branch when it lands.
-        assert_eq!(o.status.code(), Some(2), "{err}");
-        assert!(d.join("grid/ktl1e-6/rho0-om0-ktl1e-6.zel").exists(), "zonal-voxelize ran first");
-        return;
-    }
     assert!(o.status.success(), "zonal-stability failed ({}):\n{out}\n{err}", o.status);
     let csv = std::fs::read_to_string(d.join("grid/stability.csv")).unwrap();
     let mut lines = csv.lines();
@@ -251,11 +245,6 @@ fn scale_through_the_real_tools_leaves_b_unchanged() {
         run_ok(&sub, "zonal-voxelize", &["--scene", "scene.json", "-o", "elements.zel", "--quiet"]);
         let o = run(&sub, "zonal-formfactors", &["--scene", "scene.json", "--elements", "elements.zel", "-o", "factors.zff", "--quiet"]);
         let err = String::from_utf8_lossy(&o.stderr);
-        if err.contains("this stage is not built yet") {
-            // FIXME(issue #4): zonal-formfactors is not built yet; remove this branch when it lands.
-            assert_eq!(o.status.code(), Some(2));
-            return;
-        }
         assert!(o.status.success(), "zonal-formfactors: {err}");
         run_ok(&sub, "zonal-solve", &["--scene", "scene.json", "--elements", "elements.zel", "--factors", "factors.zff", "--band", "R", "-o", "solution-R.zsol", "--quiet"]);
         solutions.push(solution::read(&sub.join("solution-R.zsol"), None).unwrap().radiosity);
