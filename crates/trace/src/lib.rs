@@ -16,7 +16,9 @@ use obvhs::{
     ray::{Ray as BRay, RayHit},
     Boundable, BvhBuildParams,
 };
-use zonal_core::{geom::ray_triangle, DVec3, Elements, Ray, NO_VERTEX};
+use zonal_core::{DVec3, Elements, Ray, NO_VERTEX};
+#[cfg(test)]
+use zonal_core::geom::ray_triangle;
 
 /// The first surface a ray meets.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -41,10 +43,42 @@ struct Tri {
 
 /// A BVH over all patches of an [`Elements`] set.
 pub struct Tracer {
+    /// How far behind a ray's origin the BVH query starts (see `closest_hit_skip`).
+    backoff: f64,
     bvh: obvhs::cwbvh::CwBvh,
     tris: Vec<Tri>,
     normals: Vec<DVec3>,
     quad: Vec<bool>,
+}
+
+/// Möller–Trumbore that accepts hits up to 1e-12 (barycentric) outside the triangle, with the
+/// barycentrics clamped back. Two triangles that share an edge compute it from different vertex
+/// orders and so round differently: with exact bounds, a ray through the edge can miss both (a
+/// crack); with the margin, it hits at least one. The margin is far below any patch's size.
+fn ray_triangle_closed(ray: &Ray, a: DVec3, b: DVec3, c: DVec3) -> Option<(f64, f64, f64)> {
+    const EPS: f64 = 1e-12;
+    let e1 = b - a;
+    let e2 = c - a;
+    let p = ray.dir.cross(e2);
+    let det = e1.dot(p);
+    if det.abs() < 1e-300 {
+        return None;
+    }
+    let inv = 1.0 / det;
+    let s = ray.origin - a;
+    let u = s.dot(p) * inv;
+    if !(-EPS..=1.0 + EPS).contains(&u) {
+        return None;
+    }
+    let q = s.cross(e1);
+    let v = ray.dir.dot(q) * inv;
+    if v < -EPS || u + v > 1.0 + EPS {
+        return None;
+    }
+    let t = e2.dot(q) * inv;
+    let (u, v) = (u.clamp(0.0, 1.0), v.clamp(0.0, 1.0));
+    let w = (u + v).max(1.0);
+    Some((t, u / w, v / w))
 }
 
 /// A triangle's bounding box grown by a margin. obvhs tests its f32 boxes without padding, so a
@@ -103,7 +137,10 @@ impl Tracer {
             build_cwbvh(&boxes, BvhBuildParams::medium_build(), &mut std::time::Duration::default())
         };
         let normals = e.patch_normal.iter().map(|&n| DVec3::from(n)).collect();
-        Tracer { bvh, tris, normals, quad }
+        // obvhs's CWBVH node test clamps a child's entry distance to at least 1e-4 (absolute, world
+        // units: `cwbvh/node.rs` EPSILON), so any back-off must exceed that at every scene scale.
+        let backoff = if size.is_finite() { (size * 1e-3).max(1e-3) } else { 0.0 };
+        Tracer { backoff, bvh, tris, normals, quad }
     }
 
     /// Number of triangles in the BVH.
@@ -122,10 +159,16 @@ impl Tracer {
             return None;
         }
         // obvhs culls in f32; widen its interval slightly so that no f64 hit is lost to rounding.
-        let bmax = if t_max.is_finite() { (t_max * (1.0 + 1e-5)) as f32 } else { f32::INFINITY };
+        // The query starts `backoff` behind the origin: obvhs's node test discards children the
+        // ray leaves within 1e-4 world units of its origin, so hits that close were lost (rays
+        // leaving a wall next to a corner lost about 1e-3 of their hits; a millimetre scene
+        // would lose most). Triangles are still tested in f64 from
+        // the true origin, so this changes which nodes are visited, never a result.
+        let back = self.backoff;
+        let bmax = if t_max.is_finite() { ((t_max + back) * (1.0 + 1e-5)) as f32 } else { f32::INFINITY };
         // `+ 0.0` turns -0.0 into +0.0: obvhs's slab test misses every node for a direction
         // component of -0.0 (its inverse is -inf and meets 0 * inf = NaN).
-        let bray = BRay::new(v3a(ray.origin), v3a(ray.dir + DVec3::ZERO), 0.0, bmax);
+        let bray = BRay::new(v3a(ray.origin - ray.dir * back), v3a(ray.dir + DVec3::ZERO), 0.0, bmax);
         let mut best: Option<(f64, usize, f64, f64)> = None;
         let mut rh = RayHit::none();
         self.bvh.ray_traverse(bray, &mut rh, |_r, id| {
@@ -134,10 +177,10 @@ impl Tracer {
             if tri.patch == skip {
                 return f32::INFINITY;
             }
-            match ray_triangle(ray, tri.v[0], tri.v[1], tri.v[2]) {
+            match ray_triangle_closed(ray, tri.v[0], tri.v[1], tri.v[2]) {
                 Some((t, u, v)) if t > t_min && t < t_max && best.is_none_or(|b| t < b.0) => {
                     best = Some((t, ti, u, v));
-                    (t as f32) * (1.0 + 1e-6) + f32::MIN_POSITIVE
+                    ((t + back) as f32) * (1.0 + 1e-6) + f32::MIN_POSITIVE
                 }
                 _ => f32::INFINITY,
             }
@@ -278,5 +321,92 @@ mod tests {
                 (b, h) => panic!("brute force {b:?} vs bvh {h:?}"),
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod stress {
+    use super::*;
+
+    /// A closed box of edge `scale`, 8 x 8 patches a face, facing inward.
+    fn closed_box(scale: f64) -> Elements {
+        let mut e = Elements { bands: vec!["g".into()], ..Default::default() };
+        let n = 8;
+        let faces: [(DVec3, DVec3, DVec3); 6] = [
+            (DVec3::ZERO, DVec3::Z, DVec3::X),
+            (DVec3::Y, DVec3::X, DVec3::Z),
+            (DVec3::ZERO, DVec3::X, DVec3::Y),
+            (DVec3::Z, DVec3::Y, DVec3::X),
+            (DVec3::ZERO, DVec3::Y, DVec3::Z),
+            (DVec3::X, DVec3::Z, DVec3::Y),
+        ];
+        for (o, u, v) in faces {
+            let base = e.vertices.len() as u32;
+            for j in 0..=n {
+                for i in 0..=n {
+                    e.vertices.push(((o + u * (i as f64 / n as f64) + v * (j as f64 / n as f64)) * scale).to_array());
+                }
+            }
+            for j in 0..n {
+                for i in 0..n {
+                    let id = |a: u32, b: u32| base + (i + a) + (n + 1) * (j + b);
+                    e.patch_vertices.push([id(0, 0), id(1, 0), id(1, 1), id(0, 1)]);
+                    e.patch_normal.push(u.cross(v).to_array());
+                }
+            }
+        }
+        e
+    }
+
+    #[test]
+    fn no_ray_escapes_a_closed_box_at_any_scale() {
+        for scale in [1e-3, 1.0, 1e3] {
+            escapes(scale);
+        }
+    }
+
+    fn escapes(scale: f64) {
+        let e = closed_box(scale);
+        let t = Tracer::new(&e);
+        let mut s = 99u64;
+        let mut rnd = || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut misses = 0;
+        let n = 200_000;
+        for k in 0..n {
+            let p = k % e.patch_vertices.len();
+            let c: Vec<DVec3> = e.patch_vertices[p].iter().map(|&v| e.vertex(v)).collect();
+            // Start points on the patch, often right at its edges and corners.
+            // (A start exactly on the box's edge may legitimately leave it.)
+            let (a, b) = match k % 4 {
+                0 => (rnd(), rnd()),
+                1 => (1e-9, rnd()),
+                2 => (1.0 - 1e-9, 1.0 - 1e-9),
+                _ => (rnd() * 1e-6, rnd()),
+            };
+            let o = c[0] + (c[1] - c[0]) * a + (c[3] - c[0]) * b;
+            let nrm = DVec3::from(e.patch_normal[p]);
+            let (tu, tv) = zonal_core::geom::basis(nrm);
+            let (r1, r2) = (rnd(), rnd());
+            let (sx, sy) = ((2.0 * std::f64::consts::PI * r1).cos() * r2.sqrt(), (2.0 * std::f64::consts::PI * r1).sin() * r2.sqrt());
+            let d = (tu * sx + tv * sy + nrm * (1.0 - r2).max(0.0).sqrt()).normalize();
+            if t.closest_hit_skip(&Ray::new(o, d), 0.0, f64::INFINITY, p as u32).is_none() {
+                misses += 1;
+                if misses < 6 {
+                    let r = Ray::new(o, d);
+                    let mut bf = None;
+                    for tri in &t.tris {
+                        if tri.patch as usize == p { continue; }
+                        if let Some((tt, u, v)) = ray_triangle(&r, tri.v[0], tri.v[1], tri.v[2]) {
+                            if tt > 0.0 && bf.is_none_or(|(b, _, _, _): (f64, u32, f64, f64)| tt < b) { bf = Some((tt, tri.patch, u, v)); }
+                        }
+                    }
+                    eprintln!("DBG miss k={k} case {} o={o:?} d={d:?} brute={bf:?}", k % 4);
+                }
+            }
+        }
+        assert_eq!(misses, 0, "{misses} of {n} rays from the walls escaped the closed box of size {scale}");
     }
 }
