@@ -29,8 +29,37 @@ fn matvec() {
     println!("{{\"case\":\"matvec-diff\",\"n\":{n},\"threads\":{},\"seconds_median\":{:.5},\"matrix_gb_per_s\":{:.2}}}", rayon::current_num_threads(), times[3], (n * n * 4) as f64 / times[3] / 1e9);
 }
 
+/// The real cornell-fog system (band R) when `make formfactors` has made its artifacts.
+fn real_cornell_fog() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../out/cornell-fog");
+    let (ep, fp) = (dir.join("elements.zel"), dir.join("factors.zff"));
+    if !(ep.exists() && fp.exists()) {
+        println!("{{\"case\":\"cornell-fog\",\"skipped\":\"no out/cornell-fog/factors.zff: run make formfactors first\"}}");
+        return;
+    }
+    let ef = zonal_format::elements::read(&ep, None).expect("elements");
+    let f = zonal_format::factors::Factors::open(&fp, None).expect("factors");
+    let m = f.matrix_of_band(0);
+    let x = zonal_solver::Exchange::new(f.n(), f.g(m), f.weight(m), f.escape(m)).expect("shapes");
+    let input = BandInput::from_elements(&ef.elements, 0).expect("materials");
+    for method in [Method::GaussSeidel, Method::Jacobi, Method::Cg] {
+        let settings = Settings { method, limits: Limits { tolerance: 1e-8, max_iterations: 200_000 } };
+        let mut times = vec![];
+        let mut last = None;
+        for _ in 0..3 {
+            let t = Instant::now();
+            last = Some(solve(x, &input, &settings).expect("solvable"));
+            times.push(t.elapsed().as_secs_f64());
+        }
+        times.sort_by(f64::total_cmp);
+        let o = last.expect("ran");
+        println!("{{\"case\":\"cornell-fog\",\"band\":\"R\",\"n\":{},\"method\":\"{}\",\"iterations\":{},\"relative_residual\":{:e},\"seconds_median\":{:.4}}}", f.n(), method.name(), o.iterations, o.relative_residual, times[1]);
+    }
+}
+
 fn main() {
     matvec();
+    real_cornell_fog();
     let fog = closed_box(9, 10, 1.5, 1.0, true);
     let stiff = closed_box(9, 10, 1.0, 1.0, false);
     let lit = |s: &zonal_solver::synthetic::Synthetic, rho: f64, om: f64| {
