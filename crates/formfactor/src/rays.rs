@@ -30,8 +30,6 @@ use zonal_trace::{Hit, Tracer};
 /// error 1e-20 of the ray's weight).
 const TAU_CUT: f64 = 1e-20;
 
-/// How far back (world units) BVH queries start; see `Transport::hit`.
-const BVH_GUARD: f64 = 4e-4;
 
 /// What both estimators need to carry a ray through the scene.
 pub(crate) struct Transport<'a> {
@@ -46,7 +44,6 @@ pub(crate) struct Transport<'a> {
     pub p: usize,
     /// Smallest hit distance, relative to the scene's size.
     pub t_min: f64,
-    pub scale: f64,
 }
 
 /// Per-thread accumulators for one row.
@@ -92,36 +89,14 @@ impl<'a> Transport<'a> {
             hi = hi.max(g.max());
         }
         let scale = if hi.x >= lo.x { (hi - lo).length().max(f64::MIN_POSITIVE) } else { 1.0 };
-        let t = Transport { e, tracer: Tracer::new(e), grid: e.grid, kt, m, n: e.element_count(), p: e.patch_count(), t_min: 1e-9 * scale, scale };
+        let t = Transport { e, tracer: Tracer::new(e), grid: e.grid, kt, m, n: e.element_count(), p: e.patch_count(), t_min: 1e-9 * scale };
         (t, band_matrix)
     }
 
-    /// The first surface hit. A two-sided surface is two coincident patches facing apart; when
-    /// the BVH reports the back of one, the front of its twin at the same distance is taken.
-    ///
-    /// obvhs 0.4's CWBVH node test clamps every box entry to `t >= 1e-4` (absolute, world units:
-    /// `cwbvh::node::EPSILON`), so it never reports a surface closer than 1e-4 to the ray's origin:
-    /// rays leaving a patch near a corner leaked through the adjacent wall (about 1 ray in 1e5 in
-    /// a closed unit box). We query from an origin moved back by [`BVH_GUARD`] and take
-    /// distances from there, so every hit beyond `t_min` is found.
+    /// The first surface hit (zonal-trace prefers the front of a two-sided surface's coincident
+    /// patches and finds hits at any distance from the origin).
     fn hit(&self, ray: &Ray, skip: u32) -> Option<Hit> {
-        let back = Ray::new(ray.origin - BVH_GUARD * ray.dir, ray.dir);
-        let query = |t0: f64, t1: f64, skip: u32| {
-            self.tracer.closest_hit_skip(&back, t0 + BVH_GUARD, t1 + BVH_GUARD, skip).map(|mut h| {
-                h.t -= BVH_GUARD;
-                h
-            })
-        };
-        let h = query(self.t_min, f64::INFINITY, skip)?;
-        if !h.front {
-            let eps = 1e-9 * self.scale;
-            if let Some(h2) = query(h.t - eps, h.t + eps, h.patch) {
-                if h2.front {
-                    return Some(h2);
-                }
-            }
-        }
-        Some(h)
+        self.tracer.closest_hit_skip(ray, self.t_min, f64::INFINITY, skip)
     }
 
     /// Carries one ray of weight `w`: deposits in the zones crossed (when `deposit_zones`), on

@@ -85,8 +85,6 @@ pub struct World {
     pub groups: Vec<BandGroup>,
     /// Distance below which a second hit counts as the same point (scene size times 1e-9).
     eps: f64,
-    /// How far back along a ray the BVH is asked from (scene size times 1e-2; see `closest`).
-    shift: f64,
 }
 
 /// Where a path starts and what its first segment scores.
@@ -133,7 +131,7 @@ impl World {
         let size = if lo.x.is_finite() { (hi - lo).length() } else { 1.0 };
         let eps = 1e-9 * size.max(f64::MIN_POSITIVE);
         let groups = Self::make_groups(e);
-        World { elements, tracer, patches, groups, eps, shift: 1e-2 * size.max(f64::MIN_POSITIVE) }
+        World { elements, tracer, patches, groups, eps }
     }
 
     fn make_groups(e: &Elements) -> Vec<BandGroup> {
@@ -195,16 +193,9 @@ impl World {
         Some(h)
     }
 
-    /// The tracer's closest hit in `(t_min, t_max)`, asked from an origin moved back along the ray
-    /// by `shift`: zonal-trace's BVH misses about 1.5e-4 of hits closer than ~1e-4 of the scene
-    /// size to the ray origin (measured in a closed box: rays from near a wall escaped through
-    /// it, and every escape loses energy). Asked from further back, with the interval moved by
-    /// the same amount, it finds them; distances are recomputed in f64, so nothing else changes.
+    /// The tracer's closest hit in `(t_min, t_max)`.
     fn closest(&self, ray: &Ray, t_min: f64, t_max: f64, skip: u32) -> Option<Hit> {
-        let back = Ray::new(ray.origin - self.shift * ray.dir, ray.dir);
-        let mut h = self.tracer.closest_hit_skip(&back, t_min + self.shift, t_max + self.shift, skip)?;
-        h.t -= self.shift;
-        Some(h)
+        self.tracer.closest_hit_skip(ray, t_min, t_max, skip)
     }
 
     /// Regular tracking: samples a collision along `ray` in `(0, t_max)` with density

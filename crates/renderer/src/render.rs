@@ -18,7 +18,7 @@ use crate::integrate::{flat_segment, linear_segment};
 use crate::RenderError;
 use rayon::prelude::*;
 use std::f64::consts::FRAC_1_PI;
-use zonal_core::{DVec3, Elements, Ray, NO_VERTEX, VACUUM};
+use zonal_core::{Elements, Ray, VACUUM};
 use zonal_scene::{Camera, RenderMode};
 use zonal_trace::{Hit, Tracer};
 
@@ -75,36 +75,8 @@ impl Scratch {
 /// per run and render any number of frames with it.
 pub struct Renderer {
     tracer: Tracer,
-    /// A second BVH over the patches grown slightly about their centroids, asked only when
-    /// `tracer` finds nothing. obvhs tests its (f32) boxes without padding, so a ray that meets
-    /// an edge or a corner of a flat patch's box exactly (the Cornell camera looks along the
-    /// room's edges on its image diagonals) can slip between two patches that share the edge.
-    /// The grown patches overlap their neighbours by about 64 f32 ulps of the scene's size and
-    /// close those cracks; a hit found this way has the grown patch's corner weights (off by
-    /// that relative amount), which is invisible.
-    padded: Tracer,
     field: Field,
     samples_per_axis: u32,
-}
-
-/// A copy of the patch geometry of `e` with every patch grown about its centroid: each corner
-/// moves outward by `64 f32::EPSILON` times the largest vertex coordinate (at least 1e-12 m).
-/// Vertices are not shared between patches in the copy.
-fn padded_patches(e: &Elements) -> Elements {
-    let scale = e.vertices.iter().flatten().fold(0.0f64, |m, &c| m.max(c.abs()));
-    let grow = (64.0 * f32::EPSILON as f64 * scale).max(1e-12);
-    let mut p = Elements { bands: e.bands.clone(), patch_normal: e.patch_normal.clone(), ..Default::default() };
-    for pv in &e.patch_vertices {
-        let corners: Vec<DVec3> = pv.iter().filter(|&&v| v != NO_VERTEX).map(|&v| e.vertex(v)).collect();
-        let c = corners.iter().sum::<DVec3>() / corners.len() as f64;
-        let mut q = [NO_VERTEX; 4];
-        for (k, &x) in corners.iter().enumerate() {
-            q[k] = p.vertices.len() as u32;
-            p.vertices.push((x + (x - c).normalize_or_zero() * grow).to_array());
-        }
-        p.patch_vertices.push(q);
-    }
-    p
 }
 
 impl Renderer {
@@ -114,7 +86,7 @@ impl Renderer {
             return Err(RenderError::Input("samples_per_axis must be at least 1".into()));
         }
         let field = Field::new(e, radiosity, mode)?;
-        Ok(Renderer { tracer: Tracer::new(e), padded: Tracer::new(&padded_patches(e)), field, samples_per_axis })
+        Ok(Renderer { tracer: Tracer::new(e), field, samples_per_axis })
     }
 
     /// Number of bands.
@@ -129,15 +101,7 @@ impl Renderer {
 
     /// The first surface hit, preferring a coincident front face over a back face.
     fn surface_hit(&self, ray: &Ray) -> Option<Hit> {
-        let h = self.tracer.closest_hit(ray, 0.0, f64::INFINITY).or_else(|| self.padded.closest_hit(ray, 0.0, f64::INFINITY))?;
-        if h.front {
-            return Some(h);
-        }
-        let eps = 1e-9 * h.t;
-        match self.tracer.closest_hit_skip(ray, h.t - eps, h.t + eps, h.patch) {
-            Some(f) if f.front => Some(f),
-            _ => Some(h),
-        }
+        self.tracer.closest_hit(ray, 0.0, f64::INFINITY)
     }
 
     /// Radiance along `ray` (unit direction) into `out`, one value per band.
@@ -249,7 +213,7 @@ impl Renderer {
 mod tests {
     use super::*;
     use crate::synthetic::{box_medium, cornell, radiosity_from};
-    use zonal_core::geom::ray_box;
+    use zonal_core::{geom::ray_box, DVec3};
 
     fn head_on_camera(w: u32, h: u32) -> Camera {
         Camera { name: "c".into(), eye: [0.5, 0.5, 3.0], look_at: [0.5, 0.5, 0.5], up: [0.0, 1.0, 0.0], vfov_deg: 20.0, width: w, height: h }

@@ -148,7 +148,9 @@ impl Tracer {
         self.tris.len()
     }
 
-    /// The closest patch hit with `t` in `(t_min, t_max)`, if any.
+    /// The closest patch hit with `t` in `(t_min, t_max)`, if any. Of coincident hits (within
+    /// 1e-9 of the scene size: the two patches of a two-sided surface), a front face wins over a
+    /// back face, so a two-sided surface shows the side that faces the ray.
     pub fn closest_hit(&self, ray: &Ray, t_min: f64, t_max: f64) -> Option<Hit> {
         self.closest_hit_skip(ray, t_min, t_max, u32::MAX)
     }
@@ -169,7 +171,8 @@ impl Tracer {
         // `+ 0.0` turns -0.0 into +0.0: obvhs's slab test misses every node for a direction
         // component of -0.0 (its inverse is -inf and meets 0 * inf = NaN).
         let bray = BRay::new(v3a(ray.origin - ray.dir * back), v3a(ray.dir + DVec3::ZERO), 0.0, bmax);
-        let mut best: Option<(f64, usize, f64, f64)> = None;
+        let tie = self.backoff * 1e-6;
+        let mut best: Option<(f64, usize, f64, f64, bool)> = None;
         let mut rh = RayHit::none();
         self.bvh.ray_traverse(bray, &mut rh, |_r, id| {
             let ti = self.bvh.primitive_indices[id] as usize;
@@ -177,15 +180,23 @@ impl Tracer {
             if tri.patch == skip {
                 return f32::INFINITY;
             }
-            match ray_triangle_closed(ray, tri.v[0], tri.v[1], tri.v[2]) {
-                Some((t, u, v)) if t > t_min && t < t_max && best.is_none_or(|b| t < b.0) => {
-                    best = Some((t, ti, u, v));
-                    ((t + back) as f32) * (1.0 + 1e-6) + f32::MIN_POSITIVE
-                }
-                _ => f32::INFINITY,
+            let Some((t, u, v)) = ray_triangle_closed(ray, tri.v[0], tri.v[1], tri.v[2]) else { return f32::INFINITY };
+            if !(t > t_min && t < t_max) {
+                return f32::INFINITY;
             }
+            let front = ray.dir.dot(self.normals[tri.patch as usize]) < 0.0;
+            let better = match best {
+                None => true,
+                Some(b) => t < b.0 - tie || (t <= b.0 + tie && front && !b.4) || (t < b.0 && (front || !b.4)),
+            };
+            if !better {
+                return f32::INFINITY;
+            }
+            best = Some((t, ti, u, v, front));
+            // Keep the culling distance just beyond the hit so that a coincident twin is still visited.
+            ((t + back + tie) as f32) * (1.0 + 1e-6) + f32::MIN_POSITIVE
         });
-        let (t, ti, u, v) = best?;
+        let (t, ti, u, v, front) = best?;
         let tri = &self.tris[ti];
         let p = tri.patch as usize;
         let weights = if self.quad[p] {
@@ -195,7 +206,7 @@ impl Tracer {
         } else {
             [1.0 - u - v, u, v, 0.0]
         };
-        Some(Hit { t, patch: tri.patch, front: ray.dir.dot(self.normals[p]) < 0.0, weights })
+        Some(Hit { t, patch: tri.patch, front, weights })
     }
 
     /// True when some patch lies on the ray with `t` in `(t_min, t_max)`.
@@ -267,6 +278,25 @@ mod tests {
         assert_eq!(t.closest_hit_skip(&nz, 0.0, f64::INFINITY, 4).map(|h| h.patch), Some(0));
         let miss = Ray::new(DVec3::new(5.0, 5.0, 0.5), -DVec3::Z);
         assert!(t.closest_hit(&miss, 0.0, f64::INFINITY).is_none());
+    }
+
+    #[test]
+    fn front_face_wins_over_a_coincident_back_face() {
+        // A two-sided unit square: two coincident patches facing apart, in either order.
+        for order in [[1.0, -1.0], [-1.0, 1.0]] {
+            let mut e = Elements { bands: vec!["g".into()], ..Default::default() };
+            e.vertices = vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]];
+            for nz in order {
+                e.patch_vertices.push(if nz > 0.0 { [0, 1, 2, 3] } else { [0, 3, 2, 1] });
+                e.patch_normal.push([0.0, 0.0, nz]);
+            }
+            let t = Tracer::new(&e);
+            for (z, d) in [(1.0, -1.0), (-1.0, 1.0)] {
+                let h = t.closest_hit(&Ray::new(DVec3::new(0.3, 0.6, z), DVec3::new(0.0, 0.0, d)), 0.0, f64::INFINITY).unwrap();
+                assert!(h.front, "order {order:?}, from z = {z}: {h:?}");
+                assert_eq!(e.patch_normal[h.patch as usize][2], z);
+            }
+        }
     }
 
     #[test]
