@@ -14,7 +14,7 @@ NAME    := $(basename $(notdir $(SCENE)))
 OUT     ?= out/$(NAME)
 CAMERAS ?=
 CARGO   ?= cargo
-BIN     := target/release
+BIN     ?= target/release
 # Extra flags for every stage, e.g. STAGE_FLAGS=--quiet or --force.
 STAGE_FLAGS ?=
 
@@ -44,8 +44,11 @@ demo:
 
 # Cargo knows what is stale in the code; order-only, so a rebuilt tool does not by itself make
 # artifacts stale (their input hashes decide).
+# NO_BUILD=1 BIN=dir uses tools built elsewhere (the end-to-end tests do).
 build:
+ifeq ($(NO_BUILD),)
 	$(CARGO) build --release --workspace --bins
+endif
 
 voxelize: $(ELEMENTS)
 formfactors: $(FACTORS)
