@@ -6,6 +6,7 @@ mod formats;
 mod render;
 mod scenes;
 mod formfactors;
+mod pipeline;
 mod solve;
 mod study;
 mod voxelize;

@@ -1,0 +1,89 @@
+//! The Makefile pipeline on a small scene: everything runs once; a second `make` does nothing; a
+//! changed reflectance reruns solve and render but not the factors; a changed Kt recomputes the
+//! factors; a new camera path reruns only the render.
+
+use crate::util::{bin, read_json, root};
+use std::path::Path;
+use std::process::Command;
+
+/// cornell-fog, coarse, with a 24 x 24 camera and no camera path.
+fn small_scene(dir: &Path, reflectance: f64, kt: f64) {
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(root().join("scenes/cornell-fog.json")).unwrap()).unwrap();
+    v["discretisation"] = serde_json::json!({"patch_size": 0.25, "zone_size": 0.25, "formfactors": {"rays_per_element": 256}});
+    v["materials"]["white"]["reflectance"] = serde_json::json!(reflectance);
+    v["media"][0]["kt"] = serde_json::json!(kt);
+    v["cameras"][0]["width"] = 24.into();
+    v["cameras"][0]["height"] = 24.into();
+    v["camera_paths"] = serde_json::json!([]);
+    std::fs::write(dir.join("scene.json"), serde_json::to_string_pretty(&v).unwrap()).unwrap();
+}
+
+/// Runs make in the repository with the tools already built; returns the recipe lines it ran.
+fn make(dir: &Path, extra: &[&str]) -> String {
+    let bin_dir = bin("zonal-voxelize").parent().unwrap().to_path_buf();
+    let mut c = Command::new("make");
+    c.current_dir(root()).arg("--no-print-directory").arg("NO_BUILD=1").arg(format!("BIN={}", bin_dir.display()));
+    c.arg(format!("SCENE={}", dir.join("scene.json").display())).arg(format!("OUT={}", dir.join("out").display()));
+    c.arg("STAGE_FLAGS=--quiet").args(extra);
+    let o = c.output().expect("make runs");
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(o.status.success(), "make {extra:?} failed:\n{out}\n{}", String::from_utf8_lossy(&o.stderr));
+    out
+}
+
+fn ran(log: &str, tool: &str) -> bool {
+    log.lines().any(|l| l.contains(&format!("/{tool} ")))
+}
+
+fn report(dir: &Path, name: &str) -> serde_json::Value {
+    read_json(&dir.join("out").join(name))
+}
+
+#[test]
+fn make_reruns_only_stale_stages() {
+    let tmp = crate::util::tempdir("pipeline");
+    let d = tmp.path();
+    small_scene(d, 0.7, 1.5);
+    let log = make(d, &[]);
+    for t in ["zonal-voxelize", "zonal-formfactors", "zonal-solve", "zonal-render"] {
+        assert!(ran(&log, t), "{t} did not run:\n{log}");
+    }
+    for b in ["R", "G", "B"] {
+        assert!(d.join(format!("out/solution-{b}.zsol")).exists());
+    }
+    assert!(d.join("out/images/main/0000.exr").exists() && d.join("out/images/main/0000.png").exists());
+    let factors_report = report(d, "factors.zff.report.json");
+    let solve_report = report(d, "solution-R.zsol.report.json");
+
+    // Nothing changed: nothing runs.
+    let log = make(d, &[]);
+    assert!(!log.contains("zonal-"), "a second make ran stages:\n{log}");
+
+    // A changed reflectance: the factors stage only checks its hash; solve and render rerun.
+    std::thread::sleep(std::time::Duration::from_millis(1100));
+    small_scene(d, 0.5, 1.5);
+    let log = make(d, &[]);
+    assert!(ran(&log, "zonal-solve") && ran(&log, "zonal-render"), "{log}");
+    assert_eq!(report(d, "factors.zff.report.json"), factors_report, "the factors were recomputed for a colour change");
+    assert_ne!(report(d, "solution-R.zsol.report.json"), solve_report, "the solve did not rerun");
+    let log = make(d, &[]);
+    assert!(!log.contains("zonal-"), "make is not settled after a colour change:\n{log}");
+
+    // A changed extinction coefficient: the factors are recomputed.
+    std::thread::sleep(std::time::Duration::from_millis(1100));
+    small_scene(d, 0.5, 2.0);
+    make(d, &[]);
+    assert_ne!(report(d, "factors.zff.report.json"), factors_report, "a new Kt must recompute the factors");
+
+    // A new camera path: only the render runs.
+    let path = d.join("orbit.json");
+    std::fs::write(&path, r#"{"name": "orbit", "frames": [
+        {"eye": [0.5, 0.5, 2.2], "look_at": [0.5, 0.5, 0.5], "vfov_deg": 40, "width": 16, "height": 16},
+        {"eye": [0.6, 0.5, 2.1], "look_at": [0.5, 0.5, 0.5], "vfov_deg": 40, "width": 16, "height": 16}]}"#).unwrap();
+    let log = make(d, &["render", &format!("CAMERAS={}", path.display())]);
+    assert!(ran(&log, "zonal-render"), "{log}");
+    for t in ["zonal-voxelize", "zonal-formfactors", "zonal-solve"] {
+        assert!(!ran(&log, t), "{t} ran for a new camera path:\n{log}");
+    }
+    assert!(d.join("out/images/orbit/0001.exr").exists());
+}
