@@ -202,9 +202,6 @@ fn check(e: &Elements, s: &Settings, rows: &Range<usize>) -> Result<(), Error> {
     if s.method == Method::Rays && s.rays_per_element == 0 {
         return Err(Error::Settings("discretisation.formfactors.rays_per_element is 0; give at least 1 (default 4096)".into()));
     }
-    if s.method == Method::Hemicube && !hemicube::AVAILABLE {
-        return Err(Error::Settings("the hemicube estimator is not built yet (issue #4); use --method rays".into()));
-    }
     if s.method == Method::Hemicube && s.hemicube_resolution < 2 {
         return Err(Error::Settings("discretisation.formfactors.hemicube_resolution must be at least 2 (default 128)".into()));
     }

@@ -348,3 +348,144 @@ fn deterministic_and_shards_equal_the_whole() {
 }
 
 
+
+// ---------------------------------------------------------------------------------------------
+// The hemi-cube (deterministic, biased). Its error has two parts, measured apart here:
+// - the centre-point (midpoint-rule) error: a row is the factor from the patch's centroid. The
+//   reference for that part is the midpoint rule itself, sum_i A_i F(centroid_i -> square), with
+//   the exact point-to-polygon factor (Lambert's formula, `hemicube::point_to_polygon`, checked
+//   against the catalogue's point-to-rectangle factor). Against the exact F this is O(h^2):
+//   measured +9.5e-3, +2.5e-3, +5.1e-4 relative at d = 1 for 4 x 4, 8 x 8, 16 x 16 patches
+//   (res 128), i.e. about 0.15 h^2 (d = 0.5: 0.27 h^2; d = 2: 0.06 h^2; perpendicular: below
+//   1e-3 at every k, the singular edge is integrated by the hemi-cube, not by the midpoint rule).
+// - aliasing: one ray per cell decides which patch takes the cell's delta factor. Per point and
+//   target the error is about the delta factors of the cells the target's outline cuts, ~ 1/res
+//   relative per pair with random sign; the block sum over 256 x 256 pairs keeps only the outer
+//   outline, and the hemi-cube's rotation by the golden angle from patch to patch decorrelates
+//   it over the 256 source points.
+// ---------------------------------------------------------------------------------------------
+
+fn hemicube(res: u32) -> Settings {
+    Settings { method: Method::Hemicube, hemicube_resolution: res, ..Settings::default() }
+}
+
+/// `sum_i A_i F(centroid_i -> target polygon)` over patches `src` (normals +z): the midpoint rule
+/// for the exchange area, which a perfect (alias-free) hemi-cube returns.
+fn midpoint_rule(e: &Elements, src: std::ops::Range<usize>, target: &[DVec3]) -> f64 {
+    src.map(|i| {
+        assert_eq!(e.patch_normal[i], [0.0, 0.0, 1.0]);
+        let c = DVec3::from(e.patch_centroid[i]);
+        let poly: Vec<DVec3> = target.iter().map(|&p| p - c).collect();
+        e.patch_area[i] * crate::hemicube::point_to_polygon(&poly)
+    })
+    .sum()
+}
+
+/// Parallel unit squares (16 x 16 patches each) at d = 1, 0.5, 2, at resolution 32 (3072 cells a
+/// patch; 64 is no better here, the centre-point error dominates at 16 x 16 patches).
+/// Aliasing (hemi-cube vs the midpoint rule): measured at most 1.4e-3 relative; bound 3e-3 =
+/// 0.1 / res, i.e. a tenth of the per-pair outline error 1 / res, the outer outline's share left
+/// after the block sum. Against the exact factor: the midpoint rule's own error (computed, not
+/// assumed: `mid / exact - 1`) plus that aliasing bound.
+#[test]
+fn hemicube_parallel_squares_within_aliasing_and_centre_point_error() {
+    let res = 32;
+    for (d, exact) in [(1.0, 0.199825), (0.5, 0.415253), (2.0, 0.068590)] {
+        let (e, lo, hi) = parallel_squares(d, 16, 1);
+        let target = [DVec3::new(0.0, 0.0, d), DVec3::new(1.0, 0.0, d), DVec3::new(1.0, 1.0, d), DVec3::new(0.0, 1.0, d)];
+        let mid = midpoint_rule(&e, lo.clone(), &target);
+        let f = run(&e, &hemicube(res));
+        let got = block(&f, 0, lo, hi);
+        let alias = got / mid - 1.0;
+        let centre = mid / exact - 1.0;
+        println!("d = {d}: hemicube {got:.6} midpoint {mid:.6} exact {exact}: aliasing {alias:+.2e}, centre point {centre:+.2e}");
+        assert!(alias.abs() < 0.1 / res as f64, "d = {d}: aliasing {alias:.2e}");
+        assert!(centre > 0.0 && centre < 0.3 / 256.0, "d = {d}: midpoint rule {centre:.2e} (expected ~ 0.06..0.27 h^2, h = 1/16)");
+        assert!((got / exact - 1.0).abs() < centre + 0.1 / res as f64, "d = {d}: F = {got}, exact {exact}");
+    }
+}
+
+/// Perpendicular unit squares sharing an edge (16 x 16 patches each), res 32: exact 0.200044.
+/// Near the common edge the midpoint rule over the floor's patches is not the hemi-cube's error
+/// (the hemi-cube integrates the singular neighbourhood over each patch's hemisphere exactly but
+/// for aliasing); measured error 1.0e-3 (res 32), 1.8e-4 (64), 2.3e-4 (128). Bound 3e-3 = 0.1 / res,
+/// as for the parallel squares.
+#[test]
+fn hemicube_perpendicular_squares() {
+    let res = 32;
+    let mut b = Builder::new(1);
+    let floor = b.quads(DVec3::ZERO, DVec3::X, DVec3::Y, 16, 16);
+    let wall = b.quads(DVec3::ZERO, DVec3::Y, DVec3::Z, 16, 16);
+    let target = [DVec3::ZERO, DVec3::Y, DVec3::new(0.0, 1.0, 1.0), DVec3::Z];
+    let mid = midpoint_rule(&b.e, floor.clone(), &target);
+    let f = run(&b.e, &hemicube(res));
+    let got = block(&f, 0, floor, wall);
+    let exact = 0.200044;
+    println!("perpendicular: hemicube {got:.6} midpoint {mid:.6} exact {exact}");
+    assert!((analytic::perpendicular_rectangles(1.0, 1.0, 1.0) - exact).abs() < 5e-7);
+    assert!((got / exact - 1.0).abs() < 0.1 / res as f64, "F = {got}, exact {exact}");
+    assert!((got / mid - 1.0).abs() < 0.1 / res as f64 + (mid / exact - 1.0).abs(), "F = {got}, midpoint {mid}");
+}
+
+/// A closed empty box: every hemi-cube cell sees a wall's front, so every row sums to its area
+/// (to f32 storage rounding, 1e-6) and nothing escapes.
+#[test]
+fn hemicube_closed_empty_box_rows_sum_to_the_weight() {
+    let mut b = Builder::new(1);
+    b.closed_box(1.0, 4);
+    let s = hemicube(16);
+    let (raw, _) = compute(&b.e, &s, 0..b.e.element_count(), &|_| {}).unwrap();
+    let f = run(&b.e, &s);
+    for g in [&raw, &f] {
+        for i in 0..g.n() {
+            let sum: f64 = g.row(0, i).iter().map(|&x| x as f64).sum();
+            assert_eq!(g.escape[i], 0.0, "row {i} leaks");
+            assert!((sum / g.weight[i] - 1.0).abs() < 1e-6, "row {i}: {}", sum / g.weight[i]);
+        }
+        assert!(g.row_sum_defects().0 < 1e-6);
+    }
+}
+
+/// One cubic zone in a closed black box (6 x 6 patches a face), Kt L from 1e-6 to 1e4: the
+/// zone's row sums to 4 Kt V to 1e-6 (the self term is the remainder, summed in f64, stored in
+/// f32), raw and smoothed; every row conserves. The zone-to-face factor after smoothing against
+/// the independent integral: the smoothing takes it mostly from the face patches' rows (their
+/// weight, 1/36 m^2 each, is far below 4 Kt V once Kt L > 0.01), whose cells deposit
+/// `tau_in - tau_out` exactly along each cell ray; what is left is the centre-point error of the
+/// face patches against the variation of the absorbed fraction across a patch, worst where the
+/// skin depth 1/Kt is below a patch near the cube's edges. Measured worst face (3 / 6 / 9 patches
+/// a side): Kt L = 0.1: 1.1e-2 / 7.2e-3 / 5.0e-3; 1: 3.7e-2 / 1.3e-2 / 6.9e-3; 10: 6.0e-2 /
+/// 3.1e-2 / 1.9e-2 (about proportional to the patch size); 1e4: 8.5e-5. Bound 5e-2 at 6 x 6.
+/// The raw zone row's own face factor is the seed's centre-point value, good in the thin limit
+/// (6.663e-4 vs 6.664e-4 at Kt L = 1e-3) but 0.363 vs 0.446 at Kt L = 1 and 0 at 1e4 (nothing
+/// leaves the centre; a skin of the zone does): it is printed, not asserted.
+#[test]
+fn hemicube_cubic_zone_in_black_box() {
+    const KFACE: usize = 6;
+    for ktl in [1e-6, 1e-3, 0.1, 1.0, 10.0, 1e4] {
+        let mut b = Builder::new(1);
+        let faces = b.closed_box(1.0, KFACE);
+        b.medium(ZoneGrid { origin: [0.0; 3], cell: [1.0; 3], dims: [1, 1, 1] }, &[ktl]);
+        let s = hemicube(16);
+        let (raw, _) = compute(&b.e, &s, 0..b.e.element_count(), &|_| {}).unwrap();
+        let f = run(&b.e, &s);
+        let zk = b.e.patch_count();
+        let w = 4.0 * ktl;
+        for g in [&raw, &f] {
+            assert_eq!(g.weight[zk], w);
+            assert_eq!(g.escape[zk], 0.0);
+            let row: f64 = g.row(0, zk).iter().map(|&x| x as f64).sum();
+            assert!((row / w - 1.0).abs() < 1e-6, "Kt L = {ktl}: zone row / 4KtV = {}", row / w);
+            assert!(g.row_sum_defects().0 < 1e-6);
+        }
+        let exact = cube_zone_to_face(1.0, ktl);
+        let mut worst = 0.0f64;
+        for (fi, face) in faces.iter().enumerate() {
+            let got = block(&f, 0, zk..zk + 1, face.clone());
+            let rel = (got / exact - 1.0).abs();
+            worst = worst.max(rel);
+            assert!(rel < 5e-2, "Kt L = {ktl}, face {fi}: VkSj = {got:e}, integral {exact:e}, relative {rel:.2e}");
+        }
+        println!("Kt L = {ktl}: worst face {worst:.2e}; raw zone row face {:.3e} vs {exact:.3e}", block(&raw, 0, zk..zk + 1, faces[0].clone()));
+    }
+}
