@@ -15,6 +15,37 @@ pub fn rel_mae(a: &[f32], b: &[f32]) -> f64 {
     num / den
 }
 
+/// Relative RMS error against the *expected* reference, corrected for the reference's own noise:
+/// `sqrt(max(0, mean((a - b)^2 - se^2))) / mean(|b|)`, where `se` is the reference's standard
+/// error per value. `E[(a - b)^2] = (a - mu)^2 + se^2` when the reference `b` is an unbiased
+/// estimate of `mu` with variance `se^2` independent of `a`, so the sum is an unbiased estimate
+/// of the squared distance to `mu`: the curve does not level off at the reference's noise floor.
+/// Also returns the uncorrected relative RMS error.
+pub fn rel_rmse_corrected(a: &[f32], b: &[f32], se: &[f32]) -> (f64, f64) {
+    assert!(a.len() == b.len() && b.len() == se.len());
+    let n = a.len().max(1) as f64;
+    let (mut d2, mut s2, mut m) = (0.0f64, 0.0f64, 0.0f64);
+    for ((&x, &y), &s) in a.iter().zip(b).zip(se) {
+        d2 += (x as f64 - y as f64).powi(2);
+        s2 += (s as f64).powi(2);
+        m += (y as f64).abs();
+    }
+    let m = m / n;
+    (((d2 - s2).max(0.0) / n).sqrt() / m, (d2 / n).sqrt() / m)
+}
+
+/// The same correction for element radiosities: `sqrt(max(0, sum (B - B_ref)^2 - se^2) / sum B_ref^2)`
+/// over all elements and bands (bright elements weigh most; no floor is needed).
+pub fn element_rel_rms_corrected(b: &[f64], b_ref: &[f64], se: &[f64]) -> f64 {
+    assert!(b.len() == b_ref.len() && b_ref.len() == se.len());
+    let (mut d2, mut r2) = (0.0, 0.0);
+    for ((&x, &r), &s) in b.iter().zip(b_ref).zip(se) {
+        d2 += (x - r).powi(2) - s * s;
+        r2 += r * r;
+    }
+    (d2.max(0.0) / r2).sqrt()
+}
+
 /// Relative errors of element radiosities against a reference: `(max, mean, counted)` of
 /// `|B - B_ref| / B_ref` over the values whose reference exceeds `floor` times the reference
 /// mean (darker elements' relative errors are noise over nothing and are not counted).
@@ -117,5 +148,21 @@ mod tests {
         assert_eq!(kv, vec![(1, 11.0, 3.0), (5, 15.0, 15.0), (10, 20.0, 30.0)]);
         assert_eq!(break_even(10.0, 1.0, 3.0), Some(5.0));
         assert_eq!(break_even(10.0, 3.0, 1.0), None);
+    }
+    #[test]
+    fn noise_correction_removes_the_reference_floor() {
+        // Truth mu = 1 everywhere; the candidate is off by 0.01; the reference carries noise of
+        // standard error 0.05 (deterministic +-0.05 pattern, so its mean square is exactly 0.0025).
+        let n = 10_000;
+        let a = vec![1.01f32; n];
+        let b: Vec<f32> = (0..n).map(|i| if i % 2 == 0 { 1.05 } else { 0.95 }).collect();
+        let se = vec![0.05f32; n];
+        let (c, raw) = rel_rmse_corrected(&a, &b, &se);
+        assert!((c - 0.01).abs() < 1e-4, "{c}");
+        assert!((raw - (0.0025f64 + 0.0001).sqrt()).abs() < 1e-4, "{raw}");
+        let bf: Vec<f64> = b.iter().map(|&x| x as f64).collect();
+        let af: Vec<f64> = a.iter().map(|&x| x as f64).collect();
+        let sf = vec![0.05; n];
+        assert!((element_rel_rms_corrected(&af, &bf, &sf) - 0.01).abs() < 2e-4);
     }
 }

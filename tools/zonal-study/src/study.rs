@@ -1,7 +1,8 @@
 //! The study: modified scene copies, the real tools (found beside this executable), timings,
 //! errors against a converged reference, CSV, JSON and plot.
 
-use crate::metrics::{break_even, element_errors, k_views, rel_mae, rmse, time_at_error, Point};
+use crate::metrics::{break_even, element_errors, element_rel_rms_corrected, k_views, rel_mae, rel_rmse_corrected, rmse, time_at_error, Point};
+use crate::plot::{Labels, Series};
 use anyhow::{bail, Context};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
@@ -39,7 +40,7 @@ pub fn ladder(quick: bool) -> Vec<Level> {
     if quick {
         vec![l(0.25, 0.25, 256), l(0.2, 0.2, 512), l(0.125, 0.125, 1024)]
     } else {
-        vec![l(0.25, 0.25, 512), l(0.2, 0.2, 1024), l(0.125, 0.125, 2048), l(0.1, 0.1, 4096)]
+        vec![l(0.25, 0.25, 512), l(0.2, 0.2, 1024), l(0.125, 0.125, 2048), l(0.1, 0.1, 4096), l(0.0625, 0.0625, 8192)]
     }
 }
 
@@ -48,7 +49,7 @@ pub fn spp_ladder(quick: bool) -> Vec<u32> {
     if quick {
         vec![2, 8, 32]
     } else {
-        vec![4, 16, 64, 256]
+        vec![4, 16, 64, 256, 1024]
     }
 }
 
@@ -131,23 +132,25 @@ fn read_image(path: &Path, bands: &[String]) -> anyhow::Result<Vec<f32>> {
     Ok(out)
 }
 
-/// Reference radiosities per element, band-fastest, and their mean relative standard error.
-fn read_radiosity(path: &Path) -> anyhow::Result<(Vec<f64>, f64)> {
+/// Reference radiosities per element, band-fastest, their standard errors, and their mean
+/// relative standard error.
+fn read_radiosity(path: &Path) -> anyhow::Result<(Vec<f64>, Vec<f64>, f64)> {
     let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
     let v: Value = serde_json::from_str(&text).with_context(|| format!("{}", path.display()))?;
-    let mut out = vec![];
+    let (mut out, mut ses) = (vec![], vec![]);
     let (mut rel, mut n) = (0.0, 0);
     for e in v["elements"].as_array().context("no elements")? {
         for (b, s) in e["radiosity"].as_array().context("no radiosity")?.iter().zip(e["stderr"].as_array().context("no stderr")?) {
             let (b, s) = (b.as_f64().unwrap_or(f64::NAN), s.as_f64().unwrap_or(f64::NAN));
             out.push(b);
+            ses.push(s);
             if b > 0.0 {
                 rel += s / b;
                 n += 1;
             }
         }
     }
-    Ok((out, rel / n.max(1) as f64))
+    Ok((out, ses, rel / n.max(1) as f64))
 }
 
 /// Runs the study.
@@ -160,7 +163,10 @@ pub fn run(a: &StudyArgs) -> anyhow::Result<()> {
     let scene_dir = std::fs::canonicalize(if scene_dir.as_os_str().is_empty() { Path::new(".") } else { &scene_dir })?;
     let bands: Vec<String> = scene["bands"].as_array().context("scene has no bands")?.iter().filter_map(|b| b["name"].as_str().map(String::from)).collect();
     let view = scene["cameras"][0]["name"].as_str().context("the study needs a camera in `cameras` (the first one is measured)")?.to_string();
-    let max_px = a.quick.then_some(64);
+    // Images at most 64 (quick) or 96 pixels on a side: the reference's cost is per pixel and the
+    // error measures are means over pixels, so a smaller image measures the same thing with a
+    // lower noise floor of the converged reference for the same time.
+    let max_px = Some(if a.quick { 64 } else { 96 });
     std::fs::create_dir_all(&a.out).with_context(|| format!("{}", a.out.display()))?;
     let levels = ladder(a.quick);
     let mut rows: Vec<Value> = vec![];
@@ -187,10 +193,11 @@ pub fn run(a: &StudyArgs) -> anyhow::Result<()> {
     // The converged reference on the finest elements (a homogeneous or grid medium is the same
     // scene at every zone size only when the grid is exact; the finest is the closest).
     let (_, fine_scene, fine_el, _) = zonal.last().context("empty ladder")?.clone();
-    let ref_spp = a.reference_spp.unwrap_or(if a.quick { 128 } else { 1024 });
+    let ref_spp = a.reference_spp.unwrap_or(if a.quick { 256 } else { 4096 });
     let conv = a.out.join("reference-converged");
     let t_conv = tools.run("zonal-reference", &["--scene", p(&fine_scene), "--elements", p(&fine_el), "--images", p(&conv), "--spp", &ref_spp.to_string(), "--seed", "1"])?;
     let ref_img = read_image(&zonal_renderer::stage::frame_path(&conv, &view, 0, "exr"), &bands)?;
+    let ref_se = read_image(&zonal_renderer::stage::frame_path(&conv, &view, 0, "stderr.exr"), &bands)?;
     // The reference ladder, with other seeds than the converged one.
     let mut ref_curve = vec![];
     for (k, spp) in spp_ladder(a.quick).into_iter().enumerate() {
@@ -198,20 +205,24 @@ pub fn run(a: &StudyArgs) -> anyhow::Result<()> {
         let secs = tools.run("zonal-reference", &["--scene", p(&fine_scene), "--elements", p(&fine_el), "--images", p(&d), "--spp", &spp.to_string(), "--seed", &(100 + k).to_string()])?;
         let img = read_image(&zonal_renderer::stage::frame_path(&d, &view, 0, "exr"), &bands)?;
         let (e_rmse, e_rel) = (rmse(&img, &ref_img), rel_mae(&img, &ref_img));
-        ref_curve.push(Point { seconds: secs, error: e_rel });
-        rows.push(json!({"method": "reference", "spp": spp, "seconds_total": secs, "image_rmse": e_rmse, "image_rel_mae": e_rel}));
+        let (e_rrms, e_rrms_raw) = rel_rmse_corrected(&img, &ref_img, &ref_se);
+        ref_curve.push((Point { seconds: secs, error: e_rel }, format!("{spp} spp")));
+        rows.push(json!({"method": "reference", "spp": spp, "seconds_total": secs, "image_rmse": e_rmse, "image_rel_mae": e_rel,
+            "image_rel_rmse": e_rrms, "image_rel_rmse_raw": e_rrms_raw}));
     }
     // Zonal errors: images against the converged reference, radiosities against reference
     // estimates for the same elements.
     let rad_samples = if a.quick { 128 } else { 1024 };
+    let ref_points: Vec<Point> = ref_curve.iter().map(|p| p.0).collect();
     let mut zonal_curve = vec![];
     let mut kv = vec![];
     for (i, (d, sc, el, t)) in zonal.iter().enumerate() {
         let img = read_image(&zonal_renderer::stage::frame_path(&d.join("images"), &view, 0, "exr"), &bands)?;
         let (e_rmse, e_rel) = (rmse(&img, &ref_img), rel_mae(&img, &ref_img));
+        let (e_rrms, e_rrms_raw) = rel_rmse_corrected(&img, &ref_img, &ref_se);
         let rad = d.join("reference-radiosity.json");
         tools.run("zonal-reference", &["--scene", p(sc), "--elements", p(el), "--images", p(&d.join("reference-radiosity")), "--no-images", "--radiosity", p(&rad), "--radiosity-samples", &rad_samples.to_string(), "--seed", "7"])?;
-        let (b_ref, ref_noise) = read_radiosity(&rad)?;
+        let (b_ref, b_se, ref_noise) = read_radiosity(&rad)?;
         let mut b = vec![0.0; b_ref.len()];
         for (bi, name) in bands.iter().enumerate() {
             let s = zonal_format::solution::read(&d.join(format!("solution-{name}.zsol")), None)?;
@@ -220,22 +231,24 @@ pub fn run(a: &StudyArgs) -> anyhow::Result<()> {
             }
         }
         let (mx, mean, counted) = element_errors(&b, &b_ref, 0.01);
+        let e_rms = element_rel_rms_corrected(&b, &b_ref, &b_se);
         let total: f64 = t.iter().sum();
-        zonal_curve.push(Point { seconds: total, error: e_rel });
         let lv = levels[i];
+        zonal_curve.push((Point { seconds: total, error: e_rel }, format!("{} m, {} rays", lv.patch_size, lv.rays)));
         rows.push(json!({"method": "zonal", "level": i, "patch_size": lv.patch_size, "zone_size": lv.zone_size, "rays_per_element": lv.rays,
             "elements": b.len() / bands.len().max(1), "seconds_voxelize": t[0], "seconds_formfactors": t[1], "seconds_solve": t[2], "seconds_render": t[3],
-            "seconds_total": total, "image_rmse": e_rmse, "image_rel_mae": e_rel, "element_max_rel": mx, "element_mean_rel": mean, "elements_counted": counted,
+            "seconds_total": total, "image_rmse": e_rmse, "image_rel_mae": e_rel,
+            "image_rel_rmse": e_rrms, "image_rel_rmse_raw": e_rrms_raw, "element_rel_rms": e_rms, "element_max_rel": mx, "element_mean_rel": mean, "elements_counted": counted,
             "reference_radiosity_rel_stderr": ref_noise}));
         let setup = t[0] + t[1] + t[2];
-        let ref_t = time_at_error(&ref_curve, e_rel);
+        let ref_t = time_at_error(&ref_points, e_rel);
         let ks = [1u32, 2, 5, 10, 20, 60, 100, 1000];
         kv.push(json!({"level": i, "image_rel_mae": e_rel, "setup_seconds": setup, "render_seconds": t[3], "reference_seconds_per_view": ref_t,
             "break_even_views": ref_t.and_then(|r| break_even(setup, t[3], r)),
             "table": ref_t.map(|r| k_views(setup, t[3], r, &ks).into_iter().map(|(k, z, r)| json!({"views": k, "zonal_seconds": z, "reference_seconds": r})).collect::<Vec<_>>())}));
     }
     // Outputs.
-    let cols = ["method", "level", "patch_size", "zone_size", "rays_per_element", "spp", "elements", "seconds_voxelize", "seconds_formfactors", "seconds_solve", "seconds_render", "seconds_total", "image_rmse", "image_rel_mae", "element_max_rel", "element_mean_rel", "elements_counted", "reference_radiosity_rel_stderr"];
+    let cols = ["method", "level", "patch_size", "zone_size", "rays_per_element", "spp", "elements", "seconds_voxelize", "seconds_formfactors", "seconds_solve", "seconds_render", "seconds_total", "image_rmse", "image_rel_mae", "image_rel_rmse", "image_rel_rmse_raw", "element_rel_rms", "element_max_rel", "element_mean_rel", "elements_counted", "reference_radiosity_rel_stderr"];
     let mut csv = cols.join(",") + "\n";
     for r in &rows {
         let cells: Vec<String> = cols.iter().map(|c| match &r[*c] { Value::Null => String::new(), Value::String(s) => s.clone(), v => v.to_string() }).collect();
@@ -251,12 +264,45 @@ pub fn run(a: &StudyArgs) -> anyhow::Result<()> {
         }
     }
     zonal_format::atomic::write_bytes_atomic(&a.out.join("study-kviews.csv"), kcsv.as_bytes())?;
-    let (xr, yr) = crate::plot::plot(&a.out.join("study.png"), &[("zonal", plotters::style::BLUE, zonal_curve), ("reference", plotters::style::RED, ref_curve)])?;
+    let name = a.scene.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let (w, h) = fine_cam_size(&fine_scene)?;
+    let title = format!("{name}: error against run time ({w} x {h} px, view {view})");
+    let series = [
+        Series { name: "zonal (voxelize + factors + solve + render)".into(), colour: plotters::style::RGBColor(20, 80, 200), points: zonal_curve },
+        Series { name: "Monte Carlo reference".into(), colour: plotters::style::RGBColor(210, 30, 30), points: ref_curve },
+    ];
+    // The converged reference's own expected relative MAE against the truth (Gaussian noise of
+    // standard error se has E|n| = sqrt(2/pi) se): measured errors near it are not resolved.
+    let floor = (2.0 / std::f64::consts::PI).sqrt() * ref_se.iter().map(|&x| x as f64).sum::<f64>() / ref_img.iter().map(|&x| (x as f64).abs()).sum::<f64>();
+    let labels = Labels { title: &title, x: "wall-clock seconds for one view", y: "image relative mean absolute error", floor: Some((floor, format!("noise of the converged reference ({ref_spp} spp)"))) };
+    let (xr, yr) = crate::plot::plot(&a.out.join("study.png"), &labels, &series)?;
     let doc = json!({"scene": a.scene, "quick": a.quick, "view": view, "bands": bands, "reference_spp": ref_spp, "reference_seconds": t_conv,
-        "rows": rows, "k_views": kv, "plot": {"file": "study.png", "x": "seconds (log)", "y": "image relative MAE (log)", "x_range": xr, "y_range": yr, "zonal": "blue", "reference": "red"}});
+        "rows": rows, "k_views": kv, "reference_noise_rel_mae": floor,
+        "plot": {"file": "study.png", "x": "seconds (log)", "y": "image_rel_mae (log)", "x_range": xr, "y_range": yr, "zonal": "blue", "reference": "red"}});
     zonal_format::atomic::write_bytes_atomic(&a.out.join("study.json"), (serde_json::to_string_pretty(&doc)? + "\n").as_bytes())?;
+    print_table(&rows);
     eprintln!("zonal-study: wrote {}/study.csv, study-kviews.csv, study.json, study.png", a.out.display());
     Ok(())
+}
+
+/// Width and height of the first camera of the scene copy at `path`.
+fn fine_cam_size(path: &Path) -> anyhow::Result<(u64, u64)> {
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(path)?)?;
+    Ok((v["cameras"][0]["width"].as_u64().unwrap_or(0), v["cameras"][0]["height"].as_u64().unwrap_or(0)))
+}
+
+/// The rows as an aligned table on stdout (the data; logs go to stderr).
+fn print_table(rows: &[Value]) {
+    println!("{:<10} {:>22} {:>10} {:>15} {:>15} {:>13}", "method", "setting", "seconds", "image_rel_rmse", "image_rel_mae", "element_rms");
+    for r in rows {
+        let setting = if r["method"] == "zonal" {
+            format!("{} m / {} m / {} rays", r["patch_size"], r["zone_size"], r["rays_per_element"])
+        } else {
+            format!("{} spp", r["spp"])
+        };
+        let f = |k: &str| r[k].as_f64().map(|x| format!("{x:.4}")).unwrap_or_default();
+        println!("{:<10} {:>22} {:>10} {:>15} {:>15} {:>13}", r["method"].as_str().unwrap_or(""), setting, f("seconds_total"), f("image_rel_rmse"), f("image_rel_mae"), f("element_rel_rms"));
+    }
 }
 
 #[cfg(test)]
