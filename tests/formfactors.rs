@@ -1,5 +1,6 @@
-//! zonal-formfactors end to end: sharded (`--rows`) + `merge` equals an unsharded run exactly,
-//! the report has the fields, a second run is "up to date".
+//! zonal-formfactors end to end: sharded (`--rows`) + `merge` equals an unsharded run exactly and
+//! is "up to date" for the unsharded command, the report has the fields, a second run is
+//! "up to date".
 
 use crate::util;
 use zonal_core::{DVec3, Elements, ZoneGrid, NO_VERTEX, VACUUM};
@@ -70,6 +71,26 @@ fn shards_merge_to_the_unsharded_factors_and_reports_are_complete() {
     assert_eq!(w.g(0), m.g(0));
     assert_eq!(w.weight(0), m.weight(0));
     assert_eq!(w.escape(0), m.escape(0));
+    // The merged file stands for the unsharded run: same input hash and settings, so the
+    // unsharded command finds it current (and recomputes nothing).
+    assert_eq!(w.artifact.meta().input_hash, m.artifact.meta().input_hash);
+    assert_eq!(w.settings(), m.settings());
+    assert_eq!(w.settings().unwrap()["method"], "rays");
+    drop(m);
+    let o = run(args("merged.zff", None));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("up to date"), "{}", String::from_utf8_lossy(&o.stderr));
+    // Shards made with other settings (another seed) do not merge.
+    let mut sc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(scene).unwrap()).unwrap();
+    sc["discretisation"]["formfactors"]["seed"] = serde_json::json!(12345);
+    std::fs::write(d.join("seed.json"), serde_json::to_string(&sc).unwrap()).unwrap();
+    // The scene's camera paths are files beside it.
+    for f in sc["camera_paths"].as_array().into_iter().flatten().filter_map(|v| v["file"].as_str()) {
+        std::fs::copy(util::root().join("scenes").join(f), d.join(f)).unwrap();
+    }
+    util::run_ok(d, "zonal-formfactors", &["--scene", "seed.json", "--elements", "elements.zel", "-o", "c.zff", "--rows", "10..32", "--quiet"]);
+    let o = util::run(d, "zonal-formfactors", &["merge", "-o", "y.zff", "a.zff", "c.zff"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("other settings"), "{}", String::from_utf8_lossy(&o.stderr));
     let rep = util::read_json(&d.join("whole.zff.report.json"));
     for k in ["method", "seconds", "rays", "rays_per_second", "grid_steps", "row_sum_defect_max", "row_sum_defect_mean", "reciprocity_defect_max_before", "reciprocity_defect_max_after", "standard_error_estimate", "matrices", "left_out"] {
         assert!(rep.get(k).is_some(), "report lacks {k}: {rep}");
@@ -83,4 +104,115 @@ fn shards_merge_to_the_unsharded_factors_and_reports_are_complete() {
     let o = util::run(d, "zonal-formfactors", &["merge", "-o", "x.zff", "whole.zff"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("not a shard"));
+}
+
+/// Total exchange areas between the scene's surfaces (`[s * ns + t]`, SiSj summed over the
+/// patches of surfaces s and t) and from the medium to each surface (VkSj summed over all zones
+/// and the surface's patches), from a factors file.
+fn totals(e: &Elements, path: &std::path::Path) -> (usize, Vec<f64>, Vec<f64>) {
+    let f = zonal_format::factors::Factors::open(path, None).unwrap();
+    let g = f.g(0);
+    let (p, n) = (e.patch_count(), e.element_count());
+    let ns = e.patch_surface.iter().max().map_or(0, |&s| s as usize + 1);
+    let mut ss = vec![0.0; ns * ns];
+    let mut vs = vec![0.0; ns];
+    for i in 0..p {
+        let si = e.patch_surface[i] as usize;
+        for j in 0..p {
+            ss[si * ns + e.patch_surface[j] as usize] += g[i * n + j] as f64;
+        }
+    }
+    for k in p..n {
+        for j in 0..p {
+            vs[e.patch_surface[j] as usize] += g[k * n + j] as f64;
+        }
+    }
+    (ns, ss, vs)
+}
+
+/// `int int exp(-kt r) cos cos / (pi r^2)` between two directly opposed unit squares at distance
+/// 1: `4 int int (1-u)(1-v) exp(-kt r) / (pi r^4)`, `r^2 = u^2 + v^2 + 1`, midpoint rule on a
+/// 400 x 400 grid (smooth integrand: error ~ 1e-6 relative).
+fn opposed_unit_squares_with_medium(kt: f64) -> f64 {
+    let n = 400;
+    let mut s = 0.0;
+    for i in 0..n {
+        let u = (i as f64 + 0.5) / n as f64;
+        for j in 0..n {
+            let v = (j as f64 + 0.5) / n as f64;
+            let r2 = u * u + v * v + 1.0;
+            s += (1.0 - u) * (1.0 - v) * (-kt * r2.sqrt()).exp() / (std::f64::consts::PI * r2 * r2);
+        }
+    }
+    4.0 * s / (n * n) as f64
+}
+
+/// cornell-fog through the real tools: `rays` at the scene's defaults (4096 rays an element) and
+/// `hemicube` at resolution 32 (a scene copy sets it; 3072 cells a patch, 6144 a zone).
+///
+/// Independent check: the left and right walls (surfaces 3, 4) are opposed unit squares at
+/// distance 1 in the homogeneous fog (Kt 1.5) with nothing between them: SiSj = 0.0381948. The
+/// hemicube's raw patch rows (a `--rows 0..N` shard: not smoothed) give it to about 2.5e-3
+/// (measured +1.0e-3 / +2.5e-3 for the two directions; bound 5e-3: aliasing ~ 0.1 / res and the
+/// midpoint rule of 0.1 m patches); rays within 2e-3 (measured 4e-4).
+///
+/// After smoothing the hemicube's wall-to-wall factors are higher than the rays' by up to 1.1e-2
+/// (opposite walls; 2e-3..5e-3 for adjacent ones), the same at res 32, 64 and 128, so not
+/// aliasing. Cause: the zone rows are the seed's centre-point values, and from a zone's centre the
+/// rays run further through the zone itself than from its average point (the distance to the
+/// zone's boundary is a concave function of the start point): their VkSj are about 1 % low
+/// (raw fog-to-wall 0.559 vs the rays' 0.565; the single cubic zone test shows -1.7 % at Kt L =
+/// 0.1). The least-squares smoothing takes the patch-zone pairs mostly from the accurate patch
+/// rows but must keep every zone row's sum, and the mismatch moves into the patches' SiSj. So the
+/// stated agreement: wall pairs within 1.5e-2, fog-to-wall totals within 1e-2 (measured at most
+/// 4.0e-3); both files conserve every row to 1e-6.
+#[test]
+fn hemicube_and_rays_agree_on_cornell_fog() {
+    let res = 32;
+    let dir = util::tempdir("formfactors-hemicube");
+    let d = dir.path();
+    let src = util::root().join("scenes/cornell-fog.json");
+    let mut scene: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&src).unwrap()).unwrap();
+    scene["discretisation"]["formfactors"] = serde_json::json!({ "method": "hemicube", "hemicube_resolution": res });
+    std::fs::write(d.join("hemicube.json"), serde_json::to_string_pretty(&scene).unwrap()).unwrap();
+    std::fs::copy(util::root().join("scenes/dolly-60.json"), d.join("dolly-60.json")).unwrap();
+    let src = src.to_str().unwrap();
+    util::run_ok(d, "zonal-voxelize", &["--scene", src, "-o", "elements.zel", "--quiet"]);
+    util::run_ok(d, "zonal-formfactors", &["--scene", src, "--elements", "elements.zel", "-o", "rays.zff", "--quiet"]);
+    util::run_ok(d, "zonal-formfactors", &["--scene", "hemicube.json", "--elements", "elements.zel", "-o", "hemicube.zff", "--quiet"]);
+    // --method on the command line names the same method: same hash, up to date.
+    let o = util::run_ok(d, "zonal-formfactors", &["--scene", "hemicube.json", "--elements", "elements.zel", "-o", "hemicube.zff", "--quiet", "--method", "hemicube"]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("up to date"));
+    let rep = util::read_json(&d.join("hemicube.zff.report.json"));
+    assert_eq!(rep["method"], "hemicube");
+    assert_eq!(rep["hemicube_resolution"], res);
+    assert_eq!(rep["hemicube_cells_per_patch"], res * res + 4 * res * res / 2);
+    assert_eq!(rep["cube_cells_per_zone"], 6 * res * res);
+    assert!(rep["standard_error_estimate"].is_null());
+    assert!(rep["row_sum_defect_max"].as_f64().unwrap() < 1e-6);
+    assert_eq!(rep["reciprocity_defect_max_after"].as_f64().unwrap(), 0.0);
+    let e = zonal_format::elements::read(&d.join("elements.zel"), None).unwrap().elements;
+    let all = format!("0..{}", e.element_count());
+    util::run_ok(d, "zonal-formfactors", &["--scene", "hemicube.json", "--elements", "elements.zel", "-o", "raw.zff", "--quiet", "--rows", &all]);
+    let (ns, rs, rv) = totals(&e, &d.join("rays.zff"));
+    let (_, hs, hv) = totals(&e, &d.join("hemicube.zff"));
+    let (_, xs, _) = totals(&e, &d.join("raw.zff"));
+    // The five walls are surfaces 0..5 (floor, ceiling, back, left, right); 5 is the light.
+    assert_eq!(ns, 6);
+    let exact = opposed_unit_squares_with_medium(1.5);
+    assert!((opposed_unit_squares_with_medium(0.0) / 0.199825 - 1.0).abs() < 1e-5);
+    for (what, v, tol) in [("hemicube raw 3->4", xs[3 * ns + 4], 5e-3), ("hemicube raw 4->3", xs[4 * ns + 3], 5e-3), ("rays", rs[3 * ns + 4], 2e-3)] {
+        println!("left-right {what}: {v:.6} exact {exact:.6} ({:+.2e})", v / exact - 1.0);
+        assert!((v / exact - 1.0).abs() < tol, "left-right wall {what}: {v}, exact {exact}");
+    }
+    for s in 0..5 {
+        for t in s + 1..5 {
+            let (a, b) = (rs[s * ns + t], hs[s * ns + t]);
+            println!("walls {s}-{t}: rays {a:.5} hemicube {b:.5} ({:+.2e})", b / a - 1.0);
+            assert!((b / a - 1.0).abs() < 1.5e-2, "walls {s}-{t}: rays {a}, hemicube {b}");
+        }
+        let (a, b) = (rv[s], hv[s]);
+        println!("fog-wall {s}: rays {a:.5} hemicube {b:.5} ({:+.2e})", b / a - 1.0);
+        assert!((b / a - 1.0).abs() < 1e-2, "fog to wall {s}: rays {a}, hemicube {b}");
+    }
 }

@@ -13,7 +13,9 @@ use zonal_formfactor::{Method, RawRows, Settings};
 const TOOL: &str = "zonal-formfactors";
 const SHARD_SUFFIX: &str = "-shard";
 
-/// The input hash: geometry hash of the elements, estimator settings, row range.
+/// The input hash: geometry hash of the elements, estimator settings, row range. A merge of shards
+/// that cover every row gets the hash of the unsharded run (rows `0..N`), rebuilt from the
+/// settings each shard records (`info.settings`, [`settings_json`]).
 fn input_hash(geometry_hash: &str, s: &Settings, rows: std::ops::Range<usize>) -> InputHash {
     let mut h = Hasher::new("zonal-formfactors v1");
     h.str(geometry_hash).str(s.method.name());
@@ -23,6 +25,29 @@ fn input_hash(geometry_hash: &str, s: &Settings, rows: std::ops::Range<usize>) -
     };
     h.u64(rows.start as u64).u64(rows.end as u64);
     h.finish()
+}
+
+/// The settings the factors depend on, as recorded in every factors file (`info.settings`): the
+/// method and that method's own settings (the same as enter [`input_hash`]).
+fn settings_json(s: &Settings) -> serde_json::Value {
+    match s.method {
+        Method::Rays => serde_json::json!({ "method": s.method.name(), "rays_per_element": s.rays_per_element, "seed": s.seed }),
+        Method::Hemicube => serde_json::json!({ "method": s.method.name(), "hemicube_resolution": s.hemicube_resolution }),
+    }
+}
+
+/// The inverse of [`settings_json`]; `None` for a value it did not write.
+fn settings_from_json(v: &serde_json::Value) -> Option<Settings> {
+    let method = Method::from_name(v.get("method")?.as_str()?)?;
+    let mut s = Settings { method, ..Settings::default() };
+    match method {
+        Method::Rays => {
+            s.rays_per_element = u32::try_from(v.get("rays_per_element")?.as_u64()?).ok()?;
+            s.seed = v.get("seed")?.as_u64()?;
+        }
+        Method::Hemicube => s.hemicube_resolution = u32::try_from(v.get("hemicube_resolution")?.as_u64()?).ok()?,
+    }
+    (settings_json(&s) == *v).then_some(s)
 }
 
 fn parse_rows(text: &str, n: usize) -> Result<std::ops::Range<usize>> {
@@ -76,7 +101,17 @@ pub fn run(a: &RunArgs) -> Result<()> {
     pb.finish_and_clear();
     let mut report = Report::new(TOOL);
     report.set("method", method.name());
-    report.set("rays_per_element", settings.rays_per_element).set("seed", settings.seed);
+    match method {
+        Method::Rays => {
+            report.set("rays_per_element", settings.rays_per_element).set("seed", settings.seed);
+        }
+        Method::Hemicube => {
+            let res = settings.hemicube_resolution;
+            report.set("hemicube_resolution", res);
+            report.set("hemicube_cells_per_patch", zonal_formfactor::hemicube::hemicube_cells(res).len());
+            report.set("cube_cells_per_zone", if e.zone_count() > 0 { 6 * (res as u64) * (res as u64) } else { 0 });
+        }
+    }
     report.set("rays", stats.rays).set("grid_steps", stats.grid_steps);
     report.set("rays_per_second", if stats.seconds > 0.0 { stats.rays as f64 / stats.seconds } else { 0.0 });
     report.set("estimate_seconds", stats.seconds);
@@ -94,7 +129,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
         let sm = zonal_formfactor::smooth::smooth(&mut f);
         add_smooth(&mut report, &sm);
     }
-    finish(out, &ef.info.geometry_hash, hash, &e.bands, &f, method.name(), shard, report, t0)
+    finish(out, &ef.info.geometry_hash, hash, &e.bands, &f, &settings_json(&settings), shard, report, t0)
 }
 
 fn add_smooth(report: &mut Report, sm: &zonal_formfactor::smooth::SmoothStats) {
@@ -104,7 +139,8 @@ fn add_smooth(report: &mut Report, sm: &zonal_formfactor::smooth::SmoothStats) {
 }
 
 #[allow(clippy::too_many_arguments)]
-fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], f: &RawRows, method: &str, shard: bool, mut report: Report, t0: std::time::Instant) -> Result<()> {
+fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], f: &RawRows, settings: &serde_json::Value, shard: bool, mut report: Report, t0: std::time::Instant) -> Result<()> {
+    let method = settings["method"].as_str().unwrap_or("?");
     let (dmax, dmean) = f.row_sum_defects();
     report.set("row_sum_defect_max", dmax).set("row_sum_defect_mean", dmean);
     report.set("matrices", f.matrices).set("patches", f.patches).set("zones", f.zones);
@@ -118,7 +154,7 @@ fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], f:
         row_end: f.rows.end as u64,
         elements_geometry_hash: geometry_hash.to_string(),
     };
-    zonal_format::factors::write(out, &zonal_cli::writer(TOOL), hash, bands, &info, &f.g, &f.weight, &f.escape)?;
+    zonal_format::factors::write_with_settings(out, &zonal_cli::writer(TOOL), hash, bands, &info, Some(settings), &f.g, &f.weight, &f.escape)?;
     report.write(out, t0.elapsed().as_secs_f64()).with_context(|| format!("{}: cannot write the report", out.display()))?;
     Ok(())
 }
@@ -127,7 +163,7 @@ fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], f:
 pub fn merge(out: &Path, shards: &[PathBuf], _quiet: bool) -> Result<()> {
     let t0 = std::time::Instant::now();
     let mut parts = vec![];
-    let mut first: Option<(FactorsInfo, Vec<String>, String)> = None;
+    let mut first: Option<(FactorsInfo, Vec<String>, String, Option<serde_json::Value>)> = None;
     for p in shards {
         let fa = Factors::open(p, None)?;
         let info = fa.info.clone();
@@ -135,12 +171,16 @@ pub fn merge(out: &Path, shards: &[PathBuf], _quiet: bool) -> Result<()> {
             bail!("{}: not a shard (method {:?}); merge joins files made with --rows", p.display(), info.method);
         };
         let bands = fa.artifact.meta().bands.clone();
-        if let Some((f0, b0, m0)) = &first {
+        let settings = fa.settings().cloned();
+        if let Some((f0, b0, m0, s0)) = &first {
             if f0.elements_geometry_hash != info.elements_geometry_hash || *b0 != bands || m0 != method {
                 bail!("{}: made from other elements, bands or method than {}; recompute the shards from one ELEMENTS file", p.display(), shards[0].display());
             }
+            if *s0 != settings {
+                bail!("{}: made with other settings than {} ({} vs {}); recompute the shards with one scene's discretisation.formfactors", p.display(), shards[0].display(), settings.map_or("none recorded".into(), |s| s.to_string()), s0.as_ref().map_or("none recorded".into(), |s| s.to_string()));
+            }
         } else {
-            first = Some((info.clone(), bands, method.to_string()));
+            first = Some((info.clone(), bands, method.to_string(), settings));
         }
         let m = info.matrices as usize;
         parts.push(RawRows {
@@ -154,21 +194,28 @@ pub fn merge(out: &Path, shards: &[PathBuf], _quiet: bool) -> Result<()> {
             escape: (0..m).flat_map(|k| fa.escape(k).to_vec()).collect(),
         });
     }
-    let (info0, bands, method) = first.ok_or_else(|| anyhow!("merge: give at least one shard"))?;
+    let (info0, bands, method, settings) = first.ok_or_else(|| anyhow!("merge: give at least one shard"))?;
     let mut f = zonal_formfactor::merge(parts)?;
     let sm = zonal_formfactor::smooth::smooth(&mut f);
     let mut report = Report::new(TOOL);
     report.set("method", method.as_str()).set("merged_shards", shards.len());
     add_smooth(&mut report, &sm);
-    // The merged file's hash covers the geometry and the sorted shard hashes (which cover the
-    // settings and row ranges). It differs from an unsharded run's hash, so an unsharded run does
-    // not take a merged file as current; the factors themselves are identical.
-    let mut h = Hasher::new("zonal-formfactors merge v1");
-    h.str(&info0.elements_geometry_hash);
-    let mut hs: Vec<String> = shards.iter().map(|p| Factors::open(p, None).map(|f| f.artifact.meta().input_hash.clone())).collect::<Result<_, _>>()?;
-    hs.sort();
-    for x in &hs {
-        h.str(x);
-    }
-    finish(out, &info0.elements_geometry_hash, h.finish(), &bands, &f, &method, false, report, t0)
+    // The merged file stands for the unsharded run: the same factors (bit for bit) and, rebuilt
+    // from the settings every shard records, the same input hash, so that the unsharded command
+    // finds it up to date. Shards from before `info.settings` fall back to a hash of the geometry
+    // and the sorted shard hashes (an unsharded run then recomputes).
+    let (hash, settings) = match settings.as_ref().and_then(settings_from_json) {
+        Some(s) => (input_hash(&info0.elements_geometry_hash, &s, 0..f.n()), settings_json(&s)),
+        None => {
+            let mut h = Hasher::new("zonal-formfactors merge v1");
+            h.str(&info0.elements_geometry_hash);
+            let mut hs: Vec<String> = shards.iter().map(|p| Factors::open(p, None).map(|f| f.artifact.meta().input_hash.clone())).collect::<Result<_, _>>()?;
+            hs.sort();
+            for x in &hs {
+                h.str(x);
+            }
+            (h.finish(), serde_json::json!({ "method": method }))
+        }
+    };
+    finish(out, &info0.elements_geometry_hash, hash, &bands, &f, &settings, false, report, t0)
 }
