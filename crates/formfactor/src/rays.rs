@@ -7,7 +7,8 @@
 //!
 //! From every element, rays leave from stratified points (uniform in area on a patch, uniform in
 //! volume in a zone's cell) in stratified directions (cosine-distributed about a patch's normal,
-//! uniform over the sphere from a zone). Each ray is traced to its first surface hit through the
+//! uniform over the sphere from a zone); each ray's start point and direction are one joint
+//! Owen-scrambled Sobol' point ([`crate::sampling`] says why joint, with measurements). Each ray is traced to its first surface hit through the
 //! BVH; the zone grid is walked up to that hit with the 3D-DDA, accumulating optical depth per
 //! band matrix, and the ray deposits `w (tau_in - tau_out)` in every zone it crosses (its own zone
 //! included: that is the self term `VkVk`) and `w tau_hit` on the patch it hits, on its front; on a
@@ -169,7 +170,7 @@ pub(crate) fn row_weights(t: &Transport, i: usize) -> Vec<f64> {
 /// Shoots row `i`'s rays into `s` (fractions of the ray count).
 fn shoot_row(t: &Transport, st: &Settings, i: usize, s: &mut Scratch) {
     let nr = st.rays_per_element;
-    let smp = RowSampler::new(st.seed, i as u64, nr);
+    let smp = RowSampler::new(st.seed, i as u64);
     let w = 1.0 / nr as f64;
     if i < t.p {
         let corners: Vec<DVec3> = t.e.patch_corners(i).collect();

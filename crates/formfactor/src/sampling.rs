@@ -1,12 +1,26 @@
 //! Stratified sample points: Owen-scrambled Sobol' points and the maps that take the unit square
 //! to patches, the cosine-weighted hemisphere and the sphere.
 //!
-//! Why Sobol' with Owen scrambling: the first `2^m` points of every two-dimensional projection
-//! (position, direction) form a (0, m, 2)-net, so each patch is stratified in position and in
-//! projected solid angle at once, and the nested uniform scramble (Owen 1995, in the hash-based
-//! form of Burley 2020) keeps the estimate unbiased and makes rows independent of each other.
-//! Each dimension of each row is scrambled with its own seed derived from `(seed, row, dim)`, so a
-//! row's rays do not depend on which thread or shard computes it.
+//! Why Sobol' with Owen scrambling: a ray is one point of the 4D (patch) or 5D (zone) scrambled
+//! Sobol' sequence, its direction from dimensions 0 and 1 (the first `2^m` of which form a
+//! (0, m, 2)-net: stratified in projected solid angle), its start point from dimensions 2, 3 (and
+//! 4 in a zone). The nested uniform scramble (Owen 1995, in the hash-based form of Burley 2020)
+//! keeps every point uniform, so the estimate is unbiased, and makes rows independent of each
+//! other. Each dimension of each row is scrambled with its own seed derived from
+//! `(seed, row, dim)`, so a row's rays do not depend on which thread or shard computes it.
+//!
+//! Why one joint point and not a direction net paired at random with a position net ("padding",
+//! which an earlier version did, so that both 2D projections were (0, m, 2)-nets): the pairing
+//! leaves the part of the integrand that depends on position and direction jointly (where the
+//! target's outline, seen from the patch, moves as the start point moves; the deposit
+//! `1 - exp(-Kt l)` along chords of a zone) at the plain Monte Carlo rate. Measured at 4096 rays
+//! an element, seeds 0..8 (`examples/spread.rs`, standard deviation over seeds of the smoothed
+//! factor, relative): 64 sliver triangles a coaxial disk (r = h) 2.4e-3 padded, 5.0e-4 joint;
+//! parallel unit squares of 16 x 16 patches at d = 0.5, 1, 2: 2.5e-4, 3.6e-4, 9.1e-4 padded,
+//! 1.4e-4, 2.7e-4, 5.1e-4 joint; the face patches' rows of a cubic zone (Kt L = 1, 3 x 3 patches a
+//! face): 4.1e-3 padded, 1.1e-4 joint. Padding also gave heavy tails (kurtosis 5 over rows at
+//! d = 1; 3.1 joint) from its weak hashed permutation. Neither is biased (means over 48 seeds
+//! within 3e-5 of the exact factors).
 
 use glam::DVec3;
 
@@ -85,50 +99,25 @@ pub fn mix64(mut z: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-/// A bijection of `0..n` from a hash, by cycle-walking a bijection of `0..2^b >= n`.
-fn permute(mut i: u32, n: u32, seed: u32) -> u32 {
-    if n <= 1 {
-        return 0;
-    }
-    let bits = 32 - (n - 1).leading_zeros();
-    let mask = if bits == 32 { u32::MAX } else { (1u32 << bits) - 1 };
-    let half = bits.div_ceil(2);
-    loop {
-        // Each step is a bijection modulo 2^bits.
-        i ^= seed & mask;
-        i = i.wrapping_mul(0x9e37_79b1 | 1) & mask;
-        i ^= i >> half;
-        i = i.wrapping_mul((seed >> 8) | 1) & mask;
-        i ^= i >> half;
-        if i < n {
-            return i;
-        }
-    }
-}
-
 /// The scrambled sample points of one row: `(seed, row)` fixes every point.
 ///
-/// Positions use Sobol' dimensions 0, 1 (and 2 for zones) of point `index`; directions use
-/// dimensions 0, 1 of point `perm(index)`, a hashed permutation of `0..n`, each with its own Owen
-/// scramble ("padding", Burley 2020). For `n = 2^m` both the positions and the directions are
-/// then (0, m, 2)-nets (every elementary interval of area 1/n holds one point), which dimensions
-/// 2, 3 of one Sobol' point would not be, while the pairing of positions with directions is random.
+/// Point `index` is the Owen-scrambled 5D Sobol' point `index`: [`RowSampler::direction`] gives
+/// its dimensions 0, 1, [`RowSampler::position`] its dimensions 2, 3, 4 (see the module
+/// documentation for why one joint point).
 #[derive(Clone, Copy, Debug)]
 pub struct RowSampler {
     seeds: [u32; DIMS],
-    perm_seed: u32,
-    n: u32,
 }
 
 impl RowSampler {
-    /// The sampler of row `row` for the run's `seed`, for `n` points.
-    pub fn new(seed: u64, row: u64, n: u32) -> Self {
+    /// The sampler of row `row` for the run's `seed`.
+    pub fn new(seed: u64, row: u64) -> Self {
         let base = mix64(seed ^ mix64(row.wrapping_add(0x5a5a_0000)));
         let mut seeds = [0u32; DIMS];
         for (d, s) in seeds.iter_mut().enumerate() {
             *s = (mix64(base.wrapping_add(d as u64 + 1)) >> 32) as u32;
         }
-        RowSampler { seeds, perm_seed: (mix64(base ^ 0xfeed) >> 32) as u32, n }
+        RowSampler { seeds }
     }
 
     #[inline]
@@ -137,17 +126,18 @@ impl RowSampler {
         (x as f64 + 0.5) * (1.0 / 4_294_967_296.0)
     }
 
-    /// Coordinate `dim` (0, 1 or 2) of the position of point `index`, in (0, 1).
+    /// Coordinate `dim` (0, 1 or 2) of the start point of ray `index` (Sobol' dimension
+    /// `2 + dim`), in (0, 1).
     #[inline]
     pub fn position(&self, index: u32, dim: usize) -> f64 {
-        Self::unit(owen_scramble(sobol(index, dim), self.seeds[dim]))
+        self.get(index, 2 + dim)
     }
 
-    /// Coordinate `dim` (0 or 1) of the direction of point `index`, in (0, 1).
+    /// Coordinate `dim` (0 or 1) of the direction of ray `index` (Sobol' dimension `dim`), in
+    /// (0, 1).
     #[inline]
     pub fn direction(&self, index: u32, dim: usize) -> f64 {
-        let j = permute(index, self.n, self.perm_seed);
-        Self::unit(owen_scramble(sobol(j, dim), self.seeds[3 + dim]))
+        self.get(index, dim)
     }
 
     /// Coordinate `dim` of point `index` of the plain scrambled 5D Sobol' sequence, in (0, 1).
@@ -244,49 +234,60 @@ impl PatchSampler {
 mod tests {
     use super::*;
 
-    #[test]
-    fn positions_and_directions_are_nets() {
-        // The first 2^m positions and the first 2^m directions are (0, m, 2)-nets: every
-        // elementary interval of area 2^-m holds exactly one point, after scrambling.
-        let m = 8u32;
+    /// The smallest `t` for which the first `2^m` points of `dims` form a (t, m, s)-net in base 2:
+    /// every elementary interval of volume `2^(t-m)` holds exactly `2^t` points.
+    fn t_value(s: &RowSampler, m: u32, dims: &[usize]) -> u32 {
         let n = 1u32 << m;
-        let s = RowSampler::new(7, 3, n);
-        for pair in 0..2 {
-            for k in 0..=m {
-                let (nx, ny) = (1u32 << k, 1u32 << (m - k));
-                let mut count = vec![0u32; n as usize];
-                for i in 0..n {
-                    let (u, v) = if pair == 0 { (s.position(i, 0), s.position(i, 1)) } else { (s.direction(i, 0), s.direction(i, 1)) };
-                    let x = (u * nx as f64) as u32;
-                    let y = (v * ny as f64) as u32;
-                    count[(x * ny + y) as usize] += 1;
+        let pts: Vec<Vec<f64>> = (0..n).map(|i| dims.iter().map(|&d| s.get(i, d)).collect()).collect();
+        (0..=m)
+            .find(|&t| {
+                // Every split of m - t digits over the dimensions.
+                let mut splits = vec![vec![]];
+                for _ in dims {
+                    splits = splits.into_iter().flat_map(|v: Vec<u32>| (0..=m - t).map(move |k| [v.clone(), vec![k]].concat())).collect();
                 }
-                assert!(count.iter().all(|&c| c == 1), "pair {pair} interval {nx}x{ny}");
-            }
+                splits.iter().filter(|k| k.iter().sum::<u32>() == m - t).all(|k| {
+                    let mut count = std::collections::HashMap::new();
+                    for p in &pts {
+                        let key: Vec<u32> = p.iter().zip(k).map(|(&x, &kd)| (x * (1u64 << kd) as f64) as u32).collect();
+                        *count.entry(key).or_insert(0u32) += 1;
+                    }
+                    count.len() == 1 << (m - t) && count.values().all(|&c| c == 1 << t)
+                })
+            })
+            .expect("t = m always holds")
+    }
+
+    #[test]
+    fn rays_are_scrambled_sobol_nets() {
+        // After scrambling (nets are kept by Owen scrambling): the first 2^m directions are a
+        // (0, m, 2)-net, the start points on a patch a (1, m, 2)-net, the joint 4D points of a
+        // patch's rays a (t, m, 4)-net with small t, the 5D points of a zone's rays likewise.
+        let m = 8;
+        for (seed, row) in [(7u64, 3u64), (0, 0)] {
+            let s = RowSampler::new(seed, row);
+            let dir: Vec<f64> = (0..1u32 << m).map(|i| s.direction(i, 0)).collect();
+            assert!(dir.iter().enumerate().all(|(i, &u)| u == s.get(i as u32, 0)));
+            assert_eq!(t_value(&s, m, &[0, 1]), 0);
+            assert_eq!(t_value(&s, m, &[2, 3]), 1);
+            assert_eq!(t_value(&s, m, &[0, 1, 2, 3]), 3);
+            assert_eq!(t_value(&s, m, &[0, 1, 2, 3, 4]), 3);
         }
     }
 
     #[test]
-    fn scramble_is_a_bijection_on_prefix_bits_and_varies_with_row() {
-        let a = RowSampler::new(0, 0, 100);
-        let b = RowSampler::new(0, 1, 100);
+    fn scramble_varies_with_row_and_is_deterministic() {
+        let a = RowSampler::new(0, 0);
+        let b = RowSampler::new(0, 1);
         assert_ne!(a.get(5, 0), b.get(5, 0));
-        // Deterministic.
-        assert_eq!(RowSampler::new(0, 1, 100).get(5, 0), b.get(5, 0));
-        // The direction permutation is a bijection of 0..n for any n.
-        for n in [1u32, 2, 3, 100, 4096, 5000] {
-            let mut seen = vec![false; n as usize];
-            for i in 0..n {
-                let j = permute(i, n, 12345) as usize;
-                assert!(!seen[j]);
-                seen[j] = true;
-            }
-        }
+        assert_eq!(RowSampler::new(0, 1).get(5, 0), b.get(5, 0));
+        assert_eq!(b.position(5, 1), b.get(5, 3));
+        assert_eq!(b.direction(5, 1), b.get(5, 1));
     }
 
     #[test]
     fn cosine_directions_have_the_right_moments() {
-        let s = RowSampler::new(1, 2, 4096);
+        let s = RowSampler::new(1, 2);
         let n = DVec3::new(0.3, -0.4, 0.866).normalize();
         let k = 4096;
         let (mut mean_cos, mut mean_cos2) = (0.0, 0.0);
@@ -303,7 +304,7 @@ mod tests {
 
     #[test]
     fn sphere_directions_are_uniform() {
-        let s = RowSampler::new(1, 2, 4096);
+        let s = RowSampler::new(1, 2);
         let k = 4096;
         let mut m = DVec3::ZERO;
         let mut z2 = 0.0;
@@ -323,7 +324,7 @@ mod tests {
         let c = [DVec3::ZERO, DVec3::new(2.0, 0.0, 0.0), DVec3::new(1.5, 1.0, 0.0), DVec3::new(0.5, 1.0, 0.0)];
         let ps = PatchSampler::new(&c);
         assert!(matches!(ps, PatchSampler::Triangles { .. }));
-        let s = RowSampler::new(3, 4, 4096);
+        let s = RowSampler::new(3, 4);
         let k = 4096;
         let mut m = DVec3::ZERO;
         for i in 0..k {
