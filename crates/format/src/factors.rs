@@ -50,12 +50,27 @@ impl FactorsInfo {
 /// Writes a factors file: `g` is [M, rows, N], `weight` and `escape` are [M, rows], for rows
 /// `info.row_start..info.row_end`.
 pub fn write(path: &Path, writer: &str, input_hash: InputHash, bands: &[String], info: &FactorsInfo, g: &[f32], weight: &[f64], escape: &[f64]) -> Result<(), FormatError> {
+    write_with_settings(path, writer, input_hash, bands, info, None, g, weight, escape)
+}
+
+/// As [`write`], and records the estimator `settings` (a JSON object, the writer's own keys) as
+/// the optional `info.settings`, so that a later step (merging shards) can rebuild the input hash
+/// of the run the file stands for. Files without it stay valid; [`Factors::settings`] is `None`.
+#[allow(clippy::too_many_arguments)]
+pub fn write_with_settings(path: &Path, writer: &str, input_hash: InputHash, bands: &[String], info: &FactorsInfo, settings: Option<&serde_json::Value>, g: &[f32], weight: &[f64], escape: &[f64]) -> Result<(), FormatError> {
     let (m, r, n) = (info.matrices, info.rows(), info.n());
     let mut w = ArtifactWriter::new(Kind::Factors, writer, input_hash, bands);
-    w.info(serde_json::to_value(info).expect("plain data"));
+    let mut v = serde_json::to_value(info).expect("plain data");
+    if let (Some(s), Some(obj)) = (settings, v.as_object_mut()) {
+        obj.insert(SETTINGS_KEY.to_string(), s.clone());
+    }
+    w.info(v);
     w.section("weight", &[m, r], Data::F64(weight)).section("escape", &[m, r], Data::F64(escape)).section("g", &[m, r, n], Data::F32(g));
     w.write(path)
 }
+
+/// The optional `info` key holding the estimator settings (see [`write_with_settings`]).
+pub const SETTINGS_KEY: &str = "settings";
 
 /// An opened `FACTORS` file; the matrices stay memory-mapped.
 pub struct Factors {
@@ -83,6 +98,10 @@ impl Factors {
         f.artifact.f64s("weight", Some(&[m, r]))?;
         f.artifact.f64s("escape", Some(&[m, r]))?;
         Ok(f)
+    }
+    /// The estimator settings recorded by [`write_with_settings`], if any (older files lack them).
+    pub fn settings(&self) -> Option<&serde_json::Value> {
+        self.artifact.meta().info.get(SETTINGS_KEY)
     }
     /// N.
     pub fn n(&self) -> usize {
@@ -137,5 +156,12 @@ mod tests {
         assert_eq!(f.weight(0), &[1.0, 2.0, 3.0]);
         assert_eq!(f.escape(0), &[0.1, 0.2, 0.3]);
         assert_eq!(f.matrix_of_band(1), 0);
+        assert_eq!(f.settings(), None);
+        // Optional settings: kept beside the fields, which read as before.
+        let s = serde_json::json!({"method": "rays", "seed": 3});
+        write_with_settings(&p, "t", h, &["R".into(), "G".into()], &info, Some(&s), &g, &[1.0, 2.0, 3.0], &[0.1, 0.2, 0.3]).unwrap();
+        let f = Factors::open(&p, Some(&h)).unwrap();
+        assert_eq!(f.info, info);
+        assert_eq!(f.settings(), Some(&s));
     }
 }
