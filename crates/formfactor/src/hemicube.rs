@@ -192,6 +192,7 @@ fn patch_row(t: &Transport, cells: &[Cell], i: usize, b: &mut Buffers) {
 }
 
 /// Row `p + k` of zone `k` as exchange areas into `grow` `[matrix * n + j]` and `erow`.
+#[allow(clippy::too_many_arguments)]
 fn zone_row(t: &Transport, cells: &[Cell], res: u32, k: usize, w: &[f64], b: &mut Buffers, grow: &mut [f32], erow: &mut [f64]) {
     let (m, n, p) = (t.m, t.n, t.p);
     let grid = t.grid.expect("zones imply a grid (checked by check_shapes)");
@@ -243,8 +244,8 @@ fn zone_row(t: &Transport, cells: &[Cell], res: u32, k: usize, w: &[f64], b: &mu
     }
     for mi in 0..m {
         let row = &mut grow[mi * n..(mi + 1) * n];
-        for j in 0..p {
-            row[j] = (w[mi] * b.s.acc[mi * n + j]) as f32;
+        for (x, a) in row[..p].iter_mut().zip(&b.s.acc[mi * n..mi * n + p]) {
+            *x = (w[mi] * a) as f32;
         }
         // The self term is the remainder of the absorbed part (summation rule); eq. 32's excess,
         // if any, is taken out of the zone-zone terms in proportion.
