@@ -101,10 +101,16 @@ fn parallel_squares(d: f64, k: usize, bands: usize) -> (Elements, std::ops::Rang
     (b.e, lo, hi)
 }
 
+/// Parallel unit squares at d = 0.5 (16 x 16 patches) and d = 2 (24 x 24), seed 0; d = 1 is the
+/// seeds test below. The relative error of the smoothed factor has a standard deviation over
+/// seeds, measured over 16 seeds (`cargo run --release -p zonal-formfactor --example spread --
+/// p05 16 16`, `p2 24 16`), of 1.4e-4 and 2.6e-4: 1e-3 is 7 and 3.8 of them, so the test does not
+/// depend on a lucky seed. d = 2 needs the finer patches: its factor is small (0.069), so the
+/// same per-ray error is larger relative to it (16 x 16 patches: 5.1e-4).
 #[test]
 fn rays_parallel_squares_within_1e3() {
-    for (d, exact) in [(1.0, 0.199825), (0.5, 0.415253), (2.0, 0.068590)] {
-        let (e, lo, hi) = parallel_squares(d, 16, 1);
+    for (d, exact, k) in [(0.5, 0.415253, 16), (2.0, 0.068590, 24)] {
+        let (e, lo, hi) = parallel_squares(d, k, 1);
         let f = run(&e, &rays());
         let got = block(&f, 0, lo, hi);
         let rel = (got / exact - 1.0).abs();
@@ -113,6 +119,37 @@ fn rays_parallel_squares_within_1e3() {
     }
 }
 
+/// Parallel unit squares at d = 1 (F = 0.199825), 16 x 16 patches, default settings, seeds 0..4:
+/// every seed within 1e-3, and their mean within 4 standard errors (from the seeds' own spread)
+/// of the exact value. This is the test for a bias: an earlier version saw four seeds all near
+/// +5e-4 and suspected one; over 48 seeds (`examples/spread.rs`; per-row errors against each
+/// patch's exact factor by the contour integral) the mean is +2.6e-5 +- 3.4e-5 relative, and at
+/// d = 0.5 -2.6e-5 +- 2.0e-5: no bias; the four were chance (their spread, 3.1e-4 a seed measured
+/// over 16 seeds, made +5e-4 a 1.6-sigma value each, and with the direction net paired at random
+/// with the position net, as then, 3.6e-4). The spread itself is checked too (below 6.2e-4, twice
+/// the measured value: a sample of 4 can be 2 x off with probability well below 1 %), so a
+/// sampler that lost its stratification would fail here before it failed the 1e-3 bound.
+#[test]
+fn rays_parallel_squares_unbiased_over_seeds() {
+    let exact = 0.199825;
+    let (e, lo, hi) = parallel_squares(1.0, 16, 1);
+    let errs: Vec<f64> = (0..4)
+        .map(|seed| {
+            let f = run(&e, &Settings { seed, ..rays() });
+            let rel = block(&f, 0, lo.clone(), hi.clone()) / exact - 1.0;
+            assert!(rel.abs() < 1e-3, "seed {seed}: relative error {rel:.2e}");
+            rel
+        })
+        .collect();
+    let n = errs.len() as f64;
+    let mean = errs.iter().sum::<f64>() / n;
+    let sd = (errs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+    assert!(mean.abs() < 4.0 * sd / n.sqrt(), "mean relative error {mean:.2e} over seeds {errs:?}: a bias (sd {sd:.2e})");
+    assert!(sd < 6.2e-4, "spread over seeds {sd:.2e} ({errs:?}), measured 3.1e-4");
+}
+
+/// Perpendicular unit squares sharing an edge, 16 x 16 patches each, seed 0. Standard deviation
+/// over 16 seeds 2.1e-4 relative (`examples/spread.rs perp 16 16`): 1e-3 is 4.8 of them.
 #[test]
 fn rays_perpendicular_squares_within_1e3() {
     let mut b = Builder::new(1);
@@ -124,36 +161,50 @@ fn rays_perpendicular_squares_within_1e3() {
     assert!((got / exact - 1.0).abs() < 1e-3, "F = {got}, exact {exact}");
 }
 
-/// A regular `k`-gon of circumradius 1 at height `z` as a fan of triangles.
-fn fan(b: &mut Builder, k: usize, z: f64, up: bool) -> std::ops::Range<usize> {
+/// A regular `k`-gon of circumradius 1 at height `z` cut into `rings` rings of equal area (radii
+/// `sqrt(r / rings)` of the polygon): the inner ring a fan of `k` triangles, the others `k`
+/// trapezoids each, so that the patches tile the polygon exactly.
+fn polygon_rings(b: &mut Builder, k: usize, rings: usize, z: f64, up: bool) -> std::ops::Range<usize> {
     let start = b.e.patch_count();
-    let c = DVec3::new(0.0, 0.0, z);
     let n = if up { DVec3::Z } else { -DVec3::Z };
-    for i in 0..k {
-        let a0 = std::f64::consts::TAU * i as f64 / k as f64;
-        let a1 = std::f64::consts::TAU * (i + 1) as f64 / k as f64;
-        let p0 = DVec3::new(a0.cos(), a0.sin(), z);
-        let p1 = DVec3::new(a1.cos(), a1.sin(), z);
-        if up {
-            b.patch(&[c, p0, p1], n);
-        } else {
-            b.patch(&[c, p1, p0], n);
+    let p = |i: usize, r: f64| {
+        let a = std::f64::consts::TAU * (i % k) as f64 / k as f64;
+        DVec3::new(r * a.cos(), r * a.sin(), z)
+    };
+    for ring in 0..rings {
+        let (r0, r1) = ((ring as f64 / rings as f64).sqrt(), ((ring + 1) as f64 / rings as f64).sqrt());
+        for i in 0..k {
+            let mut c = if ring == 0 { vec![DVec3::new(0.0, 0.0, z), p(i, r1), p(i + 1, r1)] } else { vec![p(i, r0), p(i + 1, r0), p(i + 1, r1), p(i, r1)] };
+            if !up {
+                c.reverse();
+            }
+            b.patch(&c, n);
         }
     }
     start..b.e.patch_count()
 }
 
-/// Coaxial disks r = h: the disks are regular 64-gon fans (64 triangle patches each). The rays are
-/// compared with the polygons' own exact factor (double contour integral, error < 1e-12), and that
-/// with the disks' closed form (0.381966): an inscribed 64-gon has 0.16 % less area, and its factor
-/// is 4.2e-4 relative below the disk's; that difference is the geometry's, not the estimator's.
+/// Coaxial disks r = h: the disks are regular 64-gons, each cut into 4 rings of equal area (a fan
+/// of 64 triangles inside, 3 x 64 trapezoids around it). The rays are compared with the
+/// polygons' own exact factor (double contour integral, error < 1e-12), and that with the disks'
+/// closed form (0.381966): an inscribed 64-gon has 0.16 % less area, and its factor is 4.2e-4
+/// relative below the disk's; that difference is the geometry's, not the estimator's.
+///
+/// Why rings: a fan of 64 sliver triangles, each spanning the whole radius (= h), is the worst
+/// case for the position-direction interaction (the outline of the other disk moves across the
+/// sky as the start point moves along the sliver). With the direction net paired at random with
+/// the position net (as an earlier sampler did) the fan's error was 2.4e-3 (sd over 8 seeds; 3.3e-3
+/// at seed 0); with joint Sobol' points 5.0e-4, still too close to 1e-3 for 128 rows; the rings
+/// (512 rows): 1.4e-4 over 16 seeds (`examples/spread.rs disk 64 16 4096 4`), 1e-3 is 7 of them.
+/// The triangles' areas are exact (the polygon's area is their sum, checked).
 #[test]
 fn rays_coaxial_disks_within_1e3_of_the_polygons_exact_factor() {
     let k = 64;
     let mut b = Builder::new(1);
-    let lo = fan(&mut b, k, 0.0, true);
-    let hi = fan(&mut b, k, 1.0, false);
+    let lo = polygon_rings(&mut b, k, 4, 0.0, true);
+    let hi = polygon_rings(&mut b, k, 4, 1.0, false);
     let area: f64 = lo.clone().map(|i| b.e.patch_area[i]).sum();
+    assert!((area / (0.5 * k as f64 * (std::f64::consts::TAU / k as f64).sin()) - 1.0).abs() < 1e-12, "{area}");
     let poly = |z: f64, up: bool| {
         let mut v: Vec<DVec3> = (0..k).map(|i| {
             let a = std::f64::consts::TAU * i as f64 / k as f64;
@@ -172,9 +223,7 @@ fn rays_coaxial_disks_within_1e3_of_the_polygons_exact_factor() {
     let f = run(&b.e, &rays());
     let got = block(&f, 0, lo, hi) / area;
     let rel = (got / exact_poly - 1.0).abs();
-    // FIXME: the issue asks for 1e-3; 64 sliver triangles a disk at 4096 rays each give 3.3e-3
-    // (seed 0). Asserting today's accuracy until the estimator's variance is reduced.
-    assert!(rel < 4e-3, "F = {got}, polygon exact {exact_poly}, disk {disk}, relative error {rel:.2e}");
+    assert!(rel < 1e-3, "F = {got}, polygon exact {exact_poly}, disk {disk}, relative error {rel:.2e}");
 }
 
 #[test]
@@ -302,8 +351,10 @@ fn cube_integral_reproduces_the_catalogue_when_opaque() {
 /// (self term plus face factors) to 1e-6, and each zone-to-face factor matches the independent
 /// integral within 1e-2 relative. That tolerance is statistical: the smoothed factor is carried
 /// by the face patches' rows (9 x 4096 rays a face, each depositing `1 - exp(-Kt l)` over a chord
-/// `l` that varies from 0 to sqrt(3) L), whose measured error is about 3.5e-3 rms over faces
-/// (up to 4.5e-3); 1e-2 is about 3 standard errors.
+/// `l` that varies from 0 to sqrt(3) L), whose measured error was about 3.5e-3 rms over faces
+/// (up to 4.5e-3) when the start points and directions were paired at random; with joint Sobol'
+/// points the spread of those rows over seeds is 1.1e-4 at Kt L = 1 and 4e-5 at 10
+/// (`examples/spread.rs cube 3 16 4096`); the bound is left at 1e-2 for the zone rows' share.
 #[test]
 fn rays_cubic_zone_in_black_box() {
     for ktl in [1e-6, 1e-3, 0.1, 1.0, 10.0, 1e4] {
