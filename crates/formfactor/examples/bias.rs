@@ -55,7 +55,7 @@ fn main() {
     }
 }
 
-#[allow(dead_code)]
+#[allow(dead_code, clippy::needless_range_loop)]
 pub fn rows_study(k: usize, rays: u32, seeds: u64, d: f64) {
     let mut e = Elements { bands: vec!["b".into()], ..Default::default() };
     let lo = quads(&mut e, DVec3::ZERO, DVec3::X, DVec3::Y, k, k);

@@ -36,7 +36,7 @@ fn main() {
             let want = p.x > 0.0 && p.x < 1.0 && p.y > 0.0 && p.y < 1.0;
             let h = tr.closest_hit_skip(&Ray::new(o, dir), 1e-9, f64::INFINITY, u32::MAX);
             tot += 1;
-            let got = h.map_or(false, |h| h.front && h.patch as usize >= 256);
+            let got = h.is_some_and(|h| h.front && h.patch as usize >= 256);
             if want { hits += 1; }
             if want && !got { miss += 1; if miss < 5 { println!("miss o={o} p={p} h={h:?}"); } }
             if got && !want { extra += 1; }
