@@ -1,6 +1,10 @@
-//! The exact-solution suite through the real tools: zonal-voxelize makes the elements,
-//! zonal-reference traces them, and the answers are closed forms. Tolerances are 4 standard
-//! errors as the reference itself reports them, plus a stated bias bound of the set-up.
+//! The exact-solution suite through the real tools, against closed forms: analytic view factors
+//! (Howell's parallel squares), the isothermal enclosure, the slab emissivity 1 - 2 E3(tau), an
+//! emitting box seen head on. Each case runs zonal-voxelize, zonal-formfactors, zonal-solve and
+//! zonal-render as separate processes, and the reference tracer (zonal-reference) on the same
+//! elements; and zonal-study --quick runs once. Every tolerance is derived in its test: 4
+//! standard errors of the estimator (binomial or exact per-ray variance for the rays estimator,
+//! the reference's own reported standard errors), plus a stated bias bound of the set-up.
 
 use crate::util::{read_json, run_ok, tempdir};
 use std::path::Path;
@@ -77,8 +81,15 @@ fn reference_isothermal_enclosure_radiosities_are_eb() {
 /// Runs the four stages on the scene at `scene` in `dir` (outputs `elements.zel`, `factors.zff`,
 /// `solution-<band>.zsol`, `images/`); returns the elements and one radiosity vector per band.
 fn pipeline(dir: &Path, scene: &str, bands: &[&str]) -> (zonal_core::Elements, Vec<Vec<f64>>) {
+    pipeline_with(dir, scene, bands, &[])
+}
+
+/// [`pipeline`] with extra zonal-formfactors flags (e.g. `--method hemicube`).
+fn pipeline_with(dir: &Path, scene: &str, bands: &[&str], ff_flags: &[&str]) -> (zonal_core::Elements, Vec<Vec<f64>>) {
     run_ok(dir, "zonal-voxelize", &["--scene", scene, "-o", "elements.zel", "--quiet"]);
-    run_ok(dir, "zonal-formfactors", &["--scene", scene, "--elements", "elements.zel", "-o", "factors.zff", "--quiet"]);
+    let mut ff = vec!["--scene", scene, "--elements", "elements.zel", "-o", "factors.zff", "--quiet"];
+    ff.extend_from_slice(ff_flags);
+    run_ok(dir, "zonal-formfactors", &ff);
     let mut b = vec![];
     for band in bands {
         let out = format!("solution-{band}.zsol");
@@ -186,28 +197,31 @@ fn isothermal_enclosure_through_all_four_tools() {
     // albedo 0.7 emitting Eb: B = Eb for every patch and zone whatever the factors' noise (the
     // rows sum exactly, SPEC.md 3), and every pixel of a camera inside shows Eb / pi. Tolerances:
     // 1e-6 relative for the solve (its convergence criterion is far tighter), 1e-5 for pixels
-    // (f32 storage and f32 interpolation weights).
-    let d = tempdir("study-iso-pipeline");
-    let eb = 3.0;
-    let scene = json!({
-        "bands": [{"name": "R"}, {"name": "G"}],
-        "materials": {"wall": {"reflectance": [0.6, 0.9], "emission": [0.4 * eb, 0.1 * eb]}},
-        "surfaces": [{"type": "box", "min": [0, 0, 0], "max": [1, 1, 1], "material": "wall", "facing": "inward"}],
-        "media": [{"type": "homogeneous", "min": [0, 0, 0], "max": [1, 1, 1], "kt": 2.0, "albedo": [0.7, 0.95], "emission": eb}],
-        "discretisation": {"patch_size": 0.25, "zone_size": 0.25, "formfactors": {"rays_per_element": 256}},
-        "cameras": [{"name": "in", "eye": [0.5, 0.5, 0.9], "look_at": [0.3, 0.4, 0.0], "vfov_deg": 70, "width": 12, "height": 10}]
-    });
-    let s = write(d.path(), "iso.json", &scene);
-    let (e, b) = pipeline(d.path(), &s, &["R", "G"]);
-    assert_eq!((e.patch_count(), e.zone_count()), (96, 64));
-    for (band, bb) in b.iter().enumerate() {
-        for (i, x) in bb.iter().enumerate() {
-            assert!((x / eb - 1.0).abs() < 1e-6, "band {band} element {i}: B = {x}, want {eb}");
-        }
-        let img = image(d.path(), "images", "in", ["R", "G"][band]);
-        assert_eq!(img.len(), 120);
-        for (i, px) in img.iter().enumerate() {
-            assert!((*px as f64 * PI / eb - 1.0).abs() < 1e-5, "band {band} pixel {i}: {px}, want {}", eb / PI);
+    // (f32 storage and f32 interpolation weights). Both form-factor estimators (the hemicube's
+    // self terms come from the summation rule, so its rows sum exactly too).
+    for method in ["rays", "hemicube"] {
+        let d = tempdir("study-iso-pipeline");
+        let eb = 3.0;
+        let scene = json!({
+            "bands": [{"name": "R"}, {"name": "G"}],
+            "materials": {"wall": {"reflectance": [0.6, 0.9], "emission": [0.4 * eb, 0.1 * eb]}},
+            "surfaces": [{"type": "box", "min": [0, 0, 0], "max": [1, 1, 1], "material": "wall", "facing": "inward"}],
+            "media": [{"type": "homogeneous", "min": [0, 0, 0], "max": [1, 1, 1], "kt": 2.0, "albedo": [0.7, 0.95], "emission": eb}],
+            "discretisation": {"patch_size": 0.25, "zone_size": 0.25, "formfactors": {"rays_per_element": 256, "hemicube_resolution": 32}},
+            "cameras": [{"name": "in", "eye": [0.5, 0.5, 0.9], "look_at": [0.3, 0.4, 0.0], "vfov_deg": 70, "width": 12, "height": 10}]
+        });
+        let s = write(d.path(), "iso.json", &scene);
+        let (e, b) = pipeline_with(d.path(), &s, &["R", "G"], &["--method", method]);
+        assert_eq!((e.patch_count(), e.zone_count()), (96, 64));
+        for (band, bb) in b.iter().enumerate() {
+            for (i, x) in bb.iter().enumerate() {
+                assert!((x / eb - 1.0).abs() < 1e-6, "{method} band {band} element {i}: B = {x}, want {eb}");
+            }
+            let img = image(d.path(), "images", "in", ["R", "G"][band]);
+            assert_eq!(img.len(), 120);
+            for (i, px) in img.iter().enumerate() {
+                assert!((*px as f64 * PI / eb - 1.0).abs() < 1e-5, "{method} band {band} pixel {i}: {px}, want {}", eb / PI);
+            }
         }
     }
 }
@@ -348,10 +362,11 @@ fn emitting_box_seen_head_on_through_the_pipeline() {
 
 #[test]
 fn quick_study_runs_and_its_errors_fall() {
-    // zonal-study --quick on cornell-fog (64 x 64 pixels, three rungs each): the outputs exist,
+    // zonal-study --quick on cornell-fog (64 x 64 pixels, three rungs of the reference and of
+    // each form-factor estimator): the outputs exist,
     // the reference's noise-corrected error falls as 1/sqrt(spp) (spp x4 per rung: ratio 2, within
     // 25 %: the estimate of a mean square over 12288 pixel values from a 256-spp reference), and
-    // the zonal image error falls as the settings refine.
+    // the zonal image error falls as the settings refine (both estimators).
     let d = tempdir("study-quick");
     let scene = crate::util::root().join("scenes/cornell-fog.json");
     let o = std::process::Command::new(crate::util::bin("zonal-study"))
@@ -368,11 +383,13 @@ fn quick_study_runs_and_its_errors_fall() {
     for w in r.windows(2) {
         assert!((w[0] / w[1] - 2.0).abs() < 0.5, "reference errors {r:?}");
     }
-    let z = col("zonal", "image_rel_mae");
-    assert_eq!(z.len(), 3);
-    assert!(z.windows(2).all(|w| w[1] < w[0]), "zonal errors {z:?}");
+    for est in ["rays", "hemicube"] {
+        let z: Vec<f64> = rows.iter().filter(|r| r["estimator"] == est).map(|r| r["image_rel_mae"].as_f64().unwrap()).collect();
+        assert_eq!(z.len(), 3);
+        assert!(z.windows(2).all(|w| w[1] < w[0]), "zonal ({est}) errors {z:?}");
+    }
     let csv = std::fs::read_to_string(d.path().join("study/study.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 7);
+    assert_eq!(csv.lines().count(), 10, "a header, 3 reference rows, 3 + 3 zonal rows");
     let png = std::fs::read(d.path().join("study/study.png")).unwrap();
     assert_eq!(&png[1..4], b"PNG");
     assert!(String::from_utf8_lossy(&o.stdout).contains("spp"), "the summary table");

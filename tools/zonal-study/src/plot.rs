@@ -1,5 +1,5 @@
-//! The log-log plot of error against run time: zonal (blue) and reference (red) on the same
-//! axes, dots at the measured points labelled with their settings, lines joining each method's
+//! The log-log plot of error against run time: the zonal curves (one per form-factor estimator)
+//! and the reference on the same axes, dots at the measured points labelled with their settings, lines joining each method's
 //! ladder in order of time, a dashed 1/sqrt(t) guide through the reference's first point, tick
 //! labels at every decade, axis labels and a legend.
 //!
@@ -107,7 +107,7 @@ pub fn plot(path: &Path, labels: &Labels, series: &[Series]) -> anyhow::Result<(
             .bold_line_style(RGBColor(200, 200, 200))
             .draw()
             .map_err(&e)?;
-        for s in series {
+        for (k, s) in series.iter().enumerate() {
             let mut p: Vec<(Point, &str)> = s.points.iter().filter(|p| ok(&p.0)).map(|(p, l)| (*p, l.as_str())).collect();
             p.sort_by(|a, b| a.0.seconds.total_cmp(&b.0.seconds));
             let colour = s.colour;
@@ -118,8 +118,11 @@ pub fn plot(path: &Path, labels: &Labels, series: &[Series]) -> anyhow::Result<(
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(3)));
             chart.draw_series(p.iter().map(|(q, _)| Circle::new((q.seconds, q.error), 5, colour.filled()))).map_err(&e)?;
             let style = TextStyle::from(("sans-serif", 13).into_font()).color(&colour);
+            // Labels above the points for even series, below for odd ones: curves that run
+            // close together keep their labels apart.
+            let offset = if k % 2 == 0 { (8, -18) } else { (8, 6) };
             chart
-                .draw_series(p.iter().map(|(q, l)| EmptyElement::at((q.seconds, q.error)) + Text::new(l.to_string(), (8, -16), style.clone())))
+                .draw_series(p.iter().map(|(q, l)| EmptyElement::at((q.seconds, q.error)) + Text::new(l.to_string(), offset, style.clone())))
                 .map_err(&e)?;
         }
         // A 1/sqrt(t) guide through the reference's first point: an unbiased Monte Carlo

@@ -30,17 +30,43 @@ pub struct Level {
     pub patch_size: f64,
     /// `discretisation.zone_size` (m).
     pub zone_size: f64,
-    /// `discretisation.formfactors.rays_per_element`.
+    /// `discretisation.formfactors.rays_per_element` (`rays`).
     pub rays: u32,
+    /// `discretisation.formfactors.method`: `"rays"` or `"hemicube"`.
+    pub estimator: &'static str,
+    /// `discretisation.formfactors.hemicube_resolution` (`hemicube`).
+    pub resolution: u32,
 }
 
-/// The zonal ladder, coarse to fine.
+impl Level {
+    /// The rung's settings in a few words (plot labels, table).
+    pub fn label(&self) -> String {
+        match self.estimator {
+            "hemicube" => format!("{} m, {}^2 cells", self.patch_size, self.resolution),
+            _ => format!("{} m, {} rays", self.patch_size, self.rays),
+        }
+    }
+}
+
+/// The zonal ladders, each coarse to fine: the rays estimator (patch and zone size with rays
+/// per element), then the hemicube (patch and zone size with face resolution).
 pub fn ladder(quick: bool) -> Vec<Level> {
-    let l = |p, z, r| Level { patch_size: p, zone_size: z, rays: r };
+    let l = |p, z, r| Level { patch_size: p, zone_size: z, rays: r, estimator: "rays", resolution: 0 };
+    let h = |p, z, res| Level { patch_size: p, zone_size: z, rays: 0, estimator: "hemicube", resolution: res };
     if quick {
-        vec![l(0.25, 0.25, 256), l(0.2, 0.2, 512), l(0.125, 0.125, 1024)]
+        vec![l(0.25, 0.25, 256), l(0.2, 0.2, 512), l(0.125, 0.125, 1024), h(0.25, 0.25, 16), h(0.2, 0.2, 24), h(0.125, 0.125, 32)]
     } else {
-        vec![l(0.25, 0.25, 512), l(0.2, 0.2, 1024), l(0.125, 0.125, 2048), l(0.1, 0.1, 4096), l(0.0625, 0.0625, 8192)]
+        vec![
+            l(0.25, 0.25, 512),
+            l(0.2, 0.2, 1024),
+            l(0.125, 0.125, 2048),
+            l(0.1, 0.1, 4096),
+            l(0.0625, 0.0625, 8192),
+            h(0.25, 0.25, 32),
+            h(0.2, 0.2, 48),
+            h(0.125, 0.125, 64),
+            h(0.1, 0.1, 96),
+        ]
     }
 }
 
@@ -84,7 +110,12 @@ pub fn scene_copy(scene: &Value, dir: &Path, level: Level, max_px: Option<u32>) 
     if d.get("formfactors").is_none() {
         d["formfactors"] = json!({});
     }
-    d["formfactors"]["rays_per_element"] = json!(level.rays);
+    d["formfactors"]["method"] = json!(level.estimator);
+    if level.estimator == "hemicube" {
+        d["formfactors"]["hemicube_resolution"] = json!(level.resolution);
+    } else {
+        d["formfactors"]["rays_per_element"] = json!(level.rays);
+    }
     Ok(s)
 }
 
@@ -173,7 +204,7 @@ pub fn run(a: &StudyArgs) -> anyhow::Result<()> {
     // The zonal ladder.
     let mut zonal = vec![];
     for (i, lv) in levels.iter().enumerate() {
-        let d = a.out.join(format!("zonal-{i}"));
+        let d = a.out.join(format!("zonal-{i}-{}", lv.estimator));
         std::fs::create_dir_all(&d)?;
         let sc = d.join("scene.json");
         std::fs::write(&sc, serde_json::to_string_pretty(&scene_copy(&scene, &scene_dir, *lv, max_px)?)?)?;
@@ -192,7 +223,9 @@ pub fn run(a: &StudyArgs) -> anyhow::Result<()> {
     }
     // The converged reference on the finest elements (a homogeneous or grid medium is the same
     // scene at every zone size only when the grid is exact; the finest is the closest).
-    let (_, fine_scene, fine_el, _) = zonal.last().context("empty ladder")?.clone();
+    let size = |l: &Level| l.patch_size.min(l.zone_size);
+    let finest = (0..levels.len()).min_by(|&x, &y| size(&levels[x]).total_cmp(&size(&levels[y]))).context("empty ladder")?;
+    let (_, fine_scene, fine_el, _) = zonal[finest].clone();
     let ref_spp = a.reference_spp.unwrap_or(if a.quick { 256 } else { 4096 });
     let conv = a.out.join("reference-converged");
     let t_conv = tools.run("zonal-reference", &["--scene", p(&fine_scene), "--elements", p(&fine_el), "--images", p(&conv), "--spp", &ref_spp.to_string(), "--seed", "1"])?;
@@ -214,14 +247,25 @@ pub fn run(a: &StudyArgs) -> anyhow::Result<()> {
     // estimates for the same elements.
     let rad_samples = if a.quick { 128 } else { 1024 };
     let ref_points: Vec<Point> = ref_curve.iter().map(|p| p.0).collect();
-    let mut zonal_curve = vec![];
+    let (mut rays_curve, mut cube_curve) = (vec![], vec![]);
     let mut kv = vec![];
+    // Reference radiosities per element set (rungs of the two estimators share elements).
+    let mut rad_cache: Vec<((u64, u64), PathBuf)> = vec![];
     for (i, (d, sc, el, t)) in zonal.iter().enumerate() {
         let img = read_image(&zonal_renderer::stage::frame_path(&d.join("images"), &view, 0, "exr"), &bands)?;
         let (e_rmse, e_rel) = (rmse(&img, &ref_img), rel_mae(&img, &ref_img));
         let (e_rrms, e_rrms_raw) = rel_rmse_corrected(&img, &ref_img, &ref_se);
-        let rad = d.join("reference-radiosity.json");
-        tools.run("zonal-reference", &["--scene", p(sc), "--elements", p(el), "--images", p(&d.join("reference-radiosity")), "--no-images", "--radiosity", p(&rad), "--radiosity-samples", &rad_samples.to_string(), "--seed", "7"])?;
+        let lv = levels[i];
+        let key = (lv.patch_size.to_bits(), lv.zone_size.to_bits());
+        let rad = match rad_cache.iter().find(|c| c.0 == key) {
+            Some(c) => c.1.clone(),
+            None => {
+                let rad = d.join("reference-radiosity.json");
+                tools.run("zonal-reference", &["--scene", p(sc), "--elements", p(el), "--images", p(&d.join("reference-radiosity")), "--no-images", "--radiosity", p(&rad), "--radiosity-samples", &rad_samples.to_string(), "--seed", "7"])?;
+                rad_cache.push((key, rad.clone()));
+                rad
+            }
+        };
         let (b_ref, b_se, ref_noise) = read_radiosity(&rad)?;
         let mut b = vec![0.0; b_ref.len()];
         for (bi, name) in bands.iter().enumerate() {
@@ -233,9 +277,10 @@ pub fn run(a: &StudyArgs) -> anyhow::Result<()> {
         let (mx, mean, counted) = element_errors(&b, &b_ref, 0.01);
         let e_rms = element_rel_rms_corrected(&b, &b_ref, &b_se);
         let total: f64 = t.iter().sum();
-        let lv = levels[i];
-        zonal_curve.push((Point { seconds: total, error: e_rel }, format!("{} m, {} rays", lv.patch_size, lv.rays)));
-        rows.push(json!({"method": "zonal", "level": i, "patch_size": lv.patch_size, "zone_size": lv.zone_size, "rays_per_element": lv.rays,
+        let curve = if lv.estimator == "hemicube" { &mut cube_curve } else { &mut rays_curve };
+        curve.push((Point { seconds: total, error: e_rel }, lv.label()));
+        let (rays, res) = if lv.estimator == "hemicube" { (Value::Null, json!(lv.resolution)) } else { (json!(lv.rays), Value::Null) };
+        rows.push(json!({"method": "zonal", "estimator": lv.estimator, "level": i, "patch_size": lv.patch_size, "zone_size": lv.zone_size, "rays_per_element": rays, "hemicube_resolution": res,
             "elements": b.len() / bands.len().max(1), "seconds_voxelize": t[0], "seconds_formfactors": t[1], "seconds_solve": t[2], "seconds_render": t[3],
             "seconds_total": total, "image_rmse": e_rmse, "image_rel_mae": e_rel,
             "image_rel_rmse": e_rrms, "image_rel_rmse_raw": e_rrms_raw, "element_rel_rms": e_rms, "element_max_rel": mx, "element_mean_rel": mean, "elements_counted": counted,
@@ -243,23 +288,23 @@ pub fn run(a: &StudyArgs) -> anyhow::Result<()> {
         let setup = t[0] + t[1] + t[2];
         let ref_t = time_at_error(&ref_points, e_rel);
         let ks = [1u32, 2, 5, 10, 20, 60, 100, 1000];
-        kv.push(json!({"level": i, "image_rel_mae": e_rel, "setup_seconds": setup, "render_seconds": t[3], "reference_seconds_per_view": ref_t,
+        kv.push(json!({"level": i, "estimator": lv.estimator, "image_rel_mae": e_rel, "setup_seconds": setup, "render_seconds": t[3], "reference_seconds_per_view": ref_t,
             "break_even_views": ref_t.and_then(|r| break_even(setup, t[3], r)),
             "table": ref_t.map(|r| k_views(setup, t[3], r, &ks).into_iter().map(|(k, z, r)| json!({"views": k, "zonal_seconds": z, "reference_seconds": r})).collect::<Vec<_>>())}));
     }
     // Outputs.
-    let cols = ["method", "level", "patch_size", "zone_size", "rays_per_element", "spp", "elements", "seconds_voxelize", "seconds_formfactors", "seconds_solve", "seconds_render", "seconds_total", "image_rmse", "image_rel_mae", "image_rel_rmse", "image_rel_rmse_raw", "element_rel_rms", "element_max_rel", "element_mean_rel", "elements_counted", "reference_radiosity_rel_stderr"];
+    let cols = ["method", "estimator", "level", "patch_size", "zone_size", "rays_per_element", "hemicube_resolution", "spp", "elements", "seconds_voxelize", "seconds_formfactors", "seconds_solve", "seconds_render", "seconds_total", "image_rmse", "image_rel_mae", "image_rel_rmse", "image_rel_rmse_raw", "element_rel_rms", "element_max_rel", "element_mean_rel", "elements_counted", "reference_radiosity_rel_stderr"];
     let mut csv = cols.join(",") + "\n";
     for r in &rows {
         let cells: Vec<String> = cols.iter().map(|c| match &r[*c] { Value::Null => String::new(), Value::String(s) => s.clone(), v => v.to_string() }).collect();
         csv += &(cells.join(",") + "\n");
     }
     zonal_format::atomic::write_bytes_atomic(&a.out.join("study.csv"), csv.as_bytes())?;
-    let mut kcsv = String::from("level,views,zonal_seconds,reference_seconds\n");
+    let mut kcsv = String::from("level,estimator,views,zonal_seconds,reference_seconds\n");
     for k in &kv {
         if let Some(t) = k["table"].as_array() {
             for r in t {
-                kcsv += &format!("{},{},{},{}\n", k["level"], r["views"], r["zonal_seconds"], r["reference_seconds"]);
+                kcsv += &format!("{},{},{},{},{}\n", k["level"], k["estimator"].as_str().unwrap_or(""), r["views"], r["zonal_seconds"], r["reference_seconds"]);
             }
         }
     }
@@ -268,7 +313,8 @@ pub fn run(a: &StudyArgs) -> anyhow::Result<()> {
     let (w, h) = fine_cam_size(&fine_scene)?;
     let title = format!("{name}: error against run time ({w} x {h} px, view {view})");
     let series = [
-        Series { name: "zonal (voxelize + factors + solve + render)".into(), colour: plotters::style::RGBColor(20, 80, 200), points: zonal_curve },
+        Series { name: "zonal, rays factors (voxelize + factors + solve + render)".into(), colour: plotters::style::RGBColor(20, 80, 200), points: rays_curve },
+        Series { name: "zonal, hemicube factors".into(), colour: plotters::style::RGBColor(230, 130, 0), points: cube_curve },
         Series { name: "Monte Carlo reference".into(), colour: plotters::style::RGBColor(210, 30, 30), points: ref_curve },
     ];
     // The converged reference's own expected relative MAE against the truth (Gaussian noise of
@@ -278,7 +324,7 @@ pub fn run(a: &StudyArgs) -> anyhow::Result<()> {
     let (xr, yr) = crate::plot::plot(&a.out.join("study.png"), &labels, &series)?;
     let doc = json!({"scene": a.scene, "quick": a.quick, "view": view, "bands": bands, "reference_spp": ref_spp, "reference_seconds": t_conv,
         "rows": rows, "k_views": kv, "reference_noise_rel_mae": floor,
-        "plot": {"file": "study.png", "x": "seconds (log)", "y": "image_rel_mae (log)", "x_range": xr, "y_range": yr, "zonal": "blue", "reference": "red"}});
+        "plot": {"file": "study.png", "x": "seconds (log)", "y": "image_rel_mae (log)", "x_range": xr, "y_range": yr, "zonal_rays": "blue", "zonal_hemicube": "orange", "reference": "red"}});
     zonal_format::atomic::write_bytes_atomic(&a.out.join("study.json"), (serde_json::to_string_pretty(&doc)? + "\n").as_bytes())?;
     print_table(&rows);
     eprintln!("zonal-study: wrote {}/study.csv, study-kviews.csv, study.json, study.png", a.out.display());
@@ -293,15 +339,17 @@ fn fine_cam_size(path: &Path) -> anyhow::Result<(u64, u64)> {
 
 /// The rows as an aligned table on stdout (the data; logs go to stderr).
 fn print_table(rows: &[Value]) {
-    println!("{:<10} {:>22} {:>10} {:>15} {:>15} {:>13}", "method", "setting", "seconds", "image_rel_rmse", "image_rel_mae", "element_rms");
+    println!("{:<10} {:>32} {:>10} {:>15} {:>15} {:>13}", "method", "setting", "seconds", "image_rel_rmse", "image_rel_mae", "element_rms");
     for r in rows {
-        let setting = if r["method"] == "zonal" {
+        let setting = if r["estimator"] == "hemicube" {
+            format!("{} m / {} m / hemicube {}", r["patch_size"], r["zone_size"], r["hemicube_resolution"])
+        } else if r["method"] == "zonal" {
             format!("{} m / {} m / {} rays", r["patch_size"], r["zone_size"], r["rays_per_element"])
         } else {
             format!("{} spp", r["spp"])
         };
         let f = |k: &str| r[k].as_f64().map(|x| format!("{x:.4}")).unwrap_or_default();
-        println!("{:<10} {:>22} {:>10} {:>15} {:>15} {:>13}", r["method"].as_str().unwrap_or(""), setting, f("seconds_total"), f("image_rel_rmse"), f("image_rel_mae"), f("element_rel_rms"));
+        println!("{:<10} {:>32} {:>10} {:>15} {:>15} {:>13}", r["method"].as_str().unwrap_or(""), setting, f("seconds_total"), f("image_rel_rmse"), f("image_rel_mae"), f("element_rel_rms"));
     }
 }
 
@@ -314,7 +362,7 @@ mod tests {
         let s = json!({"bands": [{"name": "R"}], "materials": {}, "surfaces": [{"type": "obj", "file": "m.obj", "material": "w"}],
             "media": [], "cameras": [{"name": "main", "eye": [0,0,1], "look_at": [0,0,0], "vfov_deg": 40, "width": 320, "height": 240}],
             "camera_paths": [{"name": "p", "file": "p.json"}], "discretisation": {"patch_size": 0.1}});
-        let c = scene_copy(&s, Path::new("/scenes"), Level { patch_size: 0.5, zone_size: 0.25, rays: 64 }, Some(64)).unwrap();
+        let c = scene_copy(&s, Path::new("/scenes"), Level { patch_size: 0.5, zone_size: 0.25, rays: 64, estimator: "rays", resolution: 0 }, Some(64)).unwrap();
         assert_eq!(c["discretisation"]["patch_size"], json!(0.5));
         assert_eq!(c["discretisation"]["zone_size"], json!(0.25));
         assert_eq!(c["discretisation"]["formfactors"]["rays_per_element"], json!(64));
@@ -326,8 +374,11 @@ mod tests {
     #[test]
     fn ladders_go_coarse_to_fine() {
         for q in [true, false] {
-            let l = ladder(q);
-            assert!(l.windows(2).all(|w| w[1].patch_size < w[0].patch_size && w[1].rays > w[0].rays));
+            for est in ["rays", "hemicube"] {
+                let l: Vec<Level> = ladder(q).into_iter().filter(|l| l.estimator == est).collect();
+                assert!(l.len() >= 3);
+                assert!(l.windows(2).all(|w| w[1].patch_size < w[0].patch_size && (w[1].rays > w[0].rays || w[1].resolution > w[0].resolution)));
+            }
             assert!(spp_ladder(q).windows(2).all(|w| w[1] > w[0]));
         }
     }
