@@ -110,6 +110,20 @@ impl Elements {
             ElementRef::Zone(k) => 4.0 * self.kt(k as usize, b) * self.zone_volume[k as usize],
         }
     }
+    /// The box holding every patch vertex and the zone grid, or `None` for an empty set.
+    pub fn bounds(&self) -> Option<(DVec3, DVec3)> {
+        let mut lo = DVec3::splat(f64::INFINITY);
+        let mut hi = DVec3::splat(f64::NEG_INFINITY);
+        for v in &self.vertices {
+            lo = lo.min(DVec3::from(*v));
+            hi = hi.max(DVec3::from(*v));
+        }
+        if let Some(g) = &self.grid {
+            lo = lo.min(g.min());
+            hi = hi.max(g.max());
+        }
+        (lo.x <= hi.x).then_some((lo, hi))
+    }
     /// Checks that every array has the length its counts imply; returns a description of the
     /// first mismatch.
     pub fn check_shapes(&self) -> Result<(), String> {

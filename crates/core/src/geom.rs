@@ -53,6 +53,14 @@ pub fn ray_box(ray: &Ray, lo: DVec3, hi: DVec3, t_min: f64, t_max: f64) -> Optio
 
 /// Möller–Trumbore ray/triangle intersection: `(t, u, v)` with barycentrics `u`, `v` of `b`, `c`.
 pub fn ray_triangle(ray: &Ray, a: DVec3, b: DVec3, c: DVec3) -> Option<(f64, f64, f64)> {
+    ray_triangle_margin(ray, a, b, c, 0.0)
+}
+
+/// Möller–Trumbore accepting hits up to `margin` (in barycentric units) outside the triangle,
+/// with the barycentrics clamped back inside. Two triangles sharing an edge compute it from
+/// different vertex orders and round differently: with a zero margin a ray through the edge can
+/// miss both (a crack); with a small one it hits at least one.
+pub fn ray_triangle_margin(ray: &Ray, a: DVec3, b: DVec3, c: DVec3, margin: f64) -> Option<(f64, f64, f64)> {
     let e1 = b - a;
     let e2 = c - a;
     let p = ray.dir.cross(e2);
@@ -63,16 +71,21 @@ pub fn ray_triangle(ray: &Ray, a: DVec3, b: DVec3, c: DVec3) -> Option<(f64, f64
     let inv = 1.0 / det;
     let s = ray.origin - a;
     let u = s.dot(p) * inv;
-    if !(0.0..=1.0).contains(&u) {
+    if !(-margin..=1.0 + margin).contains(&u) {
         return None;
     }
     let q = s.cross(e1);
     let v = ray.dir.dot(q) * inv;
-    if v < 0.0 || u + v > 1.0 {
+    if v < -margin || u + v > 1.0 + margin {
         return None;
     }
     let t = e2.dot(q) * inv;
-    Some((t, u, v))
+    if margin == 0.0 {
+        return Some((t, u, v));
+    }
+    let (u, v) = (u.clamp(0.0, 1.0), v.clamp(0.0, 1.0));
+    let w = (u + v).max(1.0);
+    Some((t, u / w, v / w))
 }
 
 /// An orthonormal basis `(t, b)` completing unit vector `n` (Duff et al. 2017).

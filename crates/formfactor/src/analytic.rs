@@ -55,43 +55,8 @@ pub fn point_to_parallel_rectangle(x0: f64, x1: f64, y0: f64, y1: f64, c: f64) -
     f(x1, y1) - f(x0, y1) - f(x1, y0) + f(x0, y0)
 }
 
-/// The exponential integral `E_n(x) = int_1^inf e^{-x t} t^{-n} dt` for n = 1, 2, 3, x > 0.
-pub fn expint_e(n: u32, x: f64) -> f64 {
-    // E1 by its series (x <= 1) or continued fraction (x > 1), then the recurrence
-    // E_{n+1}(x) = (e^{-x} - x E_n(x)) / n.
-    let e1 = if x <= 1.0 {
-        let mut sum = 0.0;
-        let mut term = 1.0;
-        for k in 1..60 {
-            term *= -x / k as f64;
-            sum -= term / k as f64;
-        }
-        -0.577_215_664_901_532_9 - x.ln() + sum
-    } else {
-        // Lentz's algorithm for the continued fraction (Numerical Recipes expint).
-        let mut b = x + 1.0;
-        let mut c = 1.0 / f64::MIN_POSITIVE;
-        let mut d = 1.0 / b;
-        let mut h = d;
-        for i in 1..200 {
-            let an = -(i as f64) * i as f64;
-            b += 2.0;
-            d = 1.0 / (an * d + b);
-            c = b + an / c;
-            let del = c * d;
-            h *= del;
-            if (del - 1.0).abs() < 1e-16 {
-                break;
-            }
-        }
-        h * (-x).exp()
-    };
-    let mut e = e1;
-    for k in 1..n {
-        e = ((-x).exp() - x * e) / k as f64;
-    }
-    e
-}
+/// The exponential integral `E_n(x)` (zonal-core's, shared with the Monte Carlo tests).
+pub use zonal_core::special::expint as expint_e;
 
 /// Gauss–Legendre nodes and weights on [-1, 1] (Newton iteration on P_n).
 pub fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {

@@ -79,17 +79,7 @@ impl<'a> Transport<'a> {
                 kt[k * m + mi] = col[k];
             }
         }
-        let mut lo = DVec3::splat(f64::INFINITY);
-        let mut hi = DVec3::splat(f64::NEG_INFINITY);
-        for v in &e.vertices {
-            lo = lo.min(DVec3::from(*v));
-            hi = hi.max(DVec3::from(*v));
-        }
-        if let Some(g) = &e.grid {
-            lo = lo.min(g.min());
-            hi = hi.max(g.max());
-        }
-        let scale = if hi.x >= lo.x { (hi - lo).length().max(f64::MIN_POSITIVE) } else { 1.0 };
+        let scale = e.bounds().map_or(1.0, |(lo, hi)| (hi - lo).length().max(f64::MIN_POSITIVE));
         let t = Transport { e, tracer: Tracer::new(e), grid: e.grid, kt, m, n: e.element_count(), p: e.patch_count(), t_min: 1e-9 * scale };
         (t, band_matrix)
     }

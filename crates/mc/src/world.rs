@@ -118,17 +118,7 @@ impl World {
             })
             .collect();
         // Scene size, for the self-intersection tolerance.
-        let mut lo = DVec3::splat(f64::INFINITY);
-        let mut hi = DVec3::splat(f64::NEG_INFINITY);
-        for v in &e.vertices {
-            lo = lo.min(DVec3::from(*v));
-            hi = hi.max(DVec3::from(*v));
-        }
-        if let Some(g) = &e.grid {
-            lo = lo.min(g.min());
-            hi = hi.max(g.max());
-        }
-        let size = if lo.x.is_finite() { (hi - lo).length() } else { 1.0 };
+        let size = e.bounds().map_or(1.0, |(lo, hi)| (hi - lo).length());
         let eps = 1e-9 * size.max(f64::MIN_POSITIVE);
         let groups = Self::make_groups(e);
         World { elements, tracer, patches, groups, eps }

@@ -16,7 +16,7 @@ use obvhs::{
     ray::{Ray as BRay, RayHit},
     Boundable, BvhBuildParams,
 };
-use zonal_core::{DVec3, Elements, Ray, NO_VERTEX};
+use zonal_core::{geom::ray_triangle_margin, DVec3, Elements, Ray, NO_VERTEX};
 #[cfg(test)]
 use zonal_core::geom::ray_triangle;
 
@@ -49,36 +49,6 @@ pub struct Tracer {
     tris: Vec<Tri>,
     normals: Vec<DVec3>,
     quad: Vec<bool>,
-}
-
-/// Möller–Trumbore that accepts hits up to 1e-12 (barycentric) outside the triangle, with the
-/// barycentrics clamped back. Two triangles that share an edge compute it from different vertex
-/// orders and so round differently: with exact bounds, a ray through the edge can miss both (a
-/// crack); with the margin, it hits at least one. The margin is far below any patch's size.
-fn ray_triangle_closed(ray: &Ray, a: DVec3, b: DVec3, c: DVec3) -> Option<(f64, f64, f64)> {
-    const EPS: f64 = 1e-12;
-    let e1 = b - a;
-    let e2 = c - a;
-    let p = ray.dir.cross(e2);
-    let det = e1.dot(p);
-    if det.abs() < 1e-300 {
-        return None;
-    }
-    let inv = 1.0 / det;
-    let s = ray.origin - a;
-    let u = s.dot(p) * inv;
-    if !(-EPS..=1.0 + EPS).contains(&u) {
-        return None;
-    }
-    let q = s.cross(e1);
-    let v = ray.dir.dot(q) * inv;
-    if v < -EPS || u + v > 1.0 + EPS {
-        return None;
-    }
-    let t = e2.dot(q) * inv;
-    let (u, v) = (u.clamp(0.0, 1.0), v.clamp(0.0, 1.0));
-    let w = (u + v).max(1.0);
-    Some((t, u / w, v / w))
 }
 
 /// A triangle's bounding box grown by a margin. obvhs tests its f32 boxes without padding, so a
@@ -180,7 +150,9 @@ impl Tracer {
             if tri.patch == skip {
                 return f32::INFINITY;
             }
-            let Some((t, u, v)) = ray_triangle_closed(ray, tri.v[0], tri.v[1], tri.v[2]) else { return f32::INFINITY };
+            // A margin of 1e-12 closes the cracks on edges shared by two triangles (far below any
+            // patch's size; a ray through an edge may then hit both, and either is right).
+            let Some((t, u, v)) = ray_triangle_margin(ray, tri.v[0], tri.v[1], tri.v[2], 1e-12) else { return f32::INFINITY };
             if !(t > t_min && t < t_max) {
                 return f32::INFINITY;
             }
