@@ -87,3 +87,25 @@ fn make_reruns_only_stale_stages() {
     }
     assert!(d.join("out/images/orbit/0001.exr").exists());
 }
+
+/// A stage run by hand after the scene changed, without zonal-voxelize, refuses the old elements
+/// (instead of silently using the old materials) and names the stage to rerun.
+#[test]
+fn later_stages_refuse_elements_of_an_edited_scene() {
+    use crate::util::{run, run_ok};
+    let tmp = crate::util::tempdir("edited-scene");
+    let d = tmp.path();
+    small_scene(d, 0.7, 1.5);
+    run_ok(d, "zonal-voxelize", &["--scene", "scene.json", "-o", "elements.zel", "--quiet"]);
+    run_ok(d, "zonal-formfactors", &["--scene", "scene.json", "--elements", "elements.zel", "-o", "factors.zff", "--quiet"]);
+    small_scene(d, 0.5, 1.5);
+    let solve = ["--scene", "scene.json", "--elements", "elements.zel", "--factors", "factors.zff", "--band", "R", "-o", "solution-R.zsol", "--quiet"];
+    let render = ["--scene", "scene.json", "--elements", "elements.zel", "--solutions", ".", "--images", "images", "--report", "r.json", "--quiet"];
+    for (tool, args) in [("zonal-solve", &solve[..]), ("zonal-formfactors", &["--scene", "scene.json", "--elements", "elements.zel", "-o", "f2.zff", "--quiet"][..]), ("zonal-render", &render[..])] {
+        let o = run(d, tool, args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{tool}: {err}");
+        assert!(err.contains("the elements do not belong to scene.json as it is now") && err.contains("rerun zonal-voxelize"), "{tool}: {err}");
+    }
+    assert!(!d.join("solution-R.zsol").exists() && !d.join("f2.zff").exists());
+}

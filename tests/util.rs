@@ -46,3 +46,10 @@ pub fn read_json(p: &Path) -> serde_json::Value {
     let t = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
     serde_json::from_str(&t).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
+
+/// The input hash that elements made from `scene` carry, for tests that write hand-made elements
+/// beside a scene file (every stage refuses elements that do not belong to its scene).
+pub fn elements_hash_for(scene: &Path) -> zonal_format::InputHash {
+    let s = zonal_scene::LoadedScene::load(scene).unwrap_or_else(|e| panic!("{e}"));
+    zonal_cli::inputs::elements_input_hash(&s).unwrap_or_else(|e| panic!("{e:#}"))
+}

@@ -6,6 +6,8 @@
 //! `zonal-STAGE: error: CHAIN` on stderr, causes joined by `: `.
 #![deny(missing_docs)]
 
+pub mod inputs;
+
 use std::process::ExitCode;
 
 /// A failure that is not an input error: the stage ran and says why it fell short (exit code 1).

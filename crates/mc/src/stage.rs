@@ -133,6 +133,7 @@ pub fn run(a: &ReferenceArgs) -> Result<ReferenceSummary, ReferenceError> {
     }
     let scene = LoadedScene::load(&a.scene)?;
     let ef = zonal_format::elements::read(&a.elements, None)?;
+    zonal_cli::inputs::check_elements(&scene, &ef).map_err(|e| ReferenceError::Input(format!("{e:#}")))?;
     let e = ef.elements;
     if e.bands != scene.band_names() {
         return Err(ReferenceError::Input(format!(

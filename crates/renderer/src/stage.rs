@@ -113,6 +113,7 @@ struct Inputs {
 
 fn read_inputs(scene: &LoadedScene, args: &RenderArgs) -> Result<Inputs, RenderError> {
     let ef = zonal_format::elements::read(&args.elements, None)?;
+    zonal_cli::inputs::check_elements(scene, &ef).map_err(|e| RenderError::Input(format!("{e:#}")))?;
     let bands = scene.band_names();
     if ef.elements.bands != bands {
         return Err(RenderError::Input(format!(

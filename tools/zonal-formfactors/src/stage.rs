@@ -81,6 +81,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
     };
     let settings = Settings { method, rays_per_element: ff.rays_per_element, seed: ff.seed, hemicube_resolution: ff.hemicube_resolution };
     let ef = zonal_format::elements::read(elements_path, None)?;
+    zonal_cli::inputs::check_elements(&scene, &ef)?;
     let e = &ef.elements;
     let n = e.element_count();
     let full = 0..n;

@@ -49,6 +49,7 @@ pub fn run(req: &Request) -> anyhow::Result<()> {
         bail!("{}: --band {}: the scene has no such band; its bands are {}", req.scene.display(), req.band, names.join(", "));
     };
     let ef = zonal_format::elements::read(&req.elements, None)?;
+    zonal_cli::inputs::check_elements(&scene, &ef)?;
     let el = &ef.elements;
     if el.bands != names {
         bail!("{}: its bands {:?} are not the scene's {:?}: re-run zonal-voxelize on {}", req.elements.display(), el.bands, names, req.scene.display());

@@ -12,8 +12,8 @@ use std::path::PathBuf;
 use std::time::Instant;
 use zonal_core::Elements;
 use zonal_format::report::Report;
-use zonal_format::{Hasher, InputHash, Kind};
-use zonal_scene::{LoadedScene, Medium, Surface};
+use zonal_format::Kind;
+use zonal_scene::LoadedScene;
 
 /// The tool's name, as reports and artifacts record it.
 pub const TOOL: &str = "zonal-voxelize";
@@ -40,35 +40,7 @@ pub enum Outcome {
     Built(serde_json::Value),
 }
 
-/// The files a scene refers to that the elements depend on, with the JSON path naming each.
-pub fn referenced_files(scene: &LoadedScene) -> Vec<(String, PathBuf)> {
-    let mut out = vec![];
-    for (i, s) in scene.scene.surfaces.iter().enumerate() {
-        if let Surface::Obj { file, .. } = s {
-            out.push((format!("surfaces[{i}].file"), scene.resolve(file)));
-        }
-    }
-    for (i, m) in scene.scene.media.iter().enumerate() {
-        if let Medium::Vdb { file, .. } = m {
-            out.push((format!("media[{i}].file"), scene.resolve(file)));
-        }
-    }
-    out
-}
-
-/// The input hash of the elements of `scene` (see the crate docs).
-pub fn input_hash(scene: &LoadedScene) -> anyhow::Result<InputHash> {
-    let s = &scene.scene;
-    let d = &s.discretisation;
-    let mut h = Hasher::new("zonal-voxelize elements v1");
-    h.json(&s.bands).json(&s.materials).json(&s.surfaces).json(&s.media);
-    h.f64s(&[d.patch_size, d.zone_size, d.vacuum_kt]);
-    for (at, path) in referenced_files(scene) {
-        h.str(&at);
-        h.file(&path).with_context(|| format!("{}: at {at}: cannot read {}", scene.path.display(), path.display()))?;
-    }
-    Ok(h.finish())
-}
+pub use zonal_cli::inputs::{elements_input_hash as input_hash, referenced_files};
 
 /// Builds the elements of a loaded scene and the report (without `seconds`).
 pub fn build(scene: &LoadedScene) -> anyhow::Result<(Elements, Report)> {
