@@ -197,14 +197,7 @@ fn cornell_clear_through_the_real_pipeline() {
     let d = dir.path();
     small_cornell(d, 32, 32);
     run_ok(d, "zonal-voxelize", &["--scene", "scene.json", "-o", "elements.zel", "--quiet"]);
-    let o = run(d, "zonal-formfactors", &["--scene", "scene.json", "--elements", "elements.zel", "-o", "factors.zff", "--quiet"]);
-    let err = String::from_utf8_lossy(&o.stderr);
-    if err.contains("this stage is not built yet") {
-        // FIXME(issue #4): zonal-formfactors is not built yet; remove this branch when it lands.
-        assert_eq!(o.status.code(), Some(2));
-        return;
-    }
-    assert!(o.status.success(), "zonal-formfactors: {err}");
+    run_ok(d, "zonal-formfactors", &["--scene", "scene.json", "--elements", "elements.zel", "-o", "factors.zff", "--quiet"]);
     for band in ["R", "G", "B"] {
         let out = format!("solution-{band}.zsol");
         run_ok(d, "zonal-solve", &["--scene", "scene.json", "--elements", "elements.zel", "--factors", "factors.zff", "--band", band, "-o", &out, "--quiet"]);
@@ -219,4 +212,80 @@ fn cornell_clear_through_the_real_pipeline() {
         let mean = st["mean"][b].as_f64().unwrap();
         assert!(mean > 0.05 && mean < 10.0, "band {b}: mean {mean}");
     }
+}
+
+/// Runs voxelize, formfactors, the three solves and render on `scene.json` in `d`; returns the
+/// main camera's first frame as per-band channels.
+fn pipeline_image(d: &Path) -> zonal_renderer::image::ExrChannels {
+    run_ok(d, "zonal-voxelize", &["--scene", "scene.json", "-o", "elements.zel", "--quiet"]);
+    run_ok(d, "zonal-formfactors", &["--scene", "scene.json", "--elements", "elements.zel", "-o", "factors.zff", "--quiet"]);
+    for band in ["R", "G", "B"] {
+        let out = format!("solution-{band}.zsol");
+        run_ok(d, "zonal-solve", &["--scene", "scene.json", "--elements", "elements.zel", "--factors", "factors.zff", "--band", band, "-o", &out, "--quiet"]);
+    }
+    run_ok(d, "zonal-render", &render_args(&["--quiet"]));
+    zonal_renderer::image::read_exr(&d.join("images/main/0000.exr")).unwrap()
+}
+
+/// cornell-clear through the real tools, read back from the EXR: with both side walls made the
+/// same white the image is mirror-symmetric about its vertical centre line up to the factors'
+/// Monte Carlo noise; with the real colours the red wall is on the image's left, the green on
+/// its right.
+///
+/// Tolerance: with 16384 rays an element the smooth image's mirror pairs differ by the factors'
+/// noise alone, which falls as 1/sqrt(rays) (measured: mean 2.3e-2 at 1024 rays, 5.7e-3 at
+/// 16384, diagonals included): the mean pair difference must be below 5e-3 and the largest below
+/// 5e-2 (measured 1.9e-2). Left out: the light (L > 5), and the image diagonals, whose sub-pixel
+/// samples run exactly along the room's edges, where which of two surfaces a ray meets is decided
+/// by rounding (a legitimate radiance discontinuity, 25 % there).
+#[test]
+fn cornell_clear_is_mirror_symmetric_through_the_real_tools() {
+    let dir = tempdir("render-mirror");
+    let d = dir.path();
+    let mut s = small_cornell(d, 48, 48);
+    s["materials"]["red"]["reflectance"] = s["materials"]["white"]["reflectance"].clone();
+    s["materials"]["green"]["reflectance"] = s["materials"]["white"]["reflectance"].clone();
+    s["discretisation"]["formfactors"]["rays_per_element"] = 16384.into();
+    write_scene(d, &s);
+    let (w, h, channels) = pipeline_image(d);
+    let (w, h) = (w as usize, h as usize);
+    let (mut sum, mut n, mut worst) = (0.0f64, 0usize, 0.0f64);
+    for (_, ch) in &channels {
+        for j in 0..h {
+            for i in 0..w / 2 {
+                let (a, b) = (ch[j * w + i] as f64, ch[j * w + (w - 1 - i)] as f64);
+                if a.max(b) > 5.0 || i.abs_diff(j) <= 1 || (i + j).abs_diff(h - 1) <= 1 {
+                    continue; // the light; and the image diagonals, where samples run exactly along the room's edges
+                }
+                let rel = (a - b).abs() / (0.5 * (a + b)).max(1e-6);
+                sum += rel;
+                n += 1;
+                worst = worst.max(rel);
+            }
+        }
+    }
+    let mean = sum / n as f64;
+    assert!(n > 2000, "{n} pixel pairs compared");
+    assert!(mean < 5e-3 && worst < 5e-2, "mirror asymmetry: mean {mean:.2e}, worst {worst:.2e}");
+
+    // The real colours: red (R-heavy) on the left third, green (G-heavy) on the right third.
+    let dir = tempdir("render-colours");
+    let d = dir.path();
+    small_cornell(d, 48, 48);
+    let (w, h, channels) = pipeline_image(d);
+    let (w, h) = (w as usize, h as usize);
+    let mean_of = |name: &str, cols: std::ops::Range<usize>| {
+        let ch = &channels.iter().find(|(n, _)| n == name).unwrap().1;
+        let (mut s, mut k) = (0.0, 0);
+        for j in 0..h {
+            for i in cols.clone() {
+                s += ch[j * w + i] as f64;
+                k += 1;
+            }
+        }
+        s / k as f64
+    };
+    let (left, right) = (0..w / 6, w - w / 6..w);
+    assert!(mean_of("R", left.clone()) / mean_of("G", left.clone()) > 2.0, "the red wall is not on the left");
+    assert!(mean_of("G", right.clone()) / mean_of("R", right.clone()) > 1.5, "the green wall is not on the right");
 }
