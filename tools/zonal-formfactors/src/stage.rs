@@ -156,7 +156,18 @@ fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], f:
         elements_geometry_hash: geometry_hash.to_string(),
     };
     zonal_format::factors::write_with_settings(out, &zonal_cli::writer(TOOL), hash, bands, &info, Some(settings), &f.g, &f.weight, &f.escape)?;
-    report.write(out, t0.elapsed().as_secs_f64()).with_context(|| format!("{}: cannot write the report", out.display()))?;
+    let seconds = t0.elapsed().as_secs_f64();
+    report.write(out, seconds).with_context(|| format!("{}: cannot write the report", out.display()))?;
+    log::info!(
+        "{}: {method}, rows {}..{} of {} patches + {} zones, {} matri{}, row-sum defect max {dmax:.1e}, {seconds:.2} s",
+        out.display(),
+        f.rows.start,
+        f.rows.end,
+        f.patches,
+        f.zones,
+        f.matrices,
+        if f.matrices == 1 { "x" } else { "ces" }
+    );
     Ok(())
 }
 
