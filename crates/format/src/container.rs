@@ -30,6 +30,10 @@ pub const HEADER_LEN: u64 = 128;
 pub const ALIGN: u64 = 256;
 const BOM: u32 = 0x0102_0304;
 
+// Mapped sections are cast to typed slices in place, which is only right on little-endian hosts.
+#[cfg(target_endian = "big")]
+compile_error!("zonal maps its little-endian artifacts in place and builds on little-endian hosts only");
+
 /// The kinds of artifact, each made by one stage.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "SCREAMING_SNAKE_CASE")]
@@ -473,7 +477,6 @@ impl Artifact {
             }
         }
         let bytes = &self.map[s.offset as usize..(s.offset + s.bytes) as usize];
-        assert!(cfg!(target_endian = "little"), "zonal reads little-endian artifacts on little-endian hosts only");
         assert_eq!(bytes.as_ptr() as usize % std::mem::align_of::<T>(), 0);
         // Safety: the section lies inside the mapping (checked in `open`), starts at a multiple
         // of 256 bytes of a page-aligned mapping, so it is aligned for T; its length is a multiple

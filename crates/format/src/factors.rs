@@ -7,6 +7,7 @@
 //! - `escape`: f64 [M, N], the part of each row's weight that reaches no element (openings, black
 //!   back faces), in m^2, so that `sum_j G_ij + escape_i = weight_i` up to the estimator's
 //!   conservation; the solver uses it to restore the summation rule in f64.
+//!
 //! `band_matrix` in the metadata maps each band to its matrix.
 
 use crate::container::{Artifact, ArtifactWriter, Data, Kind};
@@ -49,6 +50,7 @@ impl FactorsInfo {
 
 /// Writes a factors file: `g` is [M, rows, N], `weight` and `escape` are [M, rows], for rows
 /// `info.row_start..info.row_end`.
+#[allow(clippy::too_many_arguments)] // one argument per section and header field, all different
 pub fn write(path: &Path, writer: &str, input_hash: InputHash, bands: &[String], info: &FactorsInfo, g: &[f32], weight: &[f64], escape: &[f64]) -> Result<(), FormatError> {
     write_with_settings(path, writer, input_hash, bands, info, None, g, weight, escape)
 }

@@ -179,8 +179,8 @@ impl Placement {
     /// Maps a local point to world space.
     pub fn apply(&self, p: V3) -> V3 {
         let mut out = self.origin;
-        for a in 0..3 {
-            out[a] += p[0] * self.x_axis[a] + p[1] * self.y_axis[a] + p[2] * self.z_axis[a];
+        for (a, o) in out.iter_mut().enumerate() {
+            *o += p[0] * self.x_axis[a] + p[1] * self.y_axis[a] + p[2] * self.z_axis[a];
         }
         out
     }

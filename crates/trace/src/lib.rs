@@ -127,7 +127,7 @@ impl Tracer {
 
     /// As [`Tracer::closest_hit`], ignoring patch `skip` (the patch a ray starts on).
     pub fn closest_hit_skip(&self, ray: &Ray, t_min: f64, t_max: f64, skip: u32) -> Option<Hit> {
-        if self.tris.is_empty() || !(t_max > t_min) {
+        if self.tris.is_empty() || t_max.partial_cmp(&t_min) != Some(std::cmp::Ordering::Greater) {
             return None;
         }
         // obvhs culls in f32; widen its interval slightly so that no f64 hit is lost to rounding.
