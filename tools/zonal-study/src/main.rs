@@ -22,8 +22,8 @@ struct Args {
     /// A short ladder on small images (minutes, not hours).
     #[arg(long)]
     quick: bool,
-    /// Samples per pixel of the converged reference (default 1024, 128 with --quick).
-    #[arg(long)]
+    // Samples per pixel of the converged reference; the help names the defaults study.rs uses.
+    #[arg(long, help = format!("Samples per pixel of the converged reference (default {}, {} with --quick)", study::REFERENCE_SPP, study::REFERENCE_SPP_QUICK))]
     reference_spp: Option<u32>,
     /// No progress output from the tools.
     #[arg(long)]

@@ -9,6 +9,11 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
+/// Samples per pixel of the converged reference without `--reference-spp`.
+pub const REFERENCE_SPP: u32 = 4096;
+/// [`REFERENCE_SPP`] with `--quick`.
+pub const REFERENCE_SPP_QUICK: u32 = 256;
+
 /// The study's settings (the command line).
 pub struct StudyArgs {
     /// Scene file.
@@ -226,7 +231,7 @@ pub fn run(a: &StudyArgs) -> anyhow::Result<()> {
     let size = |l: &Level| l.patch_size.min(l.zone_size);
     let finest = (0..levels.len()).min_by(|&x, &y| size(&levels[x]).total_cmp(&size(&levels[y]))).context("empty ladder")?;
     let (_, fine_scene, fine_el, _) = zonal[finest].clone();
-    let ref_spp = a.reference_spp.unwrap_or(if a.quick { 256 } else { 4096 });
+    let ref_spp = a.reference_spp.unwrap_or(if a.quick { REFERENCE_SPP_QUICK } else { REFERENCE_SPP });
     let conv = a.out.join("reference-converged");
     let t_conv = tools.run("zonal-reference", &["--scene", p(&fine_scene), "--elements", p(&fine_el), "--images", p(&conv), "--spp", &ref_spp.to_string(), "--seed", "1"])?;
     let ref_img = read_image(&zonal_renderer::stage::frame_path(&conv, &view, 0, "exr"), &bands)?;
