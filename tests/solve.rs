@@ -198,27 +198,62 @@ fn solve_on_voxelized_elements_gives_eb() {
     }
 }
 
+/// Runs zonal-stability (1024 rays an element) into `d/out` with `extra` flags and returns the
+/// CSV's rows, after checking its header, that it holds `cases` rows and that the summary line
+/// counts every case within 1e-6.
+fn stability_grid(d: &Path, out: &str, extra: &[&str], cases: usize) -> Vec<Vec<String>> {
+    let bin_dir = crate::util::bin("zonal-solve").parent().unwrap().to_path_buf();
+    let mut a = vec!["--out", out, "--bin-dir", bin_dir.to_str().unwrap(), "--rays", "1024"];
+    a.extend_from_slice(extra);
+    let o = run(d, "zonal-stability", &a);
+    let (stdout, err) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(o.status.success(), "zonal-stability {extra:?} failed ({}):\n{stdout}\n{err}", o.status);
+    let csv = std::fs::read_to_string(d.join(out).join("stability.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some("case,reflectance,albedo,kt_l,method,iterations,relative_residual,max_rel_error,energy_balance_error,summation_defect,passed"));
+    let rows: Vec<Vec<String>> = lines.map(|l| l.split(',').map(str::to_string).collect()).collect();
+    assert_eq!(rows.len(), cases, "{extra:?}: {csv}");
+    assert!(stdout.contains(&format!("{cases} of {cases} cases within 1e-6")), "{stdout}");
+    rows
+}
+
+/// Every row solved by `method` to B = Eb within 1e-6 relative, and its factors conserve on
+/// their own: `summation_defect` (zonal-solve's report; `Outcome::summation_defect`) is the
+/// largest `|sum_j G_ij + escape_i - W_i| / W_i` over the rows of the factors file as stored
+/// (f32 entries summed in f64, self terms as the estimator wrote them), measured *before* the
+/// solver replaces the self terms by the value conservation implies. That restoration accepts
+/// rows off by up to 1e-3 and then gives B = Eb regardless, so only this column shows an
+/// estimator that loses (or makes) energy. The rays estimator conserves every row by
+/// construction and the smoothing keeps the row sums, so f32 storage alone leaves a few 1e-8 (measured 1.7e-8 .. 4.6e-8 over the five Kt L at 1024 rays),
+/// so it must be below 1e-6.
+fn check_rows(rows: &[Vec<String>], method: &str) {
+    for r in rows {
+        let (err, defect): (f64, f64) = (r[7].parse().unwrap(), r[9].parse().unwrap());
+        assert_eq!(r[4], method, "{r:?}");
+        assert!(err <= 1e-6 && r[10] == "true", "{method}: max |B - Eb| / Eb {err:e}: {r:?}");
+        assert!(defect < 1e-6, "{method}: stored factor rows miss conservation by {defect:e} of their weight: {r:?}");
+    }
+    // Not all eliminated (reflectance = albedo = 0 needs no iteration): the method really ran.
+    assert!(rows.iter().any(|r| r[5].parse::<u64>().unwrap() > 0), "{method}: no case iterated: {rows:?}");
+}
+
 /// `make stability`'s grid through the real zonal-voxelize, zonal-formfactors and zonal-solve:
 /// every reflectance x albedo in {0, 0.5, 0.99, 0.999999} and Kt L in {1e-6, 1e-2, 1, 1e2, 1e4},
-/// B = Eb to 1e-6 relative (zonal-stability exits 1 otherwise), and the CSV holds all 80 cases.
+/// B = Eb to 1e-6 relative (zonal-stability exits 1 otherwise), and the CSV holds all 80 cases
+/// (`auto`, which is CG on these symmetric factors). Then the iterative methods on the non-stiff
+/// part: Gauss-Seidel at reflectance and albedo {0, 0.5} and every Kt L (20 cases), Jacobi at
+/// reflectance 0.5, albedo {0, 0.5}, Kt L {1e-2, 1, 1e2} (6 cases), also to 1e-6. Every case's
+/// stored factors must conserve to 1e-6 before restoration ([`check_rows`]).
 #[test]
 fn stability_grid_through_the_real_tools() {
     let dir = tempdir("stability");
     let d = dir.path();
-    let bin_dir = crate::util::bin("zonal-solve").parent().unwrap().to_path_buf();
-    let o = run(d, "zonal-stability", &["--out", "grid", "--bin-dir", bin_dir.to_str().unwrap(), "--rays", "1024"]);
-    let (out, err) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
-    assert!(o.status.success(), "zonal-stability failed ({}):\n{out}\n{err}", o.status);
-    let csv = std::fs::read_to_string(d.join("grid/stability.csv")).unwrap();
-    let mut lines = csv.lines();
-    assert_eq!(lines.next(), Some("case,reflectance,albedo,kt_l,method,iterations,relative_residual,max_rel_error,energy_balance_error,summation_defect,passed"));
-    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
-    assert_eq!(rows.len(), 80);
-    for r in &rows {
-        let err: f64 = r[7].parse().unwrap();
-        assert!(err <= 1e-6 && r[10] == "true", "{r:?}");
-    }
-    assert!(out.contains("80 of 80 cases within 1e-6"), "{out}");
+    let rows = stability_grid(d, "grid", &[], 80);
+    check_rows(&rows, "cg");
+    let rows = stability_grid(d, "grid-gs", &["--method", "gauss-seidel", "--reflectance", "0,0.5", "--albedo", "0,0.5"], 20);
+    check_rows(&rows, "gauss-seidel");
+    let rows = stability_grid(d, "grid-jacobi", &["--method", "jacobi", "--reflectance", "0.5", "--albedo", "0,0.5", "--kt-l", "1e-2,1,1e2"], 6);
+    check_rows(&rows, "jacobi");
 }
 
 /// The whole scene scaled by 1e-3 and 1e3 (geometry by s, Kt by 1/s) through the real tools: B is
