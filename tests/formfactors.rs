@@ -217,3 +217,76 @@ fn hemicube_and_rays_agree_on_cornell_fog() {
         assert!((b / a - 1.0).abs() < 1e-2, "fog to wall {s}: rays {a}, hemicube {b}");
     }
 }
+
+/// A closed unit box (0.5 m patches and zones: 24 patches, 8 zones) holding a homogeneous medium
+/// of per-band extinction `kt` (bands R, G, B), walls of reflectance 0.5 glowing 1 W/m^2 in every
+/// band, albedo 0.5; 256 rays an element.
+fn banded_scene(kt: [f64; 3]) -> serde_json::Value {
+    serde_json::json!({
+        "bands": [{"name": "R"}, {"name": "G"}, {"name": "B"}],
+        "materials": {"wall": {"reflectance": 0.5, "emission": 1.0}},
+        "surfaces": [{"type": "box", "min": [0, 0, 0], "max": [1, 1, 1], "material": "wall", "facing": "inward"}],
+        "media": [{"type": "homogeneous", "min": [0, 0, 0], "max": [1, 1, 1], "kt": kt, "albedo": 0.5}],
+        "discretisation": {"patch_size": 0.5, "zone_size": 0.5, "formfactors": {"rays_per_element": 256}}
+    })
+}
+
+/// Issue #4, one matrix per distinct Kt, through the real zonal-voxelize, zonal-formfactors and
+/// zonal-solve. Kt = [8, 8, 2]: the report says `matrices: 2`, the file maps R and G to one
+/// matrix and B to the other, the two matrices differ and carry their own zone weights
+/// `4 Kt V` (4 and 1 m^2 for V = 0.125) while sharing the patch weights. Solving every band: R and G
+/// (same matrix, same materials) give bit-identical radiosities, B's report names the other
+/// matrix and its zone radiosities differ from R's by more than 1 % (measured: at least 178 %;
+/// Kt L 2 against 8 changes how much of the walls' light reaches the zones; a band solved on the
+/// wrong matrix would differ by 0). Kt = [8, 8, 8] (grey, though given per band):
+/// `matrices: 1`, every band on matrix 0, and the report lists "one matrix per band" as left out.
+#[test]
+fn one_matrix_per_distinct_kt_through_the_real_tools() {
+    let dir = util::tempdir("formfactors-bands");
+    let d = dir.path();
+    for (name, kt) in [("banded", [8.0, 8.0, 2.0]), ("grey", [8.0; 3])] {
+        let sub = d.join(name);
+        std::fs::create_dir_all(&sub).unwrap();
+        std::fs::write(sub.join("scene.json"), serde_json::to_string_pretty(&banded_scene(kt)).unwrap()).unwrap();
+        util::run_ok(&sub, "zonal-voxelize", &["--scene", "scene.json", "-o", "elements.zel", "--quiet"]);
+        util::run_ok(&sub, "zonal-formfactors", &["--scene", "scene.json", "--elements", "elements.zel", "-o", "factors.zff", "--quiet"]);
+        let rep = util::read_json(&sub.join("factors.zff.report.json"));
+        let f = zonal_format::factors::Factors::open(&sub.join("factors.zff"), None).unwrap();
+        let (n, p) = (f.n(), f.info.patches as usize);
+        assert_eq!((p, n), (24, 32), "{name}: {:?}", f.info);
+        let one_per_band = rep["left_out"].as_array().unwrap().iter().any(|l| l["what"] == "one matrix per band");
+        if name == "grey" {
+            assert_eq!(rep["matrices"], 1, "{rep}");
+            assert_eq!(f.info.matrices, 1);
+            assert_eq!(f.info.band_matrix, vec![0, 0, 0]);
+            assert!(one_per_band, "grey: left_out lacks \"one matrix per band\": {rep}");
+            continue;
+        }
+        assert_eq!(rep["matrices"], 2, "{rep}");
+        assert_eq!(f.info.matrices, 2);
+        let bm = &f.info.band_matrix;
+        assert_eq!(bm.len(), 3);
+        assert!(bm[0] == bm[1] && bm[2] != bm[0], "R, G share a matrix and B has its own: {bm:?}");
+        assert!(!one_per_band, "two matrices, yet left_out says one serves every band: {rep}");
+        let (mr, mb) = (bm[0] as usize, bm[2] as usize);
+        assert_ne!(f.g(mr), f.g(mb));
+        for (m, kt) in [(mr, 8.0), (mb, 2.0)] {
+            let w = f.weight(m);
+            assert!(w[..p].iter().all(|&a| (a - 0.25).abs() < 1e-12), "matrix {m}: patch weights {:?}", &w[..p]);
+            assert!(w[p..].iter().all(|&a| (a - 4.0 * kt * 0.125).abs() < 1e-12), "matrix {m}: zone weights {:?}, want 4 Kt V = {}", &w[p..], 4.0 * kt * 0.125);
+        }
+        drop(f);
+        let mut solved = vec![];
+        for band in ["R", "G", "B"] {
+            let out = format!("solution-{band}.zsol");
+            util::run_ok(&sub, "zonal-solve", &["--scene", "scene.json", "--elements", "elements.zel", "--factors", "factors.zff", "--band", band, "-o", &out, "--quiet"]);
+            let r = util::read_json(&sub.join(format!("{out}.report.json")));
+            assert_eq!(r["factors_matrix"], if band == "B" { mb } else { mr }, "band {band}: {r}");
+            solved.push(zonal_format::solution::read(&sub.join(&out), None).unwrap().radiosity);
+        }
+        assert_eq!(solved[0], solved[1], "R and G: same matrix and materials, same radiosities");
+        let diff = (p..n).map(|i| (solved[2][i] / solved[0][i] - 1.0).abs()).fold(f64::INFINITY, f64::min);
+        println!("zone radiosities B vs R: smallest relative difference {diff:.3e}; R zone 0 {:.5}, B zone 0 {:.5}", solved[0][p], solved[2][p]);
+        assert!(diff > 1e-2, "B's zones should differ from R's (Kt 2 vs 8): smallest relative difference {diff:e}");
+    }
+}
