@@ -26,7 +26,7 @@ fn reference_scenes_parse_and_validate() {
         }
     }
     let fire = LoadedScene::load(&root().join("scenes/blender-fire.json")).unwrap();
-    let zonal_scene::Medium::Vdb { file, placement, .. } = &fire.scene.media[0] else { panic!("vdb medium") };
+    let zonal_scene::Medium::Vdb(zonal_scene::VdbMedium { file, placement, .. }) = &fire.scene.media[0] else { panic!("vdb medium") };
     assert!(fire.resolve(file).exists(), "the VDB file is in the repository");
     // SCENES.md: local (2, 2, 2) of the domain lands at world (1, 2, -1).
     assert_eq!(placement.apply([2.0, 2.0, 2.0]), [1.0, 2.0, -1.0]);
@@ -56,6 +56,14 @@ fn bad(edit: impl FnOnce(&mut serde_json::Value)) -> String {
     }
 }
 
+/// Applies `edit` to blender-fire's JSON (a VDB medium) and returns the validation error text.
+fn bad_fire(edit: impl FnOnce(&mut serde_json::Value)) -> String {
+    let p = root().join("scenes/blender-fire.json");
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    edit(&mut v);
+    bad_text(&serde_json::to_string(&v).unwrap())
+}
+
 fn bad_text(text: &str) -> String {
     match LoadedScene::from_str(Path::new("bad/scene.json"), text) {
         Ok(_) => panic!("accepted a bad scene"),
@@ -68,7 +76,7 @@ fn bad_scenes_name_the_file_and_the_field() {
     use serde_json::json;
     let cases: Vec<(&str, String, &str)> = vec![
         ("unknown top-level field", bad(|v| v["lights"] = json!([])), "unknown field `lights`"),
-        ("unknown field in a surface", bad(|v| v["surfaces"][2]["colour"] = json!(1)), "at surfaces[2]: unknown field `colour`"),
+        ("unknown field in a surface", bad(|v| v["surfaces"][2]["colour"] = json!(1)), "at surfaces[2].colour: unknown field `colour`"),
         ("negative extinction", bad(|v| v["media"][0]["kt"] = json!(-1.5)), "at media[0].kt: extinction Kt must be at least 0, got -1.5"),
         ("reflectance above 1", bad(|v| v["materials"]["white"]["reflectance"] = json!([0.7, 1.2, 0.7])), "at materials.white.reflectance[1]: reflectance must be in [0, 1], got 1.2"),
         ("albedo above 1", bad(|v| v["media"][0]["albedo"] = json!(1.01)), "at media[0].albedo: albedo must be in [0, 1]"),
@@ -85,6 +93,13 @@ fn bad_scenes_name_the_file_and_the_field() {
         ("camera path with frames and file", bad(|v| v["camera_paths"][0]["frames"] = json!([])), "at camera_paths[0]: give exactly one of `frames` and `file`"),
         ("duplicate band", bad(|v| v["bands"][2]["name"] = json!("R")), "at bands[2].name: band name \"R\" is used twice"),
         ("missing required field", bad(|v| { v["surfaces"][0].as_object_mut().unwrap().remove("origin"); }), "at surfaces[0]: missing field `origin`"),
+        ("unknown field inside a medium's placement", bad_fire(|v| v["media"][0]["placement"]["x_axiz"] = json!([1, 0, 0])), "at media[0].placement.x_axiz: unknown field `x_axiz`"),
+        ("missing grid in a VDB Kt mapping", bad_fire(|v| { v["media"][0]["kt"].as_object_mut().unwrap().remove("grid"); }), "at media[0].kt: missing field `grid`"),
+        ("typo in a VDB emission mapping", bad_fire(|v| v["media"][0]["emission"] = json!({"grid": "flame", "scal": 60})), "at media[0].emission.scal: unknown field `scal`"),
+        ("neither number nor list", bad(|v| v["materials"]["white"]["reflectance"] = json!("red")), "at materials.white.reflectance: expected a number (every band) or an array of numbers (one per band), got \"red\""),
+        ("string inside a per-band list", bad(|v| v["media"][0]["kt"] = json!([1.5, "x", 1.5])), "at media[0].kt[1]: expected a number, got \"x\""),
+        ("bad box face", bad(|v| v["surfaces"][0] = json!({"type": "box", "min": [0, 0, 0], "max": [1, 1, 1], "material": "white", "omit": ["+w"]})), "at surfaces[0].omit[0]: unknown variant `+w`"),
+        ("missing type", bad(|v| { v["surfaces"][3].as_object_mut().unwrap().remove("type"); }), "at surfaces[3]: missing field `type`"),
         ("NaN literal", bad_text(r#"{"bands":[{"name":"R"}],"materials":{"m":{"reflectance":NaN}},"surfaces":[]}"#), "bad/scene.json: at materials.m.reflectance"),
     ];
     assert!(cases.len() >= 10);

@@ -5,18 +5,18 @@
 use anyhow::Context;
 use std::path::PathBuf;
 use zonal_format::{Hasher, InputHash};
-use zonal_scene::{LoadedScene, Medium, Surface};
+use zonal_scene::{LoadedScene, Medium, ObjSurface, Surface, VdbMedium};
 
 /// The files a scene refers to that the elements depend on, with the JSON path naming each.
 pub fn referenced_files(scene: &LoadedScene) -> Vec<(String, PathBuf)> {
     let mut out = vec![];
     for (i, s) in scene.scene.surfaces.iter().enumerate() {
-        if let Surface::Obj { file, .. } = s {
+        if let Surface::Obj(ObjSurface { file, .. }) = s {
             out.push((format!("surfaces[{i}].file"), scene.resolve(file)));
         }
     }
     for (i, m) in scene.scene.media.iter().enumerate() {
-        if let Medium::Vdb { file, .. } = m {
+        if let Medium::Vdb(VdbMedium { file, .. }) = m {
             out.push((format!("media[{i}].file"), scene.resolve(file)));
         }
     }

@@ -39,7 +39,7 @@ use placement::AxisPlacement;
 use std::path::PathBuf;
 use vdb::{FloatGrid, Sampler, VdbFile};
 use zonal_core::{DVec3, Elements, ZoneGrid, VACUUM};
-use zonal_scene::{GridValue, LoadedScene, Medium};
+use zonal_scene::{GridValue, HomogeneousMedium, LoadedScene, Medium, VdbMedium};
 
 /// The most grid cells [`build`] makes (each needs `32 * bands` bytes while resampling).
 pub const MAX_CELLS: usize = 1 << 24;
@@ -158,7 +158,7 @@ impl Sources {
 
 fn name_of(m: &Medium, i: usize) -> String {
     match m {
-        Medium::Homogeneous { name, .. } | Medium::Vdb { name, .. } => name.clone().unwrap_or_else(|| format!("media[{i}]")),
+        Medium::Homogeneous(HomogeneousMedium { name, .. }) | Medium::Vdb(VdbMedium { name, .. }) => name.clone().unwrap_or_else(|| format!("media[{i}]")),
     }
 }
 
@@ -184,7 +184,7 @@ pub fn build(scene: &LoadedScene, e: &mut Elements) -> Result<MediaStats, MediaE
     for (i, m) in s.media.iter().enumerate() {
         let mut ms = MediumStats { name: name_of(m, i), kt_integral: vec![0.0; nb], ..Default::default() };
         match m {
-            Medium::Homogeneous { min, max, kt, albedo, ka, ks, emission, .. } => {
+            Medium::Homogeneous(HomogeneousMedium { min, max, kt, albedo, ka, ks, emission, .. }) => {
                 ms.kind = "homogeneous";
                 let (ktv, alv): (Vec<f64>, Vec<f64>) = match (kt, albedo, ka, ks) {
                     (Some(kt), Some(al), _, _) => (kt.resolve(nb), al.resolve(nb)),
@@ -202,7 +202,7 @@ pub fn build(scene: &LoadedScene, e: &mut Elements) -> Result<MediaStats, MediaE
                     src.push(DVec3::from(*min), DVec3::from(*max), |b| ktv[b], |b| alv[b], |b| ev[b], &mut ms);
                 }
             }
-            Medium::Vdb { file, placement, kt, albedo, emission, vacuum_below, .. } => {
+            Medium::Vdb(VdbMedium { file, placement, kt, albedo, emission, vacuum_below, .. }) => {
                 ms.kind = "vdb";
                 let path = scene.resolve(file);
                 ms.file = Some(path.clone());
@@ -220,8 +220,8 @@ pub fn build(scene: &LoadedScene, e: &mut Elements) -> Result<MediaStats, MediaE
         return Ok(stats);
     }
     let rule = match (&s.media[..], stats.media[0].voxel) {
-        ([Medium::Homogeneous { .. }], _) => CellRule::FitBox,
-        ([Medium::Vdb { .. }], Some(h)) => CellRule::Voxels(h),
+        ([Medium::Homogeneous(HomogeneousMedium { .. })], _) => CellRule::FitBox,
+        ([Medium::Vdb(VdbMedium { .. })], Some(h)) => CellRule::Voxels(h),
         _ => CellRule::Cubic,
     };
     let grid = zone_grid(&src, d.zone_size, rule).map_err(|message| MediaError::Scene { scene: scene.path.clone(), at: "discretisation.zone_size".into(), message })?;

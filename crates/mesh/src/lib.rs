@@ -32,7 +32,7 @@ mod obj;
 use std::collections::HashMap;
 use std::path::PathBuf;
 use zonal_core::{DVec3, Elements, NO_VERTEX};
-use zonal_scene::{BoxFace, Facing, LoadedScene, Sides, Surface};
+use zonal_scene::{BoxFace, BoxSurface, Facing, LoadedScene, ObjSurface, QuadSurface, Sides, Surface};
 
 /// A surface could not be turned into patches.
 #[derive(Debug, thiserror::Error)]
@@ -298,22 +298,22 @@ pub fn build(scene: &LoadedScene, e: &mut Elements) -> Result<MeshStats, MeshErr
         let mut area = 0.0;
         let mut dropped = 0;
         let name = match surf {
-            Surface::Quad { name, .. } | Surface::Box { name, .. } | Surface::Obj { name, .. } => name.clone(),
+            Surface::Quad(QuadSurface { name, .. }) | Surface::Box(BoxSurface { name, .. }) | Surface::Obj(ObjSurface { name, .. }) => name.clone(),
         };
         match surf {
-            Surface::Quad { origin, edge_u, edge_v, .. } => {
+            Surface::Quad(QuadSurface { origin, edge_u, edge_v, .. }) => {
                 for &back in sides {
                     area += b.parallelogram(DVec3::from(*origin), DVec3::from(*edge_u), DVec3::from(*edge_v), patch_size, si as u32, back);
                 }
             }
-            Surface::Box { min, max, facing, omit, .. } => {
+            Surface::Box(BoxSurface { min, max, facing, omit, .. }) => {
                 for (_, o, u, v) in box_faces(*min, *max, *facing, omit) {
                     for &back in sides {
                         area += b.parallelogram(o, u, v, patch_size, si as u32, back);
                     }
                 }
             }
-            Surface::Obj { file, placement, .. } => {
+            Surface::Obj(ObjSurface { file, placement, .. }) => {
                 let path = scene.resolve(file);
                 let mesh = obj::load(&path, placement)?;
                 for &back in sides {

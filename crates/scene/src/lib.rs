@@ -13,6 +13,7 @@
 #![deny(missing_docs)]
 
 mod error;
+mod tagged;
 mod types;
 mod validate;
 
@@ -88,10 +89,11 @@ pub fn parse_json<T: serde::de::DeserializeOwned>(path: &Path, text: &str) -> Re
     let de = &mut serde_json::Deserializer::from_str(text);
     serde_path_to_error::deserialize(de).map_err(|e| {
         let at = e.path().to_string();
-        let inner = e.into_inner();
-        let msg = format!("{inner}");
+        let msg = e.into_inner().to_string();
+        // Errors inside tagged and untagged values carry their own inner path (`tagged`).
+        let (at, msg) = tagged::join(if at == "." { String::new() } else { at }, msg);
         // serde's message ends with "at line L column C": keep it, it helps find the spot.
-        SceneError::new(path, if at == "." { String::new() } else { at }, msg)
+        SceneError::new(path, at, msg)
     })
 }
 

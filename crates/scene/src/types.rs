@@ -46,13 +46,29 @@ pub struct Band {
 }
 
 /// A value per band: one number for every band, or one entry per band.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[derive(Clone, Debug, PartialEq, Serialize, JsonSchema)]
 #[serde(untagged)]
 pub enum PerBand {
     /// The same value in every band.
     Uniform(f64),
     /// One value per band, in band order.
     Bands(Vec<f64>),
+}
+
+impl<'de> Deserialize<'de> for PerBand {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use crate::tagged::{fail, Nested};
+        match crate::tagged::value(d)? {
+            serde_json::Value::Number(n) => n.as_f64().map(PerBand::Uniform).ok_or_else(|| serde::de::Error::custom("number out of range")),
+            serde_json::Value::Array(xs) => xs
+                .iter()
+                .enumerate()
+                .map(|(i, x)| x.as_f64().ok_or_else(|| fail(Nested::new(format!("[{i}]"), format!("expected a number, got {x}")))))
+                .collect::<Result<Vec<_>, _>>()
+                .map(PerBand::Bands),
+            other => Err(serde::de::Error::custom(format!("expected a number (every band) or an array of numbers (one per band), got {other}"))),
+        }
+    }
 }
 
 impl Default for PerBand {
@@ -191,132 +207,184 @@ impl Placement {
     }
 }
 
-/// An opaque surface.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
-#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+// Deserialized by hand (`crate::tagged`) rather than by serde's internally tagged derive, which
+// buffers the content and loses the JSON path of an error inside it.
+/// An opaque surface (`"type": "quad" | "box" | "obj"`).
+#[derive(Clone, Debug, PartialEq, Serialize, JsonSchema)]
+#[serde(tag = "type", rename_all = "snake_case")]
 pub enum Surface {
     /// A parallelogram `origin + s * edge_u + t * edge_v`, s, t in [0, 1]; its front normal is
     /// `edge_u x edge_v`.
-    Quad {
-        /// Optional name, for reports.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        name: Option<String>,
-        /// One corner.
-        origin: V3,
-        /// First edge from `origin`.
-        edge_u: V3,
-        /// Second edge from `origin`.
-        edge_v: V3,
-        /// Material name.
-        material: String,
-        /// One- or two-sided.
-        #[serde(default)]
-        sides: Sides,
-    },
+    Quad(QuadSurface),
     /// An axis-aligned box's faces.
-    Box {
-        /// Optional name, for reports.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        name: Option<String>,
-        /// Minimum corner.
-        min: V3,
-        /// Maximum corner.
-        max: V3,
-        /// Material name.
-        material: String,
-        /// Whether the normals point out (an object) or in (a room).
-        #[serde(default)]
-        facing: Facing,
-        /// Faces to leave out (e.g. `["+z"]` for a room open at the front).
-        #[serde(default)]
-        omit: Vec<BoxFace>,
-        /// One- or two-sided.
-        #[serde(default)]
-        sides: Sides,
-    },
+    Box(BoxSurface),
     /// A triangle mesh from a Wavefront OBJ file (read with tobj; polygons are triangulated).
-    Obj {
-        /// Optional name, for reports.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        name: Option<String>,
-        /// The OBJ file, relative to the scene file.
-        file: String,
-        /// Placement of the mesh's coordinates in the scene.
-        #[serde(default)]
-        placement: Placement,
-        /// Material name (for every face).
-        material: String,
-        /// One- or two-sided.
-        #[serde(default)]
-        sides: Sides,
-    },
+    Obj(ObjSurface),
 }
 
 impl Surface {
     /// The material name.
     pub fn material(&self) -> &str {
         match self {
-            Surface::Quad { material, .. } | Surface::Box { material, .. } | Surface::Obj { material, .. } => material,
+            Surface::Quad(q) => &q.material,
+            Surface::Box(b) => &b.material,
+            Surface::Obj(o) => &o.material,
         }
     }
     /// The sides flag.
     pub fn sides(&self) -> Sides {
         match self {
-            Surface::Quad { sides, .. } | Surface::Box { sides, .. } | Surface::Obj { sides, .. } => *sides,
+            Surface::Quad(q) => q.sides,
+            Surface::Box(b) => b.sides,
+            Surface::Obj(o) => o.sides,
         }
     }
 }
 
-/// A participating medium.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
-#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+impl<'de> Deserialize<'de> for Surface {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        crate::tagged::deserialize(d, &["quad", "box", "obj"], |kind, v| match kind {
+            "quad" => crate::tagged::variant(v).map(Surface::Quad),
+            "box" => crate::tagged::variant(v).map(Surface::Box),
+            _ => crate::tagged::variant(v).map(Surface::Obj),
+        })
+    }
+}
+
+// Deserialized by hand, like `Surface`.
+/// A participating medium (`"type": "homogeneous" | "vdb"`).
+#[derive(Clone, Debug, PartialEq, Serialize, JsonSchema)]
+#[serde(tag = "type", rename_all = "snake_case")]
 pub enum Medium {
     /// A homogeneous axis-aligned box. Give either `kt` and `albedo`, or `ka` and `ks`.
-    Homogeneous {
-        /// Optional name, for reports.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        name: Option<String>,
-        /// Minimum corner.
-        min: V3,
-        /// Maximum corner.
-        max: V3,
-        /// Extinction Kt (1/m), with `albedo`.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        kt: Option<PerBand>,
-        /// Scattering albedo Ks / Kt in [0, 1], with `kt`.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        albedo: Option<PerBand>,
-        /// Absorption Ka (1/m), with `ks`.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        ka: Option<PerBand>,
-        /// Scattering Ks (1/m), with `ka`.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        ks: Option<PerBand>,
-        /// Emission E (W/m^2); the medium emits 4 Ka E per unit volume.
-        #[serde(default)]
-        emission: PerBand,
-    },
+    Homogeneous(HomogeneousMedium),
     /// An OpenVDB fog volume (e.g. a Blender smoke/fire cache), mapped to Kt, albedo and emission.
-    Vdb {
-        /// Optional name, for reports.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        name: Option<String>,
-        /// The .vdb file, relative to the scene file.
-        file: String,
-        /// Placement of the grid's (domain-local) coordinates in the scene.
-        #[serde(default)]
-        placement: Placement,
-        /// Kt per band = scale * value of this grid.
-        kt: GridScale,
-        /// Albedo per band: a constant, or a scaled grid.
-        albedo: GridValue,
-        /// Emission E per band: a constant, a scaled grid, or one grid per band.
-        #[serde(default)]
-        emission: GridValue,
-        /// Voxels whose `kt` grid value is below this are vacuum.
-        #[serde(default)]
-        vacuum_below: f64,
-    },
+    Vdb(VdbMedium),
+}
+
+impl<'de> Deserialize<'de> for Medium {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        crate::tagged::deserialize(d, &["homogeneous", "vdb"], |kind, v| match kind {
+            "homogeneous" => crate::tagged::variant(v).map(Medium::Homogeneous),
+            _ => crate::tagged::variant(v).map(Medium::Vdb),
+        })
+    }
+}
+
+/// A parallelogram `origin + s * edge_u + t * edge_v`, s, t in [0, 1]; its front normal is
+/// `edge_u x edge_v`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct QuadSurface {
+    /// Optional name, for reports.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// One corner.
+    pub origin: V3,
+    /// First edge from `origin`.
+    pub edge_u: V3,
+    /// Second edge from `origin`.
+    pub edge_v: V3,
+    /// Material name.
+    pub material: String,
+    /// One- or two-sided.
+    #[serde(default)]
+    pub sides: Sides,
+}
+
+/// An axis-aligned box's faces.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct BoxSurface {
+    /// Optional name, for reports.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// Minimum corner.
+    pub min: V3,
+    /// Maximum corner.
+    pub max: V3,
+    /// Material name.
+    pub material: String,
+    /// Whether the normals point out (an object) or in (a room).
+    #[serde(default)]
+    pub facing: Facing,
+    /// Faces to leave out (e.g. `["+z"]` for a room open at the front).
+    #[serde(default)]
+    pub omit: Vec<BoxFace>,
+    /// One- or two-sided.
+    #[serde(default)]
+    pub sides: Sides,
+}
+
+/// A triangle mesh from a Wavefront OBJ file (read with tobj; polygons are triangulated).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ObjSurface {
+    /// Optional name, for reports.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// The OBJ file, relative to the scene file.
+    pub file: String,
+    /// Placement of the mesh's coordinates in the scene.
+    #[serde(default)]
+    pub placement: Placement,
+    /// Material name (for every face).
+    pub material: String,
+    /// One- or two-sided.
+    #[serde(default)]
+    pub sides: Sides,
+}
+
+/// A homogeneous axis-aligned box. Give either `kt` and `albedo`, or `ka` and `ks`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct HomogeneousMedium {
+    /// Optional name, for reports.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// Minimum corner.
+    pub min: V3,
+    /// Maximum corner.
+    pub max: V3,
+    /// Extinction Kt (1/m), with `albedo`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kt: Option<PerBand>,
+    /// Scattering albedo Ks / Kt in [0, 1], with `kt`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub albedo: Option<PerBand>,
+    /// Absorption Ka (1/m), with `ks`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ka: Option<PerBand>,
+    /// Scattering Ks (1/m), with `ka`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ks: Option<PerBand>,
+    /// Emission E (W/m^2); the medium emits 4 Ka E per unit volume.
+    #[serde(default)]
+    pub emission: PerBand,
+}
+
+/// An OpenVDB fog volume (e.g. a Blender smoke/fire cache), mapped to Kt, albedo and emission.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct VdbMedium {
+    /// Optional name, for reports.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// The .vdb file, relative to the scene file.
+    pub file: String,
+    /// Placement of the grid's (domain-local) coordinates in the scene.
+    #[serde(default)]
+    pub placement: Placement,
+    /// Kt per band = scale * value of this grid.
+    pub kt: GridScale,
+    /// Albedo per band: a constant, or a scaled grid.
+    pub albedo: GridValue,
+    /// Emission E per band: a constant, a scaled grid, or one grid per band.
+    #[serde(default)]
+    pub emission: GridValue,
+    /// Voxels whose `kt` grid value is below this are vacuum.
+    #[serde(default)]
+    pub vacuum_below: f64,
 }
 
 /// A grid scaled per band: value in band b = `scale[b] * grid(x)`.
@@ -330,7 +398,7 @@ pub struct GridScale {
 }
 
 /// A per-band quantity of a VDB medium.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[derive(Clone, Debug, PartialEq, Serialize, JsonSchema)]
 #[serde(untagged)]
 pub enum GridValue {
     /// The same constant(s) everywhere.
@@ -339,6 +407,20 @@ pub enum GridValue {
     Grid(GridScale),
     /// One grid per band (e.g. `color_r`, `color_g`, `color_b`), each times `scale[b]`.
     Grids(GridsScale),
+}
+
+impl<'de> Deserialize<'de> for GridValue {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use crate::tagged::{fail, variant};
+        match crate::tagged::value(d)? {
+            v @ (serde_json::Value::Number(_) | serde_json::Value::Array(_)) => variant(v).map(GridValue::Constant).map_err(fail),
+            serde_json::Value::Object(m) if m.contains_key("grids") => variant(serde_json::Value::Object(m)).map(GridValue::Grids).map_err(fail),
+            serde_json::Value::Object(m) if m.contains_key("grid") => variant(serde_json::Value::Object(m)).map(GridValue::Grid).map_err(fail),
+            other => Err(serde::de::Error::custom(format!(
+                "expected a constant (a number, or one per band), {{\"grid\": NAME, \"scale\": ...}} or {{\"grids\": [NAME per band], \"scale\": ...}}, got {other}"
+            ))),
+        }
+    }
 }
 
 impl Default for GridValue {

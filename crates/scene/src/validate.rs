@@ -140,7 +140,7 @@ pub(crate) fn validate(file: &Path, s: &Scene) -> Result<(), SceneError> {
             return Err(cx.err(format!("{at}.material"), format!("unknown material {:?}; the scene defines {known:?}", surf.material())));
         }
         match surf {
-            Surface::Quad { origin, edge_u, edge_v, .. } => {
+            Surface::Quad(QuadSurface { origin, edge_u, edge_v, .. }) => {
                 cx.v3(&format!("{at}.origin"), origin)?;
                 cx.v3(&format!("{at}.edge_u"), edge_u)?;
                 cx.v3(&format!("{at}.edge_v"), edge_v)?;
@@ -151,7 +151,7 @@ pub(crate) fn validate(file: &Path, s: &Scene) -> Result<(), SceneError> {
                     return Err(cx.err(format!("{at}.edge_v"), "edges are zero or parallel: the quad has zero area"));
                 }
             }
-            Surface::Box { min, max, omit, .. } => {
+            Surface::Box(BoxSurface { min, max, omit, .. }) => {
                 cx.boxed(&at, min, max)?;
                 let set: BTreeSet<_> = omit.iter().collect();
                 if set.len() != omit.len() {
@@ -161,7 +161,7 @@ pub(crate) fn validate(file: &Path, s: &Scene) -> Result<(), SceneError> {
                     return Err(cx.err(format!("{at}.omit"), "every face is omitted: remove the box instead"));
                 }
             }
-            Surface::Obj { file: f, placement, .. } => {
+            Surface::Obj(ObjSurface { file: f, placement, .. }) => {
                 if f.is_empty() {
                     return Err(cx.err(format!("{at}.file"), "empty file name"));
                 }
@@ -172,7 +172,7 @@ pub(crate) fn validate(file: &Path, s: &Scene) -> Result<(), SceneError> {
     for (i, m) in s.media.iter().enumerate() {
         let at = format!("media[{i}]");
         match m {
-            Medium::Homogeneous { min, max, kt, albedo, ka, ks, emission, .. } => {
+            Medium::Homogeneous(HomogeneousMedium { min, max, kt, albedo, ka, ks, emission, .. }) => {
                 cx.boxed(&at, min, max)?;
                 match (kt, albedo, ka, ks) {
                     (Some(kt), Some(al), None, None) => {
@@ -187,7 +187,7 @@ pub(crate) fn validate(file: &Path, s: &Scene) -> Result<(), SceneError> {
                 }
                 cx.per_band(&format!("{at}.emission"), emission, 0.0, f64::INFINITY, "emission")?;
             }
-            Medium::Vdb { file: f, placement, kt, albedo, emission, vacuum_below, .. } => {
+            Medium::Vdb(VdbMedium { file: f, placement, kt, albedo, emission, vacuum_below, .. }) => {
                 if f.is_empty() {
                     return Err(cx.err(format!("{at}.file"), "empty file name"));
                 }
