@@ -30,4 +30,19 @@ fn inspect_prints_headers_and_refuses_corrupt_files() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("truncated or corrupt; rerun zonal-solve (make solve)"), "{err}");
     let _ = read_json; // (used by other modules)
+
+    // A foreign file names what zonal-inspect reads; a stage report is printed, not taken for a scene.
+    std::fs::write(dir.path().join("image.exr"), b"v/1\x01not ours").unwrap();
+    let o = run(dir.path(), "zonal-inspect", &["image.exr"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("not a zonal artifact (bad magic bytes); zonal-inspect reads ELEMENTS, FACTORS, SOLUTION"), "{err}");
+    let mut report = zonal_format::report::Report::new("zonal-solve");
+    report.set("iterations", 14).left_out("zones", "the scene has no medium");
+    report.write(&p, 0.5).unwrap();
+    let o = run_ok(dir.path(), "zonal-inspect", &["solution-R.zsol.report.json"]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("report of zonal-solve (0.5 s)") && text.contains("left out: zones: the scene has no medium") && text.contains("iterations"), "{text}");
+    std::fs::write(dir.path().join("x.report.json"), r#"{"stage": "zonal-solve"}"#).unwrap();
+    let o = run(dir.path(), "zonal-inspect", &["x.report.json"]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not a zonal stage report: it has no `seconds` field"));
 }

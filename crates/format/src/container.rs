@@ -357,7 +357,7 @@ impl Artifact {
         // Safety: zonal's artifacts are replaced by rename, never modified in place, so the mapped
         // file does not change while mapped unless a user edits it by hand while a stage runs.
         let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| err(FormatErrorKind::Io(e)))?;
-        let bad_magic = FormatErrorKind::BadMagic { expected: expect.unwrap_or(Kind::Elements) };
+        let bad_magic = FormatErrorKind::BadMagic { expected: expect };
         if map.len() < 16 || &map[0..8] != MAGIC {
             return Err(err(bad_magic));
         }
@@ -365,12 +365,12 @@ impl Artifact {
             Some(k) => k,
             None => {
                 let found = String::from_utf8_lossy(&map[8..16]).trim_end_matches('\0').to_string();
-                return Err(err(FormatErrorKind::WrongKind { expected: expect.unwrap_or(Kind::Elements), found }));
+                return Err(err(FormatErrorKind::WrongKind { expected: expect, found }));
             }
         };
         if let Some(e) = expect {
             if e != kind {
-                return Err(err(FormatErrorKind::WrongKind { expected: e, found: kind.name().into() }));
+                return Err(err(FormatErrorKind::WrongKind { expected: Some(e), found: kind.name().into() }));
             }
         }
         if (map.len() as u64) < HEADER_LEN {

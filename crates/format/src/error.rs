@@ -22,16 +22,16 @@ pub enum FormatErrorKind {
     #[error("{0}")]
     Io(#[from] std::io::Error),
     /// The file does not start with zonal's magic bytes.
-    #[error("not a zonal artifact (bad magic bytes); expected a {expected} file made by {}", expected.stage())]
+    #[error("not a zonal artifact (bad magic bytes){}", expected_kind(expected))]
     BadMagic {
-        /// The kind the caller wanted.
-        expected: Kind,
+        /// The kind the caller wanted (`None` when any kind would do, as for zonal-inspect).
+        expected: Option<Kind>,
     },
-    /// The file is a zonal artifact of another kind.
-    #[error("this is a {found} artifact, expected {expected} (made by {})", expected.stage())]
+    /// The file is a zonal artifact of another kind, or of a kind this build does not know.
+    #[error("this is a {found} artifact{}", expected_kind(expected))]
     WrongKind {
-        /// The kind the caller wanted.
-        expected: Kind,
+        /// The kind the caller wanted (`None` when any known kind would do).
+        expected: Option<Kind>,
         /// The kind in the file.
         found: String,
     },
@@ -86,6 +86,13 @@ pub enum FormatErrorKind {
         /// CRC of the data on disk.
         found: u32,
     },
+}
+
+fn expected_kind(k: &Option<Kind>) -> String {
+    match k {
+        Some(k) => format!("; expected a {k} file made by {}", k.stage()),
+        None => format!("; zonal-inspect reads {}", Kind::ALL.map(|k| k.name()).join(", ")),
+    }
 }
 
 impl FormatError {

@@ -116,7 +116,7 @@ fn foreign_and_wrong_kind_files_are_refused() {
     let s = dir.path().join("solution");
     write(Kind::Solution, &s, hash("a"));
     let e = open(Kind::Factors, &s, &hash("a")).unwrap_err();
-    assert!(e.contains("this is a SOLUTION artifact, expected FACTORS"), "{e}");
+    assert!(e.contains("this is a SOLUTION artifact; expected a FACTORS file made by zonal-formfactors"), "{e}");
     // A byte flipped in the data passes `open` (cheap) but fails `verify` (the CRC).
     let mut bytes = std::fs::read(&s).unwrap();
     let n = bytes.len();

@@ -6,11 +6,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use zonal_format::Artifact;
 
-/// Print an artifact's header, verify it, or check a scene file.
+/// Print an artifact's header, verify it, print a stage report, or check a scene file.
 #[derive(Parser)]
 #[command(name = "zonal-inspect", version, about)]
 struct Args {
-    /// An artifact (ELEMENTS, FACTORS, SOLUTION) or a scene file (.json).
+    /// An artifact (ELEMENTS, FACTORS, SOLUTION), a stage report (.report.json) or a scene file (.json).
     file: Option<PathBuf>,
     /// Print as JSON (artifacts: the header and metadata).
     #[arg(long)]
@@ -41,6 +41,31 @@ fn run() -> anyhow::Result<()> {
         return Ok(());
     }
     let Some(file) = args.file else { anyhow::bail!("give a FILE to inspect (an artifact or a scene .json); see --help") };
+    if file.to_string_lossy().ends_with(".report.json") {
+        // A stage report: check the fields every report has, then print it.
+        let text = std::fs::read_to_string(&file).with_context(|| format!("{}: cannot read", file.display()))?;
+        let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", file.display()))?;
+        for key in ["stage", "seconds", "left_out"] {
+            if v.get(key).is_none() {
+                anyhow::bail!("{}: not a zonal stage report: it has no `{key}` field (schemas/report.schema.json)", file.display());
+            }
+        }
+        if args.json {
+            println!("{}", serde_json::to_string_pretty(&v).context("formatting JSON")?);
+        } else {
+            println!("{}: report of {} ({} s)", file.display(), v["stage"].as_str().unwrap_or("?"), v["seconds"]);
+            for item in v["left_out"].as_array().into_iter().flatten() {
+                println!("  left out: {}: {}", item["what"].as_str().unwrap_or("?"), item["why"].as_str().unwrap_or("?"));
+            }
+            if let Some(map) = v.as_object() {
+                for (k, val) in map.iter().filter(|(k, _)| !["stage", "seconds", "left_out"].contains(&k.as_str())) {
+                    let t = val.to_string();
+                    println!("  {k:<28} {}", if t.len() > 100 { format!("{}...", &t[..100]) } else { t });
+                }
+            }
+        }
+        return Ok(());
+    }
     if file.extension().is_some_and(|e| e == "json") {
         let s = zonal_scene::LoadedScene::load(&file)?;
         let views = s.views()?;
