@@ -196,13 +196,7 @@ fn cornell_clear_through_the_real_pipeline() {
     let dir = tempdir("render-pipeline");
     let d = dir.path();
     small_cornell(d, 32, 32);
-    run_ok(d, "zonal-voxelize", &["--scene", "scene.json", "-o", "elements.zel", "--quiet"]);
-    run_ok(d, "zonal-formfactors", &["--scene", "scene.json", "--elements", "elements.zel", "-o", "factors.zff", "--quiet"]);
-    for band in ["R", "G", "B"] {
-        let out = format!("solution-{band}.zsol");
-        run_ok(d, "zonal-solve", &["--scene", "scene.json", "--elements", "elements.zel", "--factors", "factors.zff", "--band", band, "-o", &out, "--quiet"]);
-    }
-    run_ok(d, "zonal-render", &render_args(&["--quiet"]));
+    pipeline_image(d);
     let rep = read_json(&d.join("images/render.report.json"));
     assert_eq!(rep["frames_rendered"], 4);
     let st = &rep["frame_stats"]["main/0000"];
