@@ -68,15 +68,8 @@ pub enum MediaError {
         message: String,
     },
     /// A scene field asks for something this stage cannot do.
-    #[error("{}: at {at}: {message}", scene.display())]
-    Scene {
-        /// The scene file.
-        scene: PathBuf,
-        /// JSON path of the field.
-        at: String,
-        /// What went wrong.
-        message: String,
-    },
+    #[error(transparent)]
+    Scene(#[from] zonal_scene::SceneError),
 }
 
 /// What one medium contributed, for the report.
@@ -206,7 +199,7 @@ pub fn build(scene: &LoadedScene, e: &mut Elements) -> Result<MediaStats, MediaE
                 ms.kind = "vdb";
                 let path = scene.resolve(file);
                 ms.file = Some(path.clone());
-                let at = AxisPlacement::new(placement).map_err(|message| MediaError::Scene { scene: scene.path.clone(), at: format!("media[{i}].placement"), message })?;
+                let at = AxisPlacement::new(placement).map_err(|message| MediaError::Scene(zonal_scene::SceneError::new(&scene.path, format!("media[{i}].placement"), message)))?;
                 vdb_medium(&path, &at, kt, albedo, emission, *vacuum_below, &mut src, &mut ms)?;
             }
         }
@@ -224,7 +217,7 @@ pub fn build(scene: &LoadedScene, e: &mut Elements) -> Result<MediaStats, MediaE
         ([Medium::Vdb(VdbMedium { .. })], Some(h)) => CellRule::Voxels(h),
         _ => CellRule::Cubic,
     };
-    let grid = zone_grid(&src, d.zone_size, rule).map_err(|message| MediaError::Scene { scene: scene.path.clone(), at: "discretisation.zone_size".into(), message })?;
+    let grid = zone_grid(&src, d.zone_size, rule).map_err(|message| MediaError::Scene(zonal_scene::SceneError::new(&scene.path, "discretisation.zone_size", message)))?;
     let acc = resample(&grid, &src);
     // Cells into zones (x fastest), vacuum left out.
     let cells = grid.cell_count();

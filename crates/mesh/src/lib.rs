@@ -47,15 +47,8 @@ pub enum MeshError {
         message: String,
     },
     /// The scene asks for more patches or vertices than the element numbering holds.
-    #[error("{}: at {at}: {message}", scene.display())]
-    Scene {
-        /// The scene file.
-        scene: PathBuf,
-        /// JSON path of the field.
-        at: String,
-        /// What went wrong, and the fix.
-        message: String,
-    },
+    #[error(transparent)]
+    Scene(#[from] zonal_scene::SceneError),
 }
 
 /// What [`build`] did, for the stage report.
@@ -326,11 +319,11 @@ pub fn build(scene: &LoadedScene, e: &mut Elements) -> Result<MeshStats, MeshErr
             }
         }
         if b.vertices.len() >= NO_VERTEX as usize || b.patch_count() >= u32::MAX as usize {
-            return Err(MeshError::Scene {
-                scene: scene.path.clone(),
-                at: "discretisation.patch_size".into(),
-                message: format!("the surfaces make more than {} patches or vertices: make patch_size larger", u32::MAX - 1),
-            });
+            return Err(MeshError::Scene(zonal_scene::SceneError::new(
+                &scene.path,
+                "discretisation.patch_size",
+                format!("the surfaces make more than {} patches or vertices: make patch_size larger", u32::MAX - 1),
+            )));
         }
         stats.dropped_triangles += dropped;
         stats.surface_area += area;
