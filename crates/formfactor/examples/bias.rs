@@ -4,28 +4,11 @@
 //! `cargo run --release -p zonal-formfactor --example bias -- K RAYS SEEDS D` (per-row study at
 //! distance D; `DUMP=1` writes `seed,row,error,exact` lines to stderr), or `-- K RAYS SEEDS` for
 //! the one-sided and smoothed totals at d = 0.5, 1, 2.
-use zonal_core::{DVec3, Elements, NO_VERTEX};
+mod common;
+use common::quads;
+use zonal_core::{DVec3, Elements};
 use zonal_formfactor::{compute, smooth::smooth, Settings, RawRows, analytic};
 
-fn quads(e: &mut Elements, o: DVec3, eu: DVec3, ev: DVec3, nu: usize, nv: usize) -> std::ops::Range<usize> {
-    let start = e.patch_count();
-    let normal = eu.cross(ev).normalize();
-    for j in 0..nv { for i in 0..nu {
-        let p = |a: usize, b: usize| o + eu * ((i + a) as f64 / nu as f64) + ev * ((j + b) as f64 / nv as f64);
-        let c = [p(0, 0), p(1, 0), p(1, 1), p(0, 1)];
-        let base = e.vertices.len() as u32;
-        for v in c { e.vertices.push(v.to_array()); }
-        e.patch_vertices.push([base, base+1, base+2, base+3]);
-        e.patch_area.push(0.5 * ((c[2] - c[0]).cross(c[3] - c[1])).length());
-        e.patch_normal.push(normal.to_array());
-        e.patch_centroid.push(((c[0]+c[2])*0.5).to_array());
-        e.patch_surface.push(0);
-        e.patch_reflectance.push(0.5);
-        e.patch_emission.push(0.0);
-    }}
-    let _ = NO_VERTEX;
-    start..e.patch_count()
-}
 fn block(f: &RawRows, a: std::ops::Range<usize>, b: std::ops::Range<usize>) -> f64 {
     a.map(|i| b.clone().map(|j| f.row(0, i)[j] as f64).sum::<f64>()).sum()
 }

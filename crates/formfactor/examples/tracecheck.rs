@@ -2,22 +2,10 @@
 //! two parallel unit squares (16 x 16 patches each) at distance D; every miss, extra hit or wrong
 //! patch is counted. `cargo run --release -p zonal-formfactor --example tracecheck -- 0.5`
 //! (measured: 0 of each; hit fraction 0.4152516 vs exact 0.415253).
+mod common;
+use common::quads;
 use zonal_core::{DVec3, Elements, Ray};
 use zonal_formfactor::sampling::{cosine_direction, RowSampler};
-fn quads(e: &mut Elements, o: DVec3, eu: DVec3, ev: DVec3, nu: usize, nv: usize) {
-    let normal = eu.cross(ev).normalize();
-    for j in 0..nv { for i in 0..nu {
-        let p = |a: usize, b: usize| o + eu * ((i + a) as f64 / nu as f64) + ev * ((j + b) as f64 / nv as f64);
-        let c = [p(0, 0), p(1, 0), p(1, 1), p(0, 1)];
-        let base = e.vertices.len() as u32;
-        for v in c { e.vertices.push(v.to_array()); }
-        e.patch_vertices.push([base, base+1, base+2, base+3]);
-        e.patch_area.push(1.0 / (nu * nv) as f64);
-        e.patch_normal.push(normal.to_array());
-        e.patch_centroid.push(((c[0]+c[2])*0.5).to_array());
-        e.patch_surface.push(0); e.patch_reflectance.push(0.5); e.patch_emission.push(0.0);
-    }}
-}
 fn main() {
     let d: f64 = std::env::args().nth(1).unwrap().parse().unwrap();
     let k = 16;
