@@ -58,6 +58,21 @@ pub fn point_to_parallel_rectangle(x0: f64, x1: f64, y0: f64, y1: f64, c: f64) -
 /// The exponential integral `E_n(x)` (zonal-core's, shared with the Monte Carlo tests).
 pub use zonal_core::special::expint as expint_e;
 
+/// The regular `k`-gon inscribed in the unit circle in the plane `z`, counter-clockwise seen
+/// from +z when `up` (its normal is +z), clockwise otherwise.
+pub fn regular_polygon(k: usize, z: f64, up: bool) -> Vec<DVec3> {
+    let mut v: Vec<DVec3> = (0..k)
+        .map(|i| {
+            let a = std::f64::consts::TAU * i as f64 / k as f64;
+            DVec3::new(a.cos(), a.sin(), z)
+        })
+        .collect();
+    if !up {
+        v.reverse();
+    }
+    v
+}
+
 /// Gauss–Legendre nodes and weights on [-1, 1] (Newton iteration on P_n).
 pub fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
     let mut x = vec![0.0; n];
@@ -185,16 +200,7 @@ mod tests {
             assert!((g - parallel_rectangles(1.0, 1.0, d)).abs() < 1e-12, "d={d}: {g}");
         }
         // Regular polygons approach the disks.
-        let poly = |k: usize, z: f64, up: bool| {
-            let mut v: Vec<DVec3> = (0..k).map(|i| {
-                let a = std::f64::consts::TAU * i as f64 / k as f64;
-                DVec3::new(a.cos(), a.sin(), z)
-            }).collect();
-            if !up {
-                v.reverse();
-            }
-            v
-        };
+        let poly = regular_polygon;
         let area = |k: usize| 0.5 * k as f64 * (std::f64::consts::TAU / k as f64).sin();
         let exact = coaxial_disks(1.0, 1.0, 1.0);
         let f256 = polygon_exchange_area(&poly(256, 0.0, true), &poly(256, 1.0, false), 8) / area(256);

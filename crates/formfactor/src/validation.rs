@@ -205,16 +205,7 @@ fn rays_coaxial_disks_within_1e3_of_the_polygons_exact_factor() {
     let hi = polygon_rings(&mut b, k, 4, 1.0, false);
     let area: f64 = lo.clone().map(|i| b.e.patch_area[i]).sum();
     assert!((area / (0.5 * k as f64 * (std::f64::consts::TAU / k as f64).sin()) - 1.0).abs() < 1e-12, "{area}");
-    let poly = |z: f64, up: bool| {
-        let mut v: Vec<DVec3> = (0..k).map(|i| {
-            let a = std::f64::consts::TAU * i as f64 / k as f64;
-            DVec3::new(a.cos(), a.sin(), z)
-        }).collect();
-        if !up {
-            v.reverse();
-        }
-        v
-    };
+    let poly = |z: f64, up: bool| analytic::regular_polygon(k, z, up);
     let exact_poly = analytic::polygon_exchange_area(&poly(0.0, true), &poly(1.0, false), 8) / area;
     let disk = analytic::coaxial_disks(1.0, 1.0, 1.0);
     assert!((disk - 0.381966).abs() < 5e-7);
