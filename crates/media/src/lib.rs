@@ -6,6 +6,8 @@
 //!   lookup; it returns [`MediaStats`] for the stage report.
 //! - [`vdb`]: reading OpenVDB float grids with vdb-rs 0.6, with every vdb-rs call guarded.
 //! - [`placement`]: the placements that keep voxels axis-aligned boxes.
+//! - [`fine`]: the media at their own resolution ([`FineMedium`]: homogeneous boxes and one voxel
+//!   grid per VDB medium, read by the same rules as [`build`]), for ray marching.
 //!
 //! The model (SPEC.md section 1, eqs. 5, 10, 14b): every medium is a set of *sources*, boxes of
 //! constant `Ka`, `Ks` and emission `E`: a homogeneous medium is one box, a VDB medium one box per
@@ -32,8 +34,11 @@
 //! for 0.05, and cubes of a plain 0.1 would cut slivers off voxels).
 #![deny(missing_docs)]
 
+pub mod fine;
 pub mod placement;
 pub mod vdb;
+
+pub use fine::{FineMedium, MediumSegment};
 
 use placement::AxisPlacement;
 use std::path::PathBuf;
@@ -155,6 +160,22 @@ fn name_of(m: &Medium, i: usize) -> String {
     }
 }
 
+/// A homogeneous medium's Kt, albedo and emission per band (from `kt` + `albedo` or `ka` + `ks`).
+fn homogeneous_coefficients(h: &HomogeneousMedium, nb: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let (ktv, alv): (Vec<f64>, Vec<f64>) = match (&h.kt, &h.albedo, &h.ka, &h.ks) {
+        (Some(kt), Some(al), _, _) => (kt.resolve(nb), al.resolve(nb)),
+        (_, _, Some(ka), Some(ks)) => {
+            let (ka, ks) = (ka.resolve(nb), ks.resolve(nb));
+            let t: Vec<f64> = (0..nb).map(|b| ka[b] + ks[b]).collect();
+            let om = (0..nb).map(|b| if t[b] > 0.0 { ks[b] / t[b] } else { 0.0 }).collect();
+            (t, om)
+        }
+        // Validation guarantees exactly one pair.
+        _ => unreachable!("validated scene has kt+albedo or ka+ks"),
+    };
+    (ktv, alv, h.emission.resolve(nb))
+}
+
 /// Builds the zones of every medium of `scene` into `e` (grid, zone arrays, cell lookup); the
 /// patch arrays are left untouched.
 pub fn build(scene: &LoadedScene, e: &mut Elements) -> Result<MediaStats, MediaError> {
@@ -177,22 +198,11 @@ pub fn build(scene: &LoadedScene, e: &mut Elements) -> Result<MediaStats, MediaE
     for (i, m) in s.media.iter().enumerate() {
         let mut ms = MediumStats { name: name_of(m, i), kt_integral: vec![0.0; nb], ..Default::default() };
         match m {
-            Medium::Homogeneous(HomogeneousMedium { min, max, kt, albedo, ka, ks, emission, .. }) => {
+            Medium::Homogeneous(h) => {
                 ms.kind = "homogeneous";
-                let (ktv, alv): (Vec<f64>, Vec<f64>) = match (kt, albedo, ka, ks) {
-                    (Some(kt), Some(al), _, _) => (kt.resolve(nb), al.resolve(nb)),
-                    (_, _, Some(ka), Some(ks)) => {
-                        let (ka, ks) = (ka.resolve(nb), ks.resolve(nb));
-                        let t: Vec<f64> = (0..nb).map(|b| ka[b] + ks[b]).collect();
-                        let om = (0..nb).map(|b| if t[b] > 0.0 { ks[b] / t[b] } else { 0.0 }).collect();
-                        (t, om)
-                    }
-                    // Validation guarantees exactly one pair.
-                    _ => unreachable!("validated scene has kt+albedo or ka+ks"),
-                };
-                let ev = emission.resolve(nb);
+                let (ktv, alv, ev) = homogeneous_coefficients(h, nb);
                 if ktv.iter().any(|&t| t > 0.0) {
-                    src.push(DVec3::from(*min), DVec3::from(*max), |b| ktv[b], |b| alv[b], |b| ev[b], &mut ms);
+                    src.push(DVec3::from(h.min), DVec3::from(h.max), |b| ktv[b], |b| alv[b], |b| ev[b], &mut ms);
                 }
             }
             Medium::Vdb(VdbMedium { file, placement, kt, albedo, emission, vacuum_below, .. }) => {
@@ -289,10 +299,7 @@ fn zone_grid(src: &Sources, zone_size: f64, rule: CellRule) -> Result<ZoneGrid, 
         let n = divisions(ext[a], zone_size);
         total *= n;
         if total > MAX_CELLS as f64 {
-            return Err(format!(
-                "the media span {:?} m, which at zone_size {zone_size} m is more than {MAX_CELLS} cells: make zone_size larger",
-                ext.to_array()
-            ));
+            return Err(format!("the media span {:?} m, which at zone_size {zone_size} m is more than {MAX_CELLS} cells: make zone_size larger", ext.to_array()));
         }
         dims[a] = n as u32;
         if matches!(rule, CellRule::FitBox) {
@@ -352,10 +359,7 @@ fn mapped_grid(f: &mut VdbFile, name: &str, kt_map: Option<&vdb::IndexMap>, ms: 
     let g = f.read_float_grid(name)?;
     let gerr = |message: String| MediaError::Grid { file: f.path().to_path_buf(), grid: name.to_string(), message };
     if let Some(it) = g.items.iter().find(|it| it.value.is_nan() || it.value < 0.0) {
-        return Err(gerr(format!(
-            "value {} at voxel {:?}: a grid mapped to Kt, albedo or emission must be finite and at least 0",
-            it.value, it.index
-        )));
+        return Err(gerr(format!("value {} at voxel {:?}: a grid mapped to Kt, albedo or emission must be finite and at least 0", it.value, it.index)));
     }
     if let Some(m) = kt_map {
         if g.map != *m {
@@ -403,6 +407,95 @@ fn band_value(f: &mut VdbFile, v: &GridValue, nb: usize, kt_map: &vdb::IndexMap,
     })
 }
 
+/// A VDB medium's grids, read and checked: what [`build`] and [`fine::FineMedium::from_scene`]
+/// both visit voxel by voxel, so that the two read a medium by the same rules.
+struct VdbSource<'s> {
+    path: PathBuf,
+    albedo_spec: &'s GridValue,
+    /// The Kt grid (raw values; Kt in band b is `kscale[b] * raw`).
+    ktg: FloatGrid,
+    alb: BandValue,
+    emi: BandValue,
+    kscale: Vec<f64>,
+    /// Albedo or emission vary per voxel: tiles are visited voxel by voxel.
+    expand: bool,
+    vacuum_below: f64,
+}
+
+impl<'s> VdbSource<'s> {
+    /// Reads the Kt grid and the grids albedo and emission map (each checked, see [`mapped_grid`]).
+    fn open(
+        f: &mut VdbFile,
+        kt: &zonal_scene::GridScale,
+        albedo: &'s GridValue,
+        emission: &GridValue,
+        vacuum_below: f64,
+        nb: usize,
+        ms: &mut MediumStats,
+    ) -> Result<Self, MediaError> {
+        let ktg = mapped_grid(f, &kt.grid, None, ms)?;
+        let map = ktg.map;
+        let alb = band_value(f, albedo, nb, &map, ms)?;
+        let emi = band_value(f, emission, nb, &map, ms)?;
+        let kscale: Vec<f64> = kt.scale.resolve(nb);
+        let expand = !(alb.is_constant() && emi.is_constant());
+        Ok(VdbSource { path: f.path().to_path_buf(), albedo_spec: albedo, ktg, alb, emi, kscale, expand, vacuum_below })
+    }
+
+    /// An active item of the Kt grid that is not vacuum (`vacuum_below`, a raw 0, or all scales 0).
+    fn kept(&self, it: &vdb::Item) -> bool {
+        let raw = it.value as f64;
+        !(raw < self.vacuum_below || raw == 0.0 || self.kscale.iter().all(|&s| s == 0.0))
+    }
+
+    /// Calls `f(ijk, size, raw)` for every kept voxel, or for a whole tile (`size` > 1) when
+    /// albedo and emission are constant; refuses an albedo above 1. Returns the voxels kept and
+    /// the voxels left out as vacuum (tiles counted as the voxels they cover).
+    fn visit(&self, mut f: impl FnMut([i32; 3], i32, f64) -> Result<(), MediaError>) -> Result<(u64, u64), MediaError> {
+        let (mut kept, mut vacuum) = (0u64, 0u64);
+        let nb = self.kscale.len();
+        let mut one = |ijk: [i32; 3], size: i32, raw: f64| -> Result<(), MediaError> {
+            for b in 0..nb {
+                let om = self.alb.get(b, ijk);
+                if om > 1.0 {
+                    return Err(MediaError::Grid {
+                        file: self.path.clone(),
+                        grid: match self.albedo_spec {
+                            GridValue::Grid(g) => g.grid.clone(),
+                            GridValue::Grids(g) => g.grids[b].clone(),
+                            GridValue::Constant(_) => String::new(),
+                        },
+                        message: format!("albedo {om} > 1 at voxel {ijk:?} (band {b}): lower the albedo scale"),
+                    });
+                }
+            }
+            f(ijk, size, raw)
+        };
+        for it in &self.ktg.items {
+            let n3 = (it.size as u64).pow(3);
+            if !self.kept(it) {
+                vacuum += n3;
+                continue;
+            }
+            let raw = it.value as f64;
+            kept += n3;
+            if it.size > 1 && self.expand {
+                // Other grids may vary inside the tile: take it voxel by voxel.
+                for dk in 0..it.size {
+                    for dj in 0..it.size {
+                        for di in 0..it.size {
+                            one([it.index[0] + di, it.index[1] + dj, it.index[2] + dk], 1, raw)?;
+                        }
+                    }
+                }
+            } else {
+                one(it.index, it.size, raw)?;
+            }
+        }
+        Ok((kept, vacuum))
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
 fn vdb_medium(
     path: &std::path::Path,
@@ -416,59 +509,22 @@ fn vdb_medium(
 ) -> Result<(), MediaError> {
     let nb = src.nb;
     let mut f = VdbFile::open(path)?;
-    let ktg = mapped_grid(&mut f, &kt.grid, None, ms)?;
-    let map = ktg.map;
-    let alb = band_value(&mut f, albedo, nb, &map, ms)?;
-    let emi = band_value(&mut f, emission, nb, &map, ms)?;
-    let kscale: Vec<f64> = kt.scale.resolve(nb);
-    let expand = !(alb.is_constant() && emi.is_constant());
+    let vs = VdbSource::open(&mut f, kt, albedo, emission, vacuum_below, nb, ms)?;
+    let map = vs.ktg.map;
     if map.scale.iter().all(|&x| x == map.scale[0]) {
         ms.voxel = Some(map.scale[0] * at.scale);
     }
     let scale = DVec3::from(map.scale);
     let trans = DVec3::from(map.translation);
-    let voxel = |ijk: [i32; 3], size: i32, raw: f64, src: &mut Sources, ms: &mut MediumStats| -> Result<(), MediaError> {
+    let (kept, vacuum) = vs.visit(|ijk, size, raw| {
         // Voxel ijk spans ijk +- 0.5 in index space.
         let ilo = DVec3::new(ijk[0] as f64, ijk[1] as f64, ijk[2] as f64) - 0.5;
         let (lo, hi) = at.map_box(ilo * scale + trans, (ilo + size as f64) * scale + trans);
-        for b in 0..nb {
-            let om = alb.get(b, ijk);
-            if om > 1.0 {
-                return Err(MediaError::Grid {
-                    file: path.to_path_buf(),
-                    grid: match albedo {
-                        GridValue::Grid(g) => g.grid.clone(),
-                        GridValue::Grids(g) => g.grids[b].clone(),
-                        GridValue::Constant(_) => String::new(),
-                    },
-                    message: format!("albedo {om} > 1 at voxel {ijk:?} (band {b}): lower the albedo scale"),
-                });
-            }
-        }
-        src.push(lo, hi, |b| kscale[b] * raw, |b| alb.get(b, ijk), |b| emi.get(b, ijk), ms);
+        src.push(lo, hi, |b| vs.kscale[b] * raw, |b| vs.alb.get(b, ijk), |b| vs.emi.get(b, ijk), ms);
         Ok(())
-    };
-    for it in &ktg.items {
-        let n3 = (it.size as u64).pow(3);
-        let raw = it.value as f64;
-        if raw < vacuum_below || raw == 0.0 || kscale.iter().all(|&s| s == 0.0) {
-            ms.voxels_vacuum += n3;
-            continue;
-        }
-        ms.voxels_kept += n3;
-        if it.size > 1 && expand {
-            // Other grids may vary inside the tile: take it voxel by voxel.
-            for dk in 0..it.size {
-                for dj in 0..it.size {
-                    for di in 0..it.size {
-                        voxel([it.index[0] + di, it.index[1] + dj, it.index[2] + dk], 1, raw, src, ms)?;
-                    }
-                }
-            }
-        } else {
-            voxel(it.index, it.size, raw, src, ms)?;
-        }
-    }
+    })?;
+    ms.voxels_kept += kept;
+    ms.voxels_vacuum += vacuum;
     Ok(())
 }
 

@@ -1,19 +1,19 @@
 use super::*;
 use std::path::{Path, PathBuf};
 
-fn rel(a: f64, b: f64) -> f64 {
+pub(crate) fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs().max(f64::MIN_POSITIVE)
 }
 
-fn repo() -> PathBuf {
+pub(crate) fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
-fn vdb_dir() -> PathBuf {
+pub(crate) fn vdb_dir() -> PathBuf {
     repo().join("tests/data/vdb")
 }
 
-fn scene_in(dir: &Path, media: &str, zone: f64) -> LoadedScene {
+pub(crate) fn scene_in(dir: &Path, media: &str, zone: f64) -> LoadedScene {
     let text = format!(
         r#"{{"bands": [{{"name": "R"}}, {{"name": "G"}}, {{"name": "B"}}],
             "materials": {{"w": {{"reflectance": 0.5}}}},
@@ -23,7 +23,7 @@ fn scene_in(dir: &Path, media: &str, zone: f64) -> LoadedScene {
     LoadedScene::from_str(&dir.join("scene.json"), &text).unwrap_or_else(|e| panic!("{e}"))
 }
 
-fn build_ok(s: &LoadedScene) -> (Elements, MediaStats) {
+pub(crate) fn build_ok(s: &LoadedScene) -> (Elements, MediaStats) {
     let mut e = Elements { bands: s.band_names(), ..Default::default() };
     let st = build(s, &mut e).unwrap_or_else(|e| panic!("{e}"));
     e.check_shapes().unwrap();
