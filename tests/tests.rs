@@ -2,6 +2,7 @@
 
 mod util;
 
+mod compare;
 mod formats;
 mod render;
 mod scenes;
