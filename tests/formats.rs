@@ -9,7 +9,7 @@ fn inspect_prints_headers_and_refuses_corrupt_files() {
     let dir = tempdir("formats");
     let p = dir.path().join("solution-R.zsol");
     let info = SolutionInfo { band: "R".into(), band_index: 0, patches: 2, zones: 1, method: "cg".into() };
-    solution::write(&p, "test", Hasher::new("x").finish(), &["R".into()], &info, &[1.0, 2.0, 3.0]).unwrap();
+    solution::write(&p, "test", Hasher::new("x").finish(), &["R".into()], &info, solution::SolutionData { radiosity: &[1.0, 2.0, 3.0], incident: &[0.0; 3], incident_direct: &[0.0; 3] }).unwrap();
     let o = run_ok(dir.path(), "zonal-inspect", &["--verify", "solution-R.zsol"]);
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(text.contains("SOLUTION artifact, format version 1") && text.contains("(verified)") && text.contains("radiosity"), "{text}");

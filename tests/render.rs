@@ -38,7 +38,9 @@ fn hand_solutions(dir: &Path, extra: f64) -> (u64, u64) {
         rad.extend(std::iter::repeat_n(extra, e.zone_count()));
         let info = SolutionInfo { band: band.clone(), band_index: b as u64, patches: e.patch_count() as u64, zones: e.zone_count() as u64, method: "hand".into() };
         let h = Hasher::new("hand solution").str(band).f64s(&[extra]).finish();
-        solution::write(&dir.join(format!("solution-{band}.zsol")), "test", h, &e.bands, &info, &rad).unwrap();
+        // Nothing incident: the hybrid mode then shows B = E + extra only through its direct light.
+        let zero = vec![0.0; rad.len()];
+        solution::write(&dir.join(format!("solution-{band}.zsol")), "test", h, &e.bands, &info, solution::SolutionData { radiosity: &rad, incident: &zero, incident_direct: &zero }).unwrap();
     }
     (e.patch_count() as u64, e.zone_count() as u64)
 }
@@ -169,7 +171,8 @@ fn render_refuses_solutions_that_do_not_fit() {
     // A solution for other elements (one patch fewer).
     let bands: Vec<String> = ["R", "G", "B"].map(String::from).to_vec();
     let info = SolutionInfo { band: "G".into(), band_index: 1, patches: p - 1, zones: z, method: "hand".into() };
-    solution::write(&d.join("solution-G.zsol"), "test", Hasher::new("x").finish(), &bands, &info, &vec![1.0; (p - 1 + z) as usize]).unwrap();
+    let v = vec![1.0; (p - 1 + z) as usize];
+    solution::write(&d.join("solution-G.zsol"), "test", Hasher::new("x").finish(), &bands, &info, solution::SolutionData { radiosity: &v, incident: &v, incident_direct: &v }).unwrap();
     let o = run(d, "zonal-render", &render_args(&["--quiet"]));
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");

@@ -69,7 +69,7 @@ impl Kind {
         match self {
             Kind::Elements => 1,
             Kind::Factors => 1,
-            Kind::Solution => 1,
+            Kind::Solution => 2,
         }
     }
     /// The stage that makes this kind (named in error messages).

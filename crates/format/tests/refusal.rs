@@ -18,7 +18,7 @@ fn write(kind: Kind, path: &Path, h: InputHash) {
         }
         Kind::Solution => {
             let info = SolutionInfo { band: "R".into(), band_index: 0, patches: 1, zones: 1, method: "cg".into() };
-            solution::write(path, "test", h, &bands, &info, &[1.0, 2.0]).unwrap()
+            solution::write(path, "test", h, &bands, &info, solution::SolutionData { radiosity: &[1.0, 2.0], incident: &[0.0; 2], incident_direct: &[0.0; 2] }).unwrap()
         }
     }
 }

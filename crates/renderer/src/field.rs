@@ -53,6 +53,12 @@ pub struct Field {
 impl Field {
     /// Builds the field from `e` and one radiosity vector `[P + Z]` per band.
     pub fn new(e: &Elements, radiosity: &[Vec<f64>], mode: RenderMode) -> Result<Field, RenderError> {
+        Self::new_weighted(e, radiosity, mode, None)
+    }
+
+    /// [`Field::new`] with per-patch weights in the vertex means (`None`: the areas). Any mode
+    /// other than `flat` builds the smooth corner values.
+    pub fn new_weighted(e: &Elements, radiosity: &[Vec<f64>], mode: RenderMode, patch_weight: Option<&[f64]>) -> Result<Field, RenderError> {
         let nb = e.band_count();
         let (np, nz) = (e.patch_count(), e.zone_count());
         if radiosity.len() != nb {
@@ -75,7 +81,7 @@ impl Field {
         }
         let (patch_corner_b, grid_corner_b) = match mode {
             RenderMode::Flat => (vec![], vec![]),
-            RenderMode::Smooth => (patch_corners(e, &patch_b), grid_corners(e, &zone_b)),
+            RenderMode::Smooth | RenderMode::Hybrid => (patch_corners(e, &patch_b, patch_weight.unwrap_or(&e.patch_area)), grid_corners(e, &zone_b)),
         };
         Ok(Field { bands: nb, mode, patch_b, patch_corner_b, grid: e.grid, cell_zone: e.cell_zone.clone(), zone_kt: e.zone_kt.clone(), zone_b, grid_corner_b })
     }
@@ -87,7 +93,7 @@ impl Field {
         let p = patch as usize;
         match self.mode {
             RenderMode::Flat => out.copy_from_slice(&self.patch_b[p * nb..(p + 1) * nb]),
-            RenderMode::Smooth => {
+            RenderMode::Smooth | RenderMode::Hybrid => {
                 out.fill(0.0);
                 for (c, &w) in weights.iter().enumerate() {
                     if w != 0.0 {
@@ -128,7 +134,7 @@ impl Field {
 
 /// Per patch corner and band: the area-weighted mean B over the patches that share the corner's
 /// vertex, the surface and (within the crease angle) the facing.
-fn patch_corners(e: &Elements, patch_b: &[f64]) -> Vec<f64> {
+fn patch_corners(e: &Elements, patch_b: &[f64], weight: &[f64]) -> Vec<f64> {
     let nb = e.band_count();
     let np = e.patch_count();
     // Incidence lists vertex -> patches (CSR).
@@ -164,7 +170,7 @@ fn patch_corners(e: &Elements, patch_b: &[f64]) -> Vec<f64> {
                 if e.patch_surface[q] != e.patch_surface[p] || DVec3::from(e.patch_normal[q]).dot(n) < CREASE_COS {
                     continue;
                 }
-                let a = e.patch_area[q];
+                let a = weight[q];
                 area += a;
                 for (s, &b) in sum.iter_mut().zip(&patch_b[q * nb..(q + 1) * nb]) {
                     *s += a * b;

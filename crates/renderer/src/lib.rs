@@ -26,6 +26,7 @@
 
 pub mod camera;
 pub mod field;
+pub mod hybrid;
 pub mod image;
 pub mod integrate;
 pub mod render;
@@ -33,7 +34,7 @@ pub mod stage;
 pub mod synthetic;
 
 pub use field::Field;
-pub use render::{Frame, Renderer};
+pub use render::{Frame, Rendered, Renderer, Sampling};
 pub use stage::{run_stage, RenderArgs, RenderSummary};
 
 use std::path::PathBuf;

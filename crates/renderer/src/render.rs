@@ -15,9 +15,12 @@
 use crate::camera::PinholeCamera;
 use crate::field::Field;
 use crate::integrate::{flat_segment, linear_segment};
+use crate::hybrid::{Hybrid, HybridScratch};
 use crate::RenderError;
 use rayon::prelude::*;
-use std::f64::consts::FRAC_1_PI;
+use std::f64::consts::{FRAC_1_PI, PI};
+use zonal_formfactor::sampling::RowSampler;
+use zonal_media::fine::FineMedium;
 use zonal_core::{Elements, Ray, VACUUM};
 use zonal_scene::{Camera, RenderMode};
 use zonal_trace::{Hit, Tracer};
@@ -61,32 +64,87 @@ struct Scratch {
     ba: Vec<f64>,
     bb: Vec<f64>,
     bs: Vec<f64>,
-    sample: Vec<f64>,
-    pixel: Vec<f64>,
 }
 
 impl Scratch {
     fn new(nb: usize) -> Scratch {
-        Scratch { tau: vec![0.0; nb], ba: vec![0.0; nb], bb: vec![0.0; nb], bs: vec![0.0; nb], sample: vec![0.0; nb], pixel: vec![0.0; nb] }
+        Scratch { tau: vec![0.0; nb], ba: vec![0.0; nb], bb: vec![0.0; nb], bs: vec![0.0; nb] }
     }
 }
+
+/// How many samples a pixel gets.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sampling {
+    /// n x n stratified camera samples per pixel.
+    pub samples_per_axis: u32,
+    /// Pixels whose samples see different surfaces are sampled again with m x m (0: off).
+    pub edge_samples_per_axis: u32,
+    /// Hybrid mode: light samples per camera sample.
+    pub light_samples: u32,
+}
+
+impl Sampling {
+    /// `n x n` samples, no edge refinement, one light sample.
+    pub fn uniform(samples_per_axis: u32) -> Self {
+        Sampling { samples_per_axis, edge_samples_per_axis: 0, light_samples: 1 }
+    }
+}
+
+/// A rendered frame with what it cost and how noisy it is.
+#[derive(Clone, Debug)]
+pub struct Rendered {
+    /// The image.
+    pub frame: Frame,
+    /// Hybrid mode: the standard error of each pixel's stochastic part (same layout).
+    pub stderr: Option<Frame>,
+    /// Camera rays cast.
+    pub camera_rays: u64,
+    /// Pixels sampled again for an edge.
+    pub edge_pixels: u64,
+}
+
+/// The id of what a camera sample saw: the scene surface hit, or [`MISS`].
+const MISS: u32 = u32::MAX;
 
 /// Everything that does not depend on the camera: the BVH and the radiosity field. Build it once
 /// per run and render any number of frames with it.
 pub struct Renderer {
     tracer: Tracer,
     field: Field,
-    samples_per_axis: u32,
+    hybrid: Option<Hybrid>,
+    sampling: Sampling,
+    patch_surface: Vec<u32>,
 }
 
 impl Renderer {
-    /// Prepares rendering of `e` with one radiosity vector `[P + Z]` per band.
+    /// Prepares rendering of `e` with one radiosity vector `[P + Z]` per band, in `flat` or
+    /// `smooth` mode (the hybrid mode needs more: [`Renderer::hybrid`]).
     pub fn new(e: &Elements, radiosity: &[Vec<f64>], mode: RenderMode, samples_per_axis: u32) -> Result<Renderer, RenderError> {
-        if samples_per_axis == 0 {
-            return Err(RenderError::Input("samples_per_axis must be at least 1".into()));
+        Self::with_sampling(e, radiosity, mode, Sampling::uniform(samples_per_axis))
+    }
+
+    /// [`Renderer::new`] with edge refinement.
+    pub fn with_sampling(e: &Elements, radiosity: &[Vec<f64>], mode: RenderMode, sampling: Sampling) -> Result<Renderer, RenderError> {
+        if sampling.samples_per_axis == 0 || sampling.light_samples == 0 {
+            return Err(RenderError::Input("samples_per_axis and light_samples must be at least 1".into()));
+        }
+        if mode == RenderMode::Hybrid {
+            return Err(RenderError::Input("the hybrid mode needs the incident flux densities: use Renderer::hybrid".into()));
         }
         let field = Field::new(e, radiosity, mode)?;
-        Ok(Renderer { tracer: Tracer::new(e), field, samples_per_axis })
+        Ok(Renderer { tracer: Tracer::new(e), field, hybrid: None, sampling, patch_surface: e.patch_surface.clone() })
+    }
+
+    /// Prepares the hybrid mode: `radiosity` and `rest` (`H - H^(1)`, see [`crate::hybrid`]) one
+    /// vector `[P + Z]` per band, the media at their own resolution.
+    pub fn hybrid(e: &Elements, radiosity: &[Vec<f64>], rest: &[Vec<f64>], medium: FineMedium, sampling: Sampling) -> Result<Renderer, RenderError> {
+        if sampling.samples_per_axis == 0 || sampling.light_samples == 0 {
+            return Err(RenderError::Input("samples_per_axis and light_samples must be at least 1".into()));
+        }
+        let field = Field::new(e, radiosity, RenderMode::Flat)?;
+        let tracer = Tracer::new(e);
+        let hybrid = Hybrid::new(e, &tracer, rest, medium, sampling.light_samples)?;
+        Ok(Renderer { tracer, field, hybrid: Some(hybrid), sampling, patch_surface: e.patch_surface.clone() })
     }
 
     /// Number of bands.
@@ -94,9 +152,14 @@ impl Renderer {
         self.field.bands
     }
 
-    /// Rays cast per pixel.
+    /// The hybrid mode's parts, if in that mode.
+    pub fn hybrid_parts(&self) -> Option<&Hybrid> {
+        self.hybrid.as_ref()
+    }
+
+    /// Camera rays cast per pixel without edge refinement.
     pub fn rays_per_pixel(&self) -> u64 {
-        (self.samples_per_axis as u64).pow(2)
+        (self.sampling.samples_per_axis as u64).pow(2)
     }
 
     /// The first surface hit, preferring a coincident front face over a back face.
@@ -104,18 +167,41 @@ impl Renderer {
         self.tracer.closest_hit(ray, 0.0, f64::INFINITY)
     }
 
-    /// Radiance along `ray` (unit direction) into `out`, one value per band.
+    /// Radiance along `ray` (unit direction) into `out`, one value per band (flat and smooth
+    /// modes; in hybrid mode with the first light samples of pixel 0).
     pub fn radiance(&self, ray: &Ray, out: &mut [f64]) {
         let mut s = Scratch::new(self.bands());
-        self.radiance_with(ray, out, &mut s);
+        match &self.hybrid {
+            Some(h) => {
+                let mut hs = HybridScratch::new(self.bands(), h.light_samples as usize);
+                h.radiance(&self.tracer, ray, &RowSampler::new(0, 0), 0, out, &mut hs);
+            }
+            None => {
+                self.radiance_with(ray, out, &mut s);
+            }
+        }
     }
 
-    fn radiance_with(&self, ray: &Ray, out: &mut [f64], s: &mut Scratch) {
+    /// The surface id a ray sees (for edge detection).
+    fn seen(&self, ray: &Ray) -> u32 {
+        match self.surface_hit(ray) {
+            Some(h) if h.front => self.patch_surface[h.patch as usize],
+            Some(_) => MISS - 1,
+            None => MISS,
+        }
+    }
+
+    fn radiance_with(&self, ray: &Ray, out: &mut [f64], s: &mut Scratch) -> u32 {
         let f = &self.field;
         let nb = f.bands;
         out.fill(0.0);
         s.tau.fill(1.0);
         let hit = self.surface_hit(ray);
+        let seen = match hit {
+            Some(h) if h.front => self.patch_surface[h.patch as usize],
+            Some(_) => MISS - 1,
+            None => MISS,
+        };
         let t_s = hit.map_or(f64::INFINITY, |h| h.t);
         // March the zone grid from the eye to the surface: each zone segment adds its own emitted
         // and in-scattered radiance, attenuated by everything in front of it.
@@ -141,7 +227,7 @@ impl Renderer {
                             s.tau[b] *= t;
                         }
                     }
-                    RenderMode::Smooth => {
+                    RenderMode::Smooth | RenderMode::Hybrid => {
                         // B at the segment's entry and exit (trilinear in the cell), linear
                         // between them: eq. 33 in closed form.
                         if carried == seg.t0 {
@@ -172,40 +258,117 @@ impl Renderer {
         for o in out.iter_mut() {
             *o *= FRAC_1_PI;
         }
+        seen
+    }
+
+    /// Renders one frame (see [`Renderer::render_full`]).
+    pub fn render(&self, camera: &Camera) -> Result<Frame, RenderError> {
+        Ok(self.render_full(camera)?.frame)
     }
 
     /// Renders one frame: `samples_per_axis^2` stratified samples per pixel, box filter, rows in
-    /// parallel.
-    pub fn render(&self, camera: &Camera) -> Result<Frame, RenderError> {
+    /// parallel; pixels whose samples see different surfaces again with
+    /// `edge_samples_per_axis^2`. In hybrid mode each camera sample takes `light_samples` light
+    /// samples from the pixel's own scrambled Sobol' sequence, and the standard error of the
+    /// stochastic part is returned per pixel.
+    pub fn render_full(&self, camera: &Camera) -> Result<Rendered, RenderError> {
         let cam = PinholeCamera::new(camera).ok_or_else(|| {
             RenderError::Input(format!("camera {:?}: degenerate frame (eye on look_at, up parallel to the view, empty image or field of view outside (0, 180) degrees)", camera.name))
         })?;
         let nb = self.bands();
         let (w, h) = (cam.width as usize, cam.height as usize);
-        let n = self.samples_per_axis;
-        let inv = 1.0 / (n * n) as f64;
+        let _ = h;
+        let n = self.sampling.samples_per_axis;
+        let m = self.sampling.edge_samples_per_axis;
+        let k = self.sampling.light_samples as usize;
         let mut pixels = vec![0f32; w * h * nb];
-        pixels.par_chunks_mut(w * nb).enumerate().for_each(|(j, row)| {
-            let mut s = Scratch::new(nb);
-            let mut sample = std::mem::take(&mut s.sample);
-            let mut pixel = std::mem::take(&mut s.pixel);
-            for i in 0..w {
-                pixel.fill(0.0);
-                for b in 0..n {
-                    for a in 0..n {
-                        let (u, v) = cam.sample_uv(i as u32, j as u32, a, b, n);
-                        self.radiance_with(&cam.ray(u, v), &mut sample, &mut s);
-                        for (p, x) in pixel.iter_mut().zip(&sample) {
-                            *p += x;
+        let mut errs = vec![0f32; w * h * nb];
+        let counts: Vec<(u64, u64)> = pixels
+            .par_chunks_mut(w * nb)
+            .zip(errs.par_chunks_mut(w * nb))
+            .enumerate()
+            .map(|(j, (row, erow))| {
+                let mut s = Scratch::new(nb);
+                let mut hs = self.hybrid.as_ref().map(|_| HybridScratch::new(nb, k));
+                let mut sample = vec![0.0; nb];
+                let mut pixel = vec![0.0; nb];
+                let mut var = vec![0.0; nb];
+                let (mut rays, mut edges) = (0u64, 0u64);
+                for i in 0..w {
+                    let smp = RowSampler::new(0x7a6f_6e61_6c00, (j * w + i) as u64);
+                    let mut shade = |per: u32, pixel: &mut [f64], var: &mut [f64]| -> bool {
+                        pixel.fill(0.0);
+                        var.fill(0.0);
+                        let mut first = None;
+                        let mut mixed = false;
+                        for b in 0..per {
+                            for a in 0..per {
+                                let (u, v) = cam.sample_uv(i as u32, j as u32, a, b, per);
+                                let ray = cam.ray(u, v);
+                                let id = match (&self.hybrid, hs.as_mut()) {
+                                    (Some(hy), Some(hs)) => {
+                                        let q = b * per + a;
+                                        hy.radiance(&self.tracer, &ray, &smp, q * k as u32, &mut sample, hs);
+                                        add_variance(&hs.contrib, k, nb, var);
+                                        if m > n {
+                                            self.seen(&ray)
+                                        } else {
+                                            0
+                                        }
+                                    }
+                                    _ => self.radiance_with(&ray, &mut sample, &mut s),
+                                };
+                                mixed |= first.is_some_and(|f| f != id);
+                                first.get_or_insert(id);
+                                for (p, x) in pixel.iter_mut().zip(&sample) {
+                                    *p += x;
+                                }
+                            }
                         }
+                        let inv = 1.0 / (per * per) as f64;
+                        for p in pixel.iter_mut() {
+                            *p *= inv;
+                        }
+                        for v in var.iter_mut() {
+                            *v *= inv * inv;
+                        }
+                        mixed
+                    };
+                    let mut mixed = shade(n, &mut pixel, &mut var);
+                    rays += (n * n) as u64;
+                    if mixed && m > n {
+                        mixed = shade(m, &mut pixel, &mut var);
+                        let _ = mixed;
+                        rays += (m * m) as u64;
+                        edges += 1;
+                    }
+                    for (o, p) in row[i * nb..(i + 1) * nb].iter_mut().zip(&pixel) {
+                        *o = *p as f32;
+                    }
+                    for (o, v) in erow[i * nb..(i + 1) * nb].iter_mut().zip(&var) {
+                        *o = v.sqrt() as f32;
                     }
                 }
-                for (o, p) in row[i * nb..(i + 1) * nb].iter_mut().zip(&pixel) {
-                    *o = (p * inv) as f32;
-                }
-            }
-        });
-        Ok(Frame { width: cam.width, height: cam.height, bands: nb, pixels })
+                (rays, edges)
+            })
+            .collect();
+        let (camera_rays, edge_pixels) = counts.iter().fold((0, 0), |a, c| (a.0 + c.0, a.1 + c.1));
+        let frame = Frame { width: cam.width, height: cam.height, bands: nb, pixels };
+        let stderr = self.hybrid.as_ref().map(|_| Frame { width: cam.width, height: cam.height, bands: nb, pixels: errs });
+        Ok(Rendered { frame, stderr, camera_rays, edge_pixels })
+    }
+}
+
+/// Adds the variance of the mean of `k` light samples' contributions (`contrib[l * nb + b]`,
+/// already in the units of the radiance times pi) to `var`, per band.
+fn add_variance(contrib: &[f64], k: usize, nb: usize, var: &mut [f64]) {
+    if k < 2 {
+        return;
+    }
+    for (b, v) in var.iter_mut().enumerate() {
+        let mean = (0..k).map(|l| contrib[l * nb + b]).sum::<f64>() / k as f64;
+        let ss: f64 = (0..k).map(|l| (contrib[l * nb + b] - mean).powi(2)).sum();
+        *v += ss / (k * (k - 1)) as f64 / (PI * PI);
     }
 }
 
@@ -329,7 +492,7 @@ mod tests {
                 RenderMode::Smooth => assert_eq!(off, 0, "asymmetric pixels"),
                 // Flat shading jumps at patch edges, and the rational geometry puts a few sample
                 // rays exactly on one (e.g. x = 1/6 on the ceiling), where either patch may win.
-                RenderMode::Flat => assert!(off <= 31 * 48 / 50, "{off} asymmetric pixels"),
+                RenderMode::Flat | RenderMode::Hybrid => assert!(off <= 31 * 48 / 50, "{off} asymmetric pixels"),
             }
             assert!(worst <= 1e-6);
         }

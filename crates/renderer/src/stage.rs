@@ -20,7 +20,9 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 use zonal_format::report::Report;
 use zonal_format::{Hasher, InputHash};
-use zonal_scene::{Camera, LoadedScene};
+use crate::{Frame, Sampling};
+use zonal_media::fine::FineMedium;
+use zonal_scene::{Camera, LoadedScene, RenderMode};
 
 /// Command-line inputs of the stage (`zonal-render --help`).
 #[derive(Clone, Debug)]
@@ -106,6 +108,8 @@ fn views(scene: &LoadedScene, cameras: Option<&Path>) -> Result<Vec<View>, Rende
 struct Inputs {
     elements: zonal_core::Elements,
     radiosity: Vec<Vec<f64>>,
+    /// Per band: `H - H^(1)`, the incident light that did not come straight from an emitting patch.
+    rest: Vec<Vec<f64>>,
     elements_hash: InputHash,
     solution_hashes: Vec<InputHash>,
     solution_files: Vec<PathBuf>,
@@ -126,6 +130,7 @@ fn read_inputs(scene: &LoadedScene, args: &RenderArgs) -> Result<Inputs, RenderE
     }
     let (np, nz) = (ef.elements.patch_count() as u64, ef.elements.zone_count() as u64);
     let mut radiosity = vec![];
+    let mut rest = vec![];
     let mut solution_hashes = vec![];
     let mut solution_files = vec![];
     for (b, band) in bands.iter().enumerate() {
@@ -155,9 +160,10 @@ fn read_inputs(scene: &LoadedScene, args: &RenderArgs) -> Result<Inputs, RenderE
         }
         solution_hashes.push(s.artifact.input_hash());
         solution_files.push(path);
+        rest.push(s.incident.iter().zip(&s.incident_direct).map(|(h, d)| (h - d).max(0.0)).collect());
         radiosity.push(s.radiosity);
     }
-    Ok(Inputs { elements_hash: ef.artifact.input_hash(), elements: ef.elements, radiosity, solution_hashes, solution_files })
+    Ok(Inputs { elements_hash: ef.artifact.input_hash(), elements: ef.elements, radiosity, rest, solution_hashes, solution_files })
 }
 
 /// The hash of everything every frame depends on except its camera.
@@ -169,6 +175,7 @@ fn run_hash(inputs: &Inputs, scene: &LoadedScene) -> InputHash {
         h.hash(s);
     }
     h.json(&inputs.elements.bands).json(&r.mode).u64(r.samples_per_axis as u64).f64s(&[r.png_exposure]);
+    h.u64(r.edge_samples_per_axis as u64).u64(r.light_samples as u64);
     h.finish()
 }
 
@@ -211,7 +218,9 @@ pub fn run_stage(args: &RenderArgs) -> Result<RenderSummary, RenderError> {
     }
     let input_hash = all.finish();
     let frames_total = jobs.len();
-    let present = |v: usize, i: usize| ["exr", "png"].iter().all(|ext| frame_path(&args.images, &views[v].name, i, ext).exists());
+    let hybrid = settings.mode == RenderMode::Hybrid;
+    let exts: &[&str] = if hybrid { &["exr", "png", "stderr.exr"] } else { &["exr", "png"] };
+    let present = |v: usize, i: usize| exts.iter().all(|ext| frame_path(&args.images, &views[v].name, i, ext).exists());
 
     // Skip: the whole render when nothing changed, else every frame that is already current.
     let previous = if args.force { None } else { previous_report(&args.report) };
@@ -231,24 +240,37 @@ pub fn run_stage(args: &RenderArgs) -> Result<RenderSummary, RenderError> {
 
     // Everything frame-independent, once: the BVH and the corner radiosities.
     let setup = Instant::now();
-    let renderer = Renderer::new(&inputs.elements, &inputs.radiosity, settings.mode, settings.samples_per_axis)?;
+    let sampling = Sampling { samples_per_axis: settings.samples_per_axis, edge_samples_per_axis: settings.edge_samples_per_axis, light_samples: settings.light_samples };
+    let renderer = if hybrid {
+        let medium = FineMedium::from_scene(&scene).map_err(|e| RenderError::Input(format!("{e}")))?;
+        Renderer::hybrid(&inputs.elements, &inputs.radiosity, &inputs.rest, medium, sampling)?
+    } else {
+        Renderer::with_sampling(&inputs.elements, &inputs.radiosity, settings.mode, sampling)?
+    };
     let setup_seconds = setup.elapsed().as_secs_f64();
     let mapping = PngMapping::for_bands(&inputs.elements.bands);
 
     let bar = zonal_cli::progress(todo.len() as u64, "rendering", args.quiet);
-    let (mut pixels, mut rays, mut render_seconds) = (0u64, 0u64, 0.0f64);
+    let (mut pixels, mut rays, mut render_seconds, mut edge_pixels) = (0u64, 0u64, 0.0f64, 0u64);
     let mut stats = BTreeMap::new();
+    let mut noise = BTreeMap::new();
     for &(v, i, _) in &todo {
         let cam = &views[v].frames[i];
         let t = Instant::now();
-        let frame = renderer.render(cam).map_err(|e| match e {
+        let rendered = renderer.render_full(cam).map_err(|e| match e {
             RenderError::Input(m) => RenderError::Input(format!("view {:?} frame {i}: {m}", views[v].name)),
             e => e,
         })?;
         render_seconds += t.elapsed().as_secs_f64();
+        let frame = &rendered.frame;
         let n = cam.width as u64 * cam.height as u64;
         pixels += n;
-        rays += n * renderer.rays_per_pixel();
+        rays += rendered.camera_rays;
+        edge_pixels += rendered.edge_pixels;
+        if let Some(se) = &rendered.stderr {
+            noise.insert(frame_key(&views[v].name, i), noise_summary(frame, se));
+            write_file(&frame_path(&args.images, &views[v].name, i, "stderr.exr"), &exr_bytes(se, &inputs.elements.bands)?)?;
+        }
         let st = frame.stats();
         stats.insert(
             frame_key(&views[v].name, i),
@@ -258,8 +280,8 @@ pub fn run_stage(args: &RenderArgs) -> Result<RenderSummary, RenderError> {
                 "mean": st.iter().map(|s| s.2).collect::<Vec<_>>(),
             }),
         );
-        write_file(&frame_path(&args.images, &views[v].name, i, "exr"), &exr_bytes(&frame, &inputs.elements.bands)?)?;
-        write_file(&frame_path(&args.images, &views[v].name, i, "png"), &png_bytes(&frame, mapping, settings.png_exposure)?)?;
+        write_file(&frame_path(&args.images, &views[v].name, i, "exr"), &exr_bytes(frame, &inputs.elements.bands)?)?;
+        write_file(&frame_path(&args.images, &views[v].name, i, "png"), &png_bytes(frame, mapping, settings.png_exposure)?)?;
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -273,6 +295,11 @@ pub fn run_stage(args: &RenderArgs) -> Result<RenderSummary, RenderError> {
         .set("bands", &inputs.elements.bands)
         .set("mode", settings.mode)
         .set("samples_per_axis", settings.samples_per_axis)
+        .set("edge_samples_per_axis", settings.edge_samples_per_axis)
+        .set("light_samples", if hybrid { Some(settings.light_samples) } else { None })
+        .set("edge_pixels", edge_pixels)
+        .set("medium", if hybrid { "scene (own resolution)" } else { "zones" })
+        .set("noise", &noise)
         .set("png_exposure", settings.png_exposure)
         .set("png_channels", mapping.describe(&inputs.elements.bands))
         .set(
@@ -292,6 +319,15 @@ pub fn run_stage(args: &RenderArgs) -> Result<RenderSummary, RenderError> {
     if inputs.elements.grid.is_none() {
         rep.left_out("volume integration", "the scene has no medium (no zone grid)");
     }
+    if let Some(h) = renderer.hybrid_parts() {
+        if h.lights.is_empty() {
+            rep.left_out("direct light sampling", "no patch emits: all light comes from the solve's remainder (emitting zones)");
+        }
+        let hidden = h.openness.iter().filter(|&&o| o < crate::hybrid::HIDDEN_BELOW).count();
+        if hidden > 0 {
+            rep.left_out(format!("{hidden} hidden patches from the surface interpolation"), "they see only back faces (e.g. the ceiling above a light): their remainder would darken their visible neighbours");
+        }
+    }
     if todo.len() < frames_total {
         rep.left_out(format!("{} of {frames_total} frames", frames_total - todo.len()), "their images are current (same frame hash in the previous report)");
     }
@@ -299,4 +335,36 @@ pub fn run_stage(args: &RenderArgs) -> Result<RenderSummary, RenderError> {
     text.push('\n');
     write_file(&args.report, text.as_bytes())?;
     Ok(RenderSummary { up_to_date: false, frames: frames_total, frames_rendered: todo.len(), pixels, rays })
+}
+
+/// The noise of a frame's stochastic part: mean relative standard error per pixel, and the
+/// expected 8x8-block relative mean absolute error it causes (`sqrt(2/pi)` times the block mean's
+/// standard error, summed like the block error).
+fn noise_summary(frame: &Frame, se: &Frame) -> serde_json::Value {
+    let (w, h, nb) = (frame.width as usize, frame.height as usize, frame.bands);
+    let total: f64 = frame.pixels.iter().map(|&v| (v as f64).abs()).sum();
+    let se_sum: f64 = se.pixels.iter().map(|&v| v as f64).sum();
+    let (mut block_num, mut block_den) = (0.0, 0.0);
+    for by in (0..h).step_by(8) {
+        for bx in (0..w).step_by(8) {
+            for b in 0..nb {
+                let (mut var, mut sum, mut count) = (0.0f64, 0.0f64, 0usize);
+                for y in by..(by + 8).min(h) {
+                    for x in bx..(bx + 8).min(w) {
+                        let k = (y * w + x) * nb + b;
+                        var += (se.pixels[k] as f64).powi(2);
+                        sum += frame.pixels[k] as f64;
+                        count += 1;
+                    }
+                }
+                let n = count as f64;
+                block_num += n * (2.0 / std::f64::consts::PI).sqrt() * var.sqrt() / n;
+                block_den += n * (sum / n).abs();
+            }
+        }
+    }
+    serde_json::json!({
+        "pixel_rel_stderr": if total > 0.0 { se_sum / total } else { 0.0 },
+        "expected_block_rel_mae": if block_den > 0.0 { block_num / block_den } else { 0.0 },
+    })
 }

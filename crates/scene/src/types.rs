@@ -576,27 +576,40 @@ impl Default for SolveSettings {
     }
 }
 
-/// How the renderer shows radiosity.
+/// How the renderer shows the solution.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum RenderMode {
     /// Constant radiosity per patch and per zone.
     Flat,
-    /// Interpolated from patch vertices and zone corners (the seed's eq. 33; default).
-    #[default]
+    /// Interpolated from patch vertices and zone corners (the seed's eq. 33).
     Smooth,
+    /// Direct light from emitting patches computed per pixel sample (shadow rays, equiangular
+    /// sampling in media), the medium drawn at its own resolution, and the solve's remainder (light
+    /// that reflected or scattered at least once) interpolated as in `smooth` (default).
+    #[default]
+    Hybrid,
 }
 
 /// Render settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RenderSettings {
-    /// Flat or smooth.
+    /// Flat, smooth or hybrid.
     #[serde(default)]
     pub mode: RenderMode,
     /// Stratified sub-pixel samples per pixel along each axis (n x n samples).
     #[serde(default = "default_spp")]
     pub samples_per_axis: u32,
+    /// Pixels whose n x n samples see different surfaces (or a surface and nothing) are sampled
+    /// again with this many per axis (edge-aware sampling); 0 or at most `samples_per_axis` turns
+    /// it off.
+    #[serde(default = "default_edge_spp")]
+    pub edge_samples_per_axis: u32,
+    /// Hybrid mode: light samples per camera sample, for the direct light at the surface hit and
+    /// for single scattering along the camera ray (one equiangular distance each).
+    #[serde(default = "default_light_samples")]
+    pub light_samples: u32,
     /// Exposure multiplier for the PNG preview only (the EXR is linear radiance).
     #[serde(default = "default_exposure")]
     pub png_exposure: f64,
@@ -605,13 +618,19 @@ pub struct RenderSettings {
 fn default_spp() -> u32 {
     2
 }
+fn default_edge_spp() -> u32 {
+    6
+}
+fn default_light_samples() -> u32 {
+    4
+}
 fn default_exposure() -> f64 {
     1.0
 }
 
 impl Default for RenderSettings {
     fn default() -> Self {
-        RenderSettings { mode: Default::default(), samples_per_axis: default_spp(), png_exposure: default_exposure() }
+        RenderSettings { mode: Default::default(), samples_per_axis: default_spp(), edge_samples_per_axis: default_edge_spp(), light_samples: default_light_samples(), png_exposure: default_exposure() }
     }
 }
 

@@ -228,6 +228,12 @@ pub(crate) fn validate(file: &Path, s: &Scene) -> Result<(), SceneError> {
     if d.render.samples_per_axis == 0 {
         return Err(cx.err("discretisation.render.samples_per_axis", "must be at least 1"));
     }
+    if d.render.samples_per_axis > 64 || d.render.edge_samples_per_axis > 64 {
+        return Err(cx.err("discretisation.render.samples_per_axis", "samples_per_axis and edge_samples_per_axis must be at most 64 (4096 samples per pixel)"));
+    }
+    if d.render.light_samples == 0 || d.render.light_samples > 1024 {
+        return Err(cx.err("discretisation.render.light_samples", "must be in 1..=1024"));
+    }
     if !(d.render.png_exposure.is_finite() && d.render.png_exposure > 0.0) {
         return Err(cx.err("discretisation.render.png_exposure", "must be positive"));
     }

@@ -84,6 +84,12 @@ impl Default for Settings {
 pub struct Outcome {
     /// Radiosity per element (patches first), W/m^2.
     pub radiosity: Vec<f64>,
+    /// Incident flux density per element, `H = W^-1 G B` (W/m^2): `B = e + R H` on every solved
+    /// row (see [`System::incident`]).
+    pub incident: Vec<f64>,
+    /// The part of `incident` that arrives in one transfer from emitting patches,
+    /// `H^(1) = W^-1 G e_P` with `e_P` the patch emission (zones' own emission is not in it).
+    pub incident_direct: Vec<f64>,
     /// The method that ran (never `Auto`).
     pub method: Method,
     /// Iterations (sweeps, or matrix products for CG).
@@ -141,12 +147,17 @@ pub fn solve_observed(x: Exchange, input: &BandInput, settings: &Settings, obser
         }
     };
     let energy = sys.energy(&run.radiosity, input.patches);
+    let incident = sys.incident(&run.radiosity, true);
+    let patch_emission: Vec<f64> = (0..sys.n()).map(|i| if i < input.patches { sys.e[i] } else { 0.0 }).collect();
+    let incident_direct = sys.incident(&patch_emission, false);
     let mut eliminated = [0usize; 3];
     for e in sys.eliminated.iter().flatten() {
         eliminated[*e as usize] += 1;
     }
     Ok(Outcome {
         radiosity: run.radiosity,
+        incident,
+        incident_direct,
         method,
         iterations: run.iterations,
         relative_residual: run.relative_residual,

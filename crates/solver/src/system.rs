@@ -301,6 +301,38 @@ impl<'a> System<'a> {
         self.relative(&r)
     }
 
+    /// The incident flux density of every element for a radiosity vector `x` (W/m^2):
+    /// `H_i = (G x)_i / W_i` with the self terms in use (restored or stored), 0 for an element of
+    /// weight 0. For a patch it is its irradiance, for a zone one quarter of the incident
+    /// radiation over 4 pi. At a solution, `B_i = e_i + R_i H_i(B)` on every solved row.
+    ///
+    /// `uniform_form`: evaluate `(G x)_i` as `diag_i x_i + sum_{j != i} G_ij x_j` through the
+    /// cancellation-free difference form `W x_i - sum_j G_ij (x_i - x_j) - leak_i x_i` (exact for a
+    /// nearly uniform x, the stiff cases); otherwise as a plain product (for sparse x such as the
+    /// emission of a few patches).
+    pub fn incident(&self, x: &[f64], uniform_form: bool) -> Vec<f64> {
+        let n = self.n();
+        let all: Vec<usize> = (0..n).collect();
+        let mut y = vec![0.0; n];
+        if uniform_form {
+            self.x.diff_rows(&all, x, &mut y);
+            for i in 0..n {
+                y[i] = self.x.weight[i] * x[i] - y[i] - self.leak[i] * x[i];
+            }
+        } else {
+            self.x.mul_rows(&all, x, &mut y);
+            for i in 0..n {
+                // The stored self term is in the product; use the one in effect.
+                y[i] += (self.diag[i] - self.stats.stored_diag[i]) * x[i];
+            }
+        }
+        for i in 0..n {
+            let w = self.x.weight[i];
+            y[i] = if w > 0.0 { y[i] / w } else { 0.0 };
+        }
+        y
+    }
+
     /// The power budget of a solution (W).
     pub fn energy(&self, bvec: &[f64], patches: usize) -> Energy {
         let n = self.n();

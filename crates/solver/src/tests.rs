@@ -247,3 +247,36 @@ fn out_of_range_materials_are_refused() {
     let e = BandInput::new(1, vec![0.5, 0.5], vec![0.0, f64::NAN]).unwrap_err();
     assert!(e.to_string().starts_with("element 1 (zone): emission = NaN"), "{e}");
 }
+
+/// The incident split (the hybrid render's input): two plates, plate 1 emitting. In one transfer
+/// plate 2 receives H2^(1) = E1 (it sees only plate 1), plate 1 nothing from itself; the totals are
+/// H1 = B2, H2 = B1, and `B = e + R (H^(1) + H^rest)` gives back the solved radiosities.
+#[test]
+fn incident_split_sums_back_to_the_radiosities() {
+    let g = [0.0f32, 1.0, 1.0, 0.0];
+    let (w, esc) = ([1.0, 1.0], [0.0, 0.0]);
+    let (r1, r2, e1) = (0.5, 0.8, 2.0);
+    let input = BandInput::new(2, vec![r1, r2], vec![e1, 0.0]).unwrap();
+    let o = solve(Exchange::new(2, &g, &w, &esc).unwrap(), &input, &settings(Method::Cg, 1e-13)).unwrap();
+    assert_eq!(o.incident_direct, vec![0.0, e1]);
+    assert!(rel_max(&o.incident, &[o.radiosity[1], o.radiosity[0]]) < 1e-12, "{:?}", o.incident);
+    for i in 0..2 {
+        let b = input.source[i] + input.reflect[i] * o.incident[i];
+        assert!((b - o.radiosity[i]).abs() < 1e-11 * o.radiosity[i], "{i}: {b} vs {}", o.radiosity[i]);
+    }
+    // The closed isothermal box at R near 1: H = Eb to rounding (difference form) and
+    // B = e + R H, on the f32 factors a file stores; the split's direct part is never negative and
+    // never more than the whole.
+    let eb = 3.0;
+    for (rho, om) in [(0.999999, 0.9), (0.5, 0.999999)] {
+        let sys = closed_box(2, 2, 4.0, 1.0, false);
+        let input = sys.isothermal(rho, om, eb);
+        let o = solve(sys.exchange(), &input, &settings(Method::Cg, 1e-12)).unwrap();
+        for i in 0..sys.n {
+            assert!((o.incident[i] - eb).abs() < 1e-6 * eb, "{i}: {}", o.incident[i]);
+            assert!(o.incident_direct[i] >= 0.0 && o.incident_direct[i] <= o.incident[i] * (1.0 + 1e-12));
+            let b = input.source[i] + input.reflect[i] * o.incident[i];
+            assert!((b - o.radiosity[i]).abs() < 1e-6 * eb);
+        }
+    }
+}

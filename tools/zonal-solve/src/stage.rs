@@ -175,16 +175,13 @@ pub fn run(req: &Request) -> anyhow::Result<()> {
         .into());
     }
     let info = zonal_format::solution::SolutionInfo { band: req.band.clone(), band_index: b as u64, patches: el.patch_count() as u64, zones: el.zone_count() as u64, method: o.method.name().into() };
-    zonal_format::solution::write(&req.output, &zonal_cli::writer(TOOL), hash, &names_of(el), &info, &o.radiosity)?;
+    let data = zonal_format::solution::SolutionData { radiosity: &o.radiosity, incident: &o.incident, incident_direct: &o.incident_direct };
+    zonal_format::solution::write(&req.output, &zonal_cli::writer(TOOL), hash, &el.bands, &info, data)?;
     rep.write(&req.output, t0.elapsed().as_secs_f64()).with_context(|| req.output.display().to_string())?;
     if !req.quiet {
         log::info!("band {}: {} in {} iterations, residual {:.2e}, energy balance {:.2e}, {:.3} s", req.band, o.method.name(), o.iterations, o.relative_residual, en.energy_balance_error, solve_seconds);
     }
     Ok(())
-}
-
-fn names_of(el: &zonal_core::Elements) -> Vec<String> {
-    el.bands.clone()
 }
 
 fn short(h: &str) -> &str {
