@@ -12,7 +12,7 @@ fn inspect_prints_headers_and_refuses_corrupt_files() {
     solution::write(&p, "test", Hasher::new("x").finish(), &["R".into()], &info, solution::SolutionData { radiosity: &[1.0, 2.0, 3.0], incident: &[0.0; 3], incident_direct: &[0.0; 3] }).unwrap();
     let o = run_ok(dir.path(), "zonal-inspect", &["--verify", "solution-R.zsol"]);
     let text = String::from_utf8_lossy(&o.stdout);
-    assert!(text.contains("SOLUTION artifact, format version 1") && text.contains("(verified)") && text.contains("radiosity"), "{text}");
+    assert!(text.contains("SOLUTION artifact, format version 2") && text.contains("(verified)") && text.contains("radiosity"), "{text}");
     let o = run_ok(dir.path(), "zonal-inspect", &["--json", "solution-R.zsol"]);
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["kind"], "SOLUTION");

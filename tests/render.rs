@@ -88,6 +88,10 @@ fn render_hand_solutions_layout_report_and_skips() {
     let dir = tempdir("render");
     let d = dir.path();
     let mut scene = small_cornell(d, 16, 16);
+    // Hand-made radiosities are shown as they are by `smooth` (the hybrid mode would recompute
+    // the direct light they leave out).
+    scene["discretisation"]["render"] = serde_json::json!({"mode": "smooth"});
+    write_scene(d, &scene);
     run_ok(d, "zonal-voxelize", &["--scene", "scene.json", "-o", "elements.zel", "--quiet"]);
     hand_solutions(d, 1.0);
     run_ok(d, "zonal-render", &render_args(&["--quiet"]));
@@ -107,11 +111,14 @@ fn render_hand_solutions_layout_report_and_skips() {
     assert_eq!(rep["frames"], 4);
     assert_eq!(rep["frames_rendered"], 4);
     assert_eq!(rep["pixels"], 4 * 16 * 16);
-    // Default samples_per_axis 2: 4 rays per pixel.
-    assert_eq!(rep["rays"], 4 * 4 * 16 * 16);
+    // Default samples_per_axis 2: 4 rays per pixel, and 6 x 6 more for each edge pixel.
+    let edges = rep["edge_pixels"].as_u64().unwrap();
+    assert!(edges > 0 && edges < 4 * 16 * 16 / 2, "{edges}");
+    assert_eq!(rep["rays"].as_u64().unwrap(), 4 * 4 * 16 * 16 + 36 * edges);
     assert!(rep["mpix_per_second"].as_f64().unwrap() > 0.0);
     assert!(rep["seconds"].as_f64().unwrap() > 0.0);
     assert_eq!(rep["mode"], "smooth");
+    assert_eq!(rep["medium"], "zones");
     assert_eq!(rep["png_channels"], serde_json::json!(["R", "G", "B"]));
     assert_eq!(rep["input_hash"].as_str().unwrap().len(), 64);
     // The main camera sees the light (B = E + 1): its brightest pixels show (E + 1) / pi =

@@ -134,7 +134,7 @@ fn two_squares(dir: &Path, rays: u32) -> String {
         "surfaces": [
             {"type": "quad", "name": "receiver", "origin": [0, 0, 0], "edge_u": [0, 0, 1], "edge_v": [1, 0, 0], "material": "receiver"},
             {"type": "quad", "name": "emitter", "origin": [0, 1, 0], "edge_u": [1, 0, 0], "edge_v": [0, 0, 1], "material": "emitter"}],
-        "discretisation": {"patch_size": 1.0, "formfactors": {"rays_per_element": rays}},
+        "discretisation": {"patch_size": 1.0, "formfactors": {"rays_per_element": rays}, "render": {"light_samples": 256}},
         // Between the planes, looking down at the receiver's middle from the side, 4 x 4 pixels
         // of 2 degrees: every pixel sees the receiver.
         "cameras": [{"name": "side", "eye": [0.5, 0.5, 3.0], "look_at": [0.5, 0.0, 0.5], "vfov_deg": 2.0, "width": 4, "height": 4}]
@@ -165,10 +165,21 @@ fn analytic_view_factor_through_the_pipeline() {
     eprintln!("view factor: F = {} want {f} (4 sigma = {})", h / SQ_E, 4.0 * sigma);
     assert!((h / SQ_E - f).abs() < 4.0 * sigma, "F from the solved receiver: {} want {f} +- {}", h / SQ_E, 4.0 * sigma);
     assert_eq!(b[0][1 - r], SQ_E, "the black emitter's radiosity is its emission");
-    // The render shows the receiver at B / pi in every pixel (one patch: flat and smooth agree;
-    // f32 pixels).
+    // The hybrid render shows the receiver's exact direct light at each sample point,
+    // rho E F(x) / pi with F the closed-form point-to-square view factor, averaged over the
+    // pixel's 2 x 2 samples. Tolerance: 4 x 256 Owen-scrambled light samples per pixel on a
+    // smooth integrand, 1e-4 relative (f32 pixels 1e-7).
+    let cam = zonal_renderer::camera::PinholeCamera::new(&zonal_scene::Camera { name: "side".into(), eye: [0.5, 0.5, 3.0], look_at: [0.5, 0.0, 0.5], up: [0.0, 1.0, 0.0], vfov_deg: 2.0, width: 4, height: 4 }).unwrap();
     for (i, px) in image(d.path(), "images", "side", "R").iter().enumerate() {
-        assert!((*px as f64 / (b[0][r] / PI) - 1.0).abs() < 1e-5, "pixel {i}: {px}, want {}", b[0][r] / PI);
+        let mut want = 0.0;
+        for (a, bb) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+            let (u, v) = cam.sample_uv(i as u32 % 4, i as u32 / 4, a, bb, 2);
+            let ray = cam.ray(u, v);
+            let x = ray.at(-ray.origin.y / ray.dir.y);
+            // The emitter spans x, z in [0, 1] at height 1 above the receiver's point.
+            want += SQ_RHO * SQ_E * zonal_formfactor::analytic::point_to_parallel_rectangle(-x.x, 1.0 - x.x, -x.z, 1.0 - x.z, 1.0) / PI / 4.0;
+        }
+        assert!((*px as f64 / want - 1.0).abs() < 1e-4, "pixel {i}: {px}, want {want}");
     }
 }
 
@@ -207,7 +218,9 @@ fn isothermal_enclosure_through_all_four_tools() {
             "materials": {"wall": {"reflectance": [0.6, 0.9], "emission": [0.4 * eb, 0.1 * eb]}},
             "surfaces": [{"type": "box", "min": [0, 0, 0], "max": [1, 1, 1], "material": "wall", "facing": "inward"}],
             "media": [{"type": "homogeneous", "min": [0, 0, 0], "max": [1, 1, 1], "kt": 2.0, "albedo": [0.7, 0.95], "emission": eb}],
-            "discretisation": {"patch_size": 0.25, "zone_size": 0.25, "formfactors": {"rays_per_element": 256, "hemicube_resolution": 32}},
+            // The zonal solution's exactness is shown by the modes that display it as solved;
+            // the hybrid mode's (direct light exact, the rest from the solve) follows below.
+            "discretisation": {"patch_size": 0.25, "zone_size": 0.25, "formfactors": {"rays_per_element": 256, "hemicube_resolution": 32}, "render": {"mode": "smooth"}},
             "cameras": [{"name": "in", "eye": [0.5, 0.5, 0.9], "look_at": [0.3, 0.4, 0.0], "vfov_deg": 70, "width": 12, "height": 10}]
         });
         let s = write(d.path(), "iso.json", &scene);

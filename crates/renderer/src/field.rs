@@ -81,7 +81,7 @@ impl Field {
         }
         let (patch_corner_b, grid_corner_b) = match mode {
             RenderMode::Flat => (vec![], vec![]),
-            RenderMode::Smooth | RenderMode::Hybrid => (patch_corners(e, &patch_b, patch_weight.unwrap_or(&e.patch_area)), grid_corners(e, &zone_b)),
+            RenderMode::Smooth | RenderMode::Hybrid => (patch_corners(e, &patch_b, patch_weight.unwrap_or(&e.patch_area), mode == RenderMode::Hybrid), grid_corners(e, &zone_b)),
         };
         Ok(Field { bands: nb, mode, patch_b, patch_corner_b, grid: e.grid, cell_zone: e.cell_zone.clone(), zone_kt: e.zone_kt.clone(), zone_b, grid_corner_b })
     }
@@ -134,7 +134,13 @@ impl Field {
 
 /// Per patch corner and band: the area-weighted mean B over the patches that share the corner's
 /// vertex, the surface and (within the crease angle) the facing.
-fn patch_corners(e: &Elements, patch_b: &[f64], weight: &[f64]) -> Vec<f64> {
+///
+/// With `extrapolate` (the hybrid mode), a vertex on the boundary of its surface (where the
+/// patches around it do not close a full turn: a room's edges and corners) takes instead the value
+/// at the vertex of the weighted least-squares plane through the centroids of the patches within
+/// two rings of it: a linear field is then reproduced at boundary vertices too, where the mean
+/// would hold the value of half a patch inside. It is clamped to [0, 2 max] of the patches around it.
+fn patch_corners(e: &Elements, patch_b: &[f64], weight: &[f64], extrapolate: bool) -> Vec<f64> {
     let nb = e.band_count();
     let np = e.patch_count();
     // Incidence lists vertex -> patches (CSR).
@@ -177,6 +183,27 @@ fn patch_corners(e: &Elements, patch_b: &[f64], weight: &[f64]) -> Vec<f64> {
                 }
             }
             let dst = &mut out[(p * 4 + c) * nb..(p * 4 + c + 1) * nb];
+            if extrapolate && area > 0.0 && is_boundary(e, v, p, &incident[start[v as usize]..start[v as usize + 1]]) {
+                let ring1 = &incident[start[v as usize]..start[v as usize + 1]];
+                let mut ring: Vec<usize> = vec![];
+                for &q in ring1 {
+                    for &w in e.patch_vertices[q as usize].iter().filter(|&&w| w != NO_VERTEX) {
+                        for &r in &incident[start[w as usize]..start[w as usize + 1]] {
+                            let r = r as usize;
+                            if e.patch_surface[r] == e.patch_surface[p] && DVec3::from(e.patch_normal[r]).dot(n) >= CREASE_COS && weight[r] > 0.0 && !ring.contains(&r) {
+                                ring.push(r);
+                            }
+                        }
+                    }
+                }
+                if fit_plane(e, v, n, &ring, weight, patch_b, dst) {
+                    for (b, d) in dst.iter_mut().enumerate() {
+                        let hi = ring1.iter().map(|&q| patch_b[q as usize * nb + b]).fold(0.0f64, f64::max);
+                        *d = d.clamp(0.0, 2.0 * hi);
+                    }
+                    continue;
+                }
+            }
             if area > 0.0 {
                 for (d, s) in dst.iter_mut().zip(&sum) {
                     *d = s / area;
@@ -188,6 +215,74 @@ fn patch_corners(e: &Elements, patch_b: &[f64], weight: &[f64]) -> Vec<f64> {
         }
     }
     out
+}
+
+/// True when the patches of `p`'s surface and facing around vertex `v` do not close a full turn.
+fn is_boundary(e: &Elements, v: u32, p: usize, ring: &[u32]) -> bool {
+    let n = DVec3::from(e.patch_normal[p]);
+    let x = e.vertex(v);
+    let mut angle = 0.0;
+    for &q in ring {
+        let q = q as usize;
+        if e.patch_surface[q] != e.patch_surface[p] || DVec3::from(e.patch_normal[q]).dot(n) < CREASE_COS {
+            continue;
+        }
+        let pv: Vec<u32> = e.patch_vertices[q].iter().copied().filter(|&w| w != NO_VERTEX).collect();
+        let Some(k) = pv.iter().position(|&w| w == v) else { continue };
+        let a = e.vertex(pv[(k + 1) % pv.len()]) - x;
+        let b = e.vertex(pv[(k + pv.len() - 1) % pv.len()]) - x;
+        angle += a.angle_between(b);
+    }
+    angle < std::f64::consts::TAU * 0.99
+}
+
+/// The weighted least-squares plane `a + g . (x - x_v)` in the tangent plane of `n` through the
+/// centroids of `ring`, evaluated at vertex `v` into `out` (per band). False when the centroids do
+/// not span the plane.
+fn fit_plane(e: &Elements, v: u32, n: DVec3, ring: &[usize], weight: &[f64], values: &[f64], out: &mut [f64]) -> bool {
+    let nb = out.len();
+    let x0 = e.vertex(v);
+    let (t, b) = zonal_core::geom::basis(n);
+    // Normal equations M [a, gu, gw] = r per band.
+    let mut m = [[0.0f64; 3]; 3];
+    let mut scale = 0.0f64;
+    for &q in ring {
+        let d = DVec3::from(e.patch_centroid[q]) - x0;
+        scale = scale.max(d.length());
+    }
+    if !(scale > 0.0) {
+        return false;
+    }
+    let basis_of = |q: usize| {
+        let d = (DVec3::from(e.patch_centroid[q]) - x0) / scale;
+        [1.0, d.dot(t), d.dot(b)]
+    };
+    for &q in ring {
+        let f = basis_of(q);
+        for i in 0..3 {
+            for j in 0..3 {
+                m[i][j] += weight[q] * f[i] * f[j];
+            }
+        }
+    }
+    let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0]) + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+    if !(det.abs() > 1e-6 * m[0][0].powi(3)) {
+        return false;
+    }
+    for (band, o) in out.iter_mut().enumerate().take(nb) {
+        let mut r = [0.0f64; 3];
+        for &q in ring {
+            let f = basis_of(q);
+            let y = values[q * nb + band];
+            for i in 0..3 {
+                r[i] += weight[q] * f[i] * y;
+            }
+        }
+        // Cramer's rule for the constant term.
+        let num = r[0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (r[1] * m[2][2] - m[1][2] * r[2]) + m[0][2] * (r[1] * m[2][1] - m[1][1] * r[2]);
+        *o = num / det;
+    }
+    true
 }
 
 /// Per grid corner and band: the mean B of the zones among the up to eight cells around it
@@ -336,5 +431,42 @@ mod tests {
         assert!(err.to_string().contains("3 radiosities for 4 elements"), "{err}");
         let err = Field::new(&e, &[vec![1.0; 4], vec![1.0; 4]], RenderMode::Flat).unwrap_err();
         assert!(err.to_string().contains("2 radiosity vectors for 1 bands"), "{err}");
+    }
+}
+
+#[cfg(test)]
+mod extrapolation_tests {
+    use super::*;
+    use crate::synthetic::plane;
+
+    /// Hybrid mode: a linear field sampled at the patch centroids is reproduced at every vertex,
+    /// the plane's boundary and corners included (the mean holds half a patch inside there).
+    #[test]
+    fn linear_surface_field_is_exact_at_boundary_vertices_in_hybrid_mode() {
+        let e = plane(6, 5, 1);
+        let lin = |p: DVec3| 1.0 + 2.0 * p.x + 0.5 * p.y;
+        let rad: Vec<f64> = e.patch_centroid.iter().map(|&c| lin(DVec3::from(c))).collect();
+        let f = Field::new(&e, &[rad.clone()], RenderMode::Hybrid).unwrap();
+        let smooth = Field::new(&e, &[rad], RenderMode::Smooth).unwrap();
+        let mut out = [0.0];
+        let (mut boundary, mut worst_smooth) = (0, 0.0f64);
+        for p in 0..e.patch_count() {
+            for (c, &v) in e.patch_vertices[p].iter().enumerate() {
+                let x = e.vertex(v);
+                let mut w = [0.0; 4];
+                w[c] = 1.0;
+                f.surface_b(p as u32, &w, &mut out);
+                assert!((out[0] - lin(x)).abs() < 1e-12, "vertex {x:?}: {} vs {}", out[0], lin(x));
+                let inner = x.x > 1e-9 && x.x < 1.0 - 1e-9 && x.y > 1e-9 && x.y < 1.0 - 1e-9;
+                if !inner {
+                    boundary += 1;
+                    smooth.surface_b(p as u32, &w, &mut out);
+                    worst_smooth = worst_smooth.max((out[0] - lin(x)).abs());
+                }
+            }
+        }
+        assert!(boundary > 20);
+        // The seed's mean is off there by half a patch's change.
+        assert!(worst_smooth > 0.05, "{worst_smooth}");
     }
 }

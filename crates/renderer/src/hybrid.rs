@@ -202,7 +202,7 @@ impl Hybrid {
                 v[i] = if o >= HIDDEN_BELOW { v[i] / o } else { v[i] };
             }
         }
-        let field = Field::new_weighted(e, &values, RenderMode::Smooth, Some(&weight))?;
+        let field = Field::new_weighted(e, &values, RenderMode::Hybrid, Some(&weight))?;
         let size = e.bounds().map_or(1.0, |(lo, hi)| (hi - lo).length());
         Ok(Hybrid {
             lights: Lights::new(e),
@@ -436,5 +436,138 @@ impl Hybrid {
             }
             *o = (*o + sum * inv_k) / PI;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::Sampling;
+    use crate::synthetic::add_quad;
+    use crate::Renderer;
+    use zonal_formfactor::analytic::{gauss_legendre, point_to_parallel_rectangle};
+
+    const E_L: f64 = 5.0;
+    const RHO: f64 = 0.6;
+    const H: f64 = 0.7;
+
+    /// A receiver plane (the unit square in z = 0, facing +z) under a square light
+    /// [0.3, 0.7]^2 at z = H facing down, one band. Radiosities and the remainder are zero except
+    /// the light's emission: the image is the direct light alone.
+    fn light_over_plane() -> (Elements, Vec<Vec<f64>>, Vec<Vec<f64>>) {
+        let mut e = Elements { bands: vec!["L".into()], ..Default::default() };
+        add_quad(&mut e, DVec3::ZERO, DVec3::X, DVec3::Y, 4, 4, 0, &[RHO], &[0.0]);
+        // Facing -z: edges y then x.
+        add_quad(&mut e, DVec3::new(0.3, 0.3, H), DVec3::new(0.0, 0.4, 0.0), DVec3::new(0.4, 0.0, 0.0), 2, 2, 1, &[0.0], &[E_L]);
+        let n = e.patch_count();
+        let b: Vec<f64> = (0..n).map(|i| e.patch_emission[i]).collect();
+        (e, vec![b], vec![vec![0.0; n]])
+    }
+
+    /// The radiance the hybrid renderer gives along one ray with `k` light samples.
+    fn radiance(r: &Renderer, ray: &Ray) -> f64 {
+        let mut out = [0.0];
+        r.radiance(ray, &mut out);
+        out[0]
+    }
+
+    /// Direct light from a square emitter onto a plane in vacuum: L = rho E F(x) / pi with F the
+    /// closed-form point-to-parallel-rectangle view factor. 1024 Owen-scrambled Sobol' light
+    /// samples on a smooth integrand: 2e-4 relative (measured: below 2e-5).
+    #[test]
+    fn direct_light_on_a_plane_matches_the_closed_form() {
+        let (e, b, rest) = light_over_plane();
+        let r = Renderer::hybrid(&e, &b, &rest, FineMedium::empty(1), Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 1024 }).unwrap();
+        for &(x, y) in &[(0.5, 0.5), (0.1, 0.2), (0.9, 0.45), (0.35, 0.75)] {
+            let ray = Ray::new(DVec3::new(x, y, 0.3), -DVec3::Z);
+            let f = point_to_parallel_rectangle(0.3 - x, 0.7 - x, 0.3 - y, 0.7 - y, H);
+            let want = RHO * E_L * f / PI;
+            let got = radiance(&r, &ray);
+            eprintln!("({x}, {y}): relative error {:.2e}", got / want - 1.0);
+            assert!((got / want - 1.0).abs() < 2e-4, "({x}, {y}): {got} vs {want}");
+        }
+        // The light seen from below shows its own radiance E / pi; from above it is black.
+        let got = radiance(&r, &Ray::new(DVec3::new(0.5, 0.5, 0.3), DVec3::Z));
+        assert!((got - E_L / PI).abs() < 1e-12);
+        assert_eq!(radiance(&r, &Ray::new(DVec3::new(0.5, 0.5, 2.0), -DVec3::Z)), 0.0);
+    }
+
+    /// The same through a homogeneous purely absorbing medium filling the slab between them
+    /// (Kt = 1.7, albedo 0): every light path and the camera ray are attenuated,
+    /// `L = tau_cam rho / pi int E cos cos exp(-Kt r) / (pi r^2) dA`, integrated by 48 x 48
+    /// Gauss-Legendre points (converged to 1e-10). 2e-4 relative (measured: below 4e-5).
+    #[test]
+    fn direct_light_through_an_absorbing_medium_matches_quadrature() {
+        let (e, b, rest) = light_over_plane();
+        let kt = 1.7;
+        let medium = FineMedium::from_boxes(1, vec![([-1.0, -1.0, 0.0], [2.0, 2.0, H], vec![kt], vec![0.0], vec![0.0])]);
+        let r = Renderer::hybrid(&e, &b, &rest, medium, Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 1024 }).unwrap();
+        let rule = gauss_legendre(48);
+        for &(x, y, z0) in &[(0.5, 0.5, 0.3), (0.15, 0.8, 0.5), (0.85, 0.3, 0.2)] {
+            let ray = Ray::new(DVec3::new(x, y, z0), -DVec3::Z);
+            let mut irr = 0.0;
+            for (&u, &wu) in rule.0.iter().zip(&rule.1) {
+                for (&v, &wv) in rule.0.iter().zip(&rule.1) {
+                    // Nodes on [-1, 1] to the light square.
+                    let (ly, lx) = (0.5 + 0.2 * u, 0.5 + 0.2 * v);
+                    let d = DVec3::new(lx - x, ly - y, H);
+                    let r2 = d.length_squared();
+                    let cos = H / r2.sqrt();
+                    irr += wu * wv * 0.04 * E_L * cos * cos * (-kt * r2.sqrt()).exp() / (PI * r2);
+                }
+            }
+            let want = (-kt * z0).exp() * RHO * irr / PI;
+            let got = radiance(&r, &ray);
+            eprintln!("({x}, {y}): relative error {:.2e}", got / want - 1.0);
+            assert!((got / want - 1.0).abs() < 2e-4, "({x}, {y}): {got} vs {want}");
+        }
+    }
+
+    /// Single scattering of the light in an optically thin medium (Kt = 0.2, albedo 1) seen along
+    /// a camera ray that passes beside the light and ends in the open: against a quadrature of
+    /// `int_0^T exp(-Kt t) Ks / (4 pi) int_A E/pi cos_l exp(-Kt r) / r^2 dA dt` (48 x 48 points on
+    /// the light, 400-point composite Gauss-Legendre along the ray). Equiangular sampling, 4096
+    /// light samples: 1e-3 relative (measured: 2.5e-5).
+    #[test]
+    fn single_scattering_in_a_thin_medium_matches_quadrature() {
+        let mut e = Elements { bands: vec!["L".into()], ..Default::default() };
+        add_quad(&mut e, DVec3::new(0.3, 0.3, H), DVec3::new(0.0, 0.4, 0.0), DVec3::new(0.4, 0.0, 0.0), 2, 2, 0, &[0.0], &[E_L]);
+        let n = e.patch_count();
+        let b = vec![e.patch_emission.clone()];
+        let rest = vec![vec![0.0; n]];
+        let kt = 0.2;
+        let medium = FineMedium::from_boxes(1, vec![([-1.0, -1.0, -1.0], [2.0, 2.0, 2.0], vec![kt], vec![1.0], vec![0.0])]);
+        let r = Renderer::hybrid(&e, &b, &rest, medium, Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 4096 }).unwrap();
+        // Under the light, horizontal, from x = -1 to x = 2 at y = 0.5, z = 0.4.
+        let ray = Ray::new(DVec3::new(-1.0, 0.5, 0.4), DVec3::X);
+        let rule = gauss_legendre(48);
+        let line = gauss_legendre(8);
+        let h_d = |p: DVec3| {
+            let mut s = 0.0;
+            for (&u, &wu) in rule.0.iter().zip(&rule.1) {
+                for (&v, &wv) in rule.0.iter().zip(&rule.1) {
+                    let y = DVec3::new(0.5 + 0.2 * v, 0.5 + 0.2 * u, H);
+                    let d = p - y;
+                    let r2 = d.length_squared();
+                    let cos_l = -d.z / r2.sqrt();
+                    if cos_l > 0.0 {
+                        s += wu * wv * 0.04 * E_L * cos_l * (-kt * r2.sqrt()).exp() / (4.0 * PI * r2);
+                    }
+                }
+            }
+            s
+        };
+        let pieces = 50;
+        let mut want = 0.0;
+        for piece in 0..pieces {
+            let (a, bb) = (3.0 * piece as f64 / pieces as f64, 3.0 * (piece + 1) as f64 / pieces as f64);
+            for (&u, &w) in line.0.iter().zip(&line.1) {
+                let t = 0.5 * (a + bb) + 0.5 * (bb - a) * u;
+                want += 0.5 * (bb - a) * w * (-kt * t).exp() * kt * h_d(ray.at(t)) / PI;
+            }
+        }
+        let got = radiance(&r, &ray);
+        eprintln!("single scattering: relative error {:.2e}", got / want - 1.0);
+        assert!((got / want - 1.0).abs() < 1e-3, "{got} vs {want}");
     }
 }
