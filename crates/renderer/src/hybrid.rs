@@ -265,7 +265,7 @@ impl Hybrid {
         }
         let ray = Ray::new(x, d / r);
         let t_max = r * (1.0 - 1e-7) - self.eps;
-        if tracer.closest_hit_skip(&ray, self.eps, t_max, skip).is_some() {
+        if tracer.occluded_skip(&ray, self.eps, t_max, skip) {
             return false;
         }
         if self.medium.is_empty() {
@@ -282,7 +282,8 @@ impl Hybrid {
     /// Radiance along a camera ray into `out` (one per band, divided by pi), using light sample
     /// indices `base .. base + light_samples` of `smp`. `s.contrib` receives each light sample's
     /// share of the result (their mean is the stochastic part).
-    pub fn radiance(&self, tracer: &Tracer, ray: &Ray, smp: &RowSampler, base: u32, out: &mut [f64], s: &mut HybridScratch) {
+    /// Returns the camera ray's first surface hit.
+    pub fn radiance(&self, tracer: &Tracer, ray: &Ray, smp: &RowSampler, base: u32, out: &mut [f64], s: &mut HybridScratch) -> Option<zonal_trace::Hit> {
         let nb = out.len();
         let k = self.light_samples as usize;
         out.fill(0.0);
@@ -436,6 +437,7 @@ impl Hybrid {
             }
             *o = (*o + sum * inv_k) / PI;
         }
+        hit
     }
 }
 

@@ -174,7 +174,7 @@ impl Renderer {
         match &self.hybrid {
             Some(h) => {
                 let mut hs = HybridScratch::new(self.bands(), h.light_samples as usize);
-                h.radiance(&self.tracer, ray, &RowSampler::new(0, 0), 0, out, &mut hs);
+                let _ = h.radiance(&self.tracer, ray, &RowSampler::new(0, 0), 0, out, &mut hs);
             }
             None => {
                 self.radiance_with(ray, out, &mut s);
@@ -182,9 +182,10 @@ impl Renderer {
         }
     }
 
-    /// The surface id a ray sees (for edge detection).
-    fn seen(&self, ray: &Ray) -> u32 {
-        match self.surface_hit(ray) {
+    /// The id of what a camera sample saw (for edge detection): the scene surface of a front
+    /// face, one id for every back face, one for nothing.
+    fn seen_id(&self, hit: Option<Hit>) -> u32 {
+        match hit {
             Some(h) if h.front => self.patch_surface[h.patch as usize],
             Some(_) => MISS - 1,
             None => MISS,
@@ -197,11 +198,7 @@ impl Renderer {
         out.fill(0.0);
         s.tau.fill(1.0);
         let hit = self.surface_hit(ray);
-        let seen = match hit {
-            Some(h) if h.front => self.patch_surface[h.patch as usize],
-            Some(_) => MISS - 1,
-            None => MISS,
-        };
+        let seen = self.seen_id(hit);
         let t_s = hit.map_or(f64::INFINITY, |h| h.t);
         // March the zone grid from the eye to the surface: each zone segment adds its own emitted
         // and in-scattered radiance, attenuated by everything in front of it.
@@ -308,13 +305,9 @@ impl Renderer {
                                 let id = match (&self.hybrid, hs.as_mut()) {
                                     (Some(hy), Some(hs)) => {
                                         let q = b * per + a;
-                                        hy.radiance(&self.tracer, &ray, &smp, q * k as u32, &mut sample, hs);
+                                        let hit = hy.radiance(&self.tracer, &ray, &smp, q * k as u32, &mut sample, hs);
                                         add_variance(&hs.contrib, k, nb, var);
-                                        if m > n {
-                                            self.seen(&ray)
-                                        } else {
-                                            0
-                                        }
+                                        self.seen_id(hit)
                                     }
                                     _ => self.radiance_with(&ray, &mut sample, &mut s),
                                 };

@@ -183,7 +183,30 @@ impl Tracer {
 
     /// True when some patch lies on the ray with `t` in `(t_min, t_max)`.
     pub fn occluded(&self, ray: &Ray, t_min: f64, t_max: f64) -> bool {
-        self.closest_hit(ray, t_min, t_max).is_some()
+        self.occluded_skip(ray, t_min, t_max, u32::MAX)
+    }
+
+    /// As [`Tracer::occluded`], ignoring patch `skip`: an any-hit query that stops at the first
+    /// patch found (shadow rays), with the same f64 triangle test and interval as
+    /// [`Tracer::closest_hit_skip`].
+    pub fn occluded_skip(&self, ray: &Ray, t_min: f64, t_max: f64, skip: u32) -> bool {
+        if self.tris.is_empty() || t_max.partial_cmp(&t_min) != Some(std::cmp::Ordering::Greater) {
+            return false;
+        }
+        let back = self.backoff;
+        let bmax = if t_max.is_finite() { ((t_max + back) * (1.0 + 1e-5)) as f32 } else { f32::INFINITY };
+        let bray = BRay::new(v3a(ray.origin - ray.dir * back), v3a(ray.dir + DVec3::ZERO), 0.0, bmax);
+        let missed = self.bvh.ray_traverse_miss(bray, |_r, id| {
+            let tri = &self.tris[self.bvh.primitive_indices[id] as usize];
+            if tri.patch == skip {
+                return f32::INFINITY;
+            }
+            match ray_triangle_margin(ray, tri.v[0], tri.v[1], tri.v[2], 1e-12) {
+                Some((t, _, _)) if t > t_min && t < t_max => 0.0,
+                _ => f32::INFINITY,
+            }
+        });
+        !missed
     }
 }
 
@@ -228,6 +251,28 @@ mod tests {
         for k in 0..4 {
             assert!((h.weights[k] - want[k]).abs() < 1e-12, "{:?}", h.weights);
         }
+    }
+
+    /// The any-hit query agrees with the closest-hit query on every ray of a sweep (including
+    /// skips, limits and rays along patch edges).
+    #[test]
+    fn occluded_agrees_with_closest_hit() {
+        let t = Tracer::new(&scene());
+        let mut n = 0;
+        for i in 0..21 {
+            for j in 0..21 {
+                for (dz, skip) in [(-1.0, u32::MAX), (1.0, u32::MAX), (-1.0, 0), (0.3, 2)] {
+                    let o = DVec3::new(i as f64 * 0.05, j as f64 * 0.05, 0.5);
+                    let ray = Ray::new(o, DVec3::new(0.1, -0.05, dz).normalize());
+                    for t_max in [0.3, 0.6, f64::INFINITY] {
+                        let want = t.closest_hit_skip(&ray, 0.0, t_max, skip).is_some();
+                        assert_eq!(t.occluded_skip(&ray, 0.0, t_max, skip), want, "{o:?} {dz} skip {skip} t_max {t_max}");
+                        n += usize::from(want);
+                    }
+                }
+            }
+        }
+        assert!(n > 500, "{n} hits");
     }
 
     #[test]
