@@ -1,15 +1,16 @@
-//! `zonal-mc`: an unbiased Monte Carlo volumetric path tracer over the same patches and the same
-//! zone grid the zonal pipeline uses, so that comparing the two measures the zonal method's
-//! discretisation and estimation error, not a different scene.
+//! `zonal-mc`: an unbiased Monte Carlo volumetric path tracer over the same patches the zonal
+//! pipeline uses and the scene's media at their own resolution ([`zonal_media::FineMedium`]), so
+//! that comparing the two measures the zonal method's discretisation and estimation error, zone
+//! averaging included. [`World::new`] traces the elements' own zones instead ([`world::zone_medium`]).
 //!
 //! Overview of types:
-//! - [`World`]: the elements, a BVH over the patches ([`zonal_trace::Tracer`]) and the band
-//!   groups; [`World::radiance`] is one path sample, [`World::patch_radiosity`] and
+//! - [`World`]: the elements, a BVH over the patches ([`zonal_trace::Tracer`]), the medium and
+//!   the band groups; [`World::radiance`] is one path sample, [`World::patch_radiosity`] and
 //!   [`World::zone_radiosity`] are one sample of an element's radiosity. The module [`world`]
 //!   states the estimators (regular tracking, collision estimator, next-event estimation, Russian
 //!   roulette).
 //! - [`render`]: images with per-pixel standard errors, element radiosity estimates, in parallel.
-//!   The camera (SCENES.md's exact film-to-ray mapping) and the EXR layout are zonal-render's
+//!   The camera (docs/scenes.md's exact film-to-ray mapping) and the EXR layout are zonal-render's
 //!   ([`zonal_renderer::camera::PinholeCamera`], [`zonal_renderer::image::exr_bytes`]): one piece
 //!   of code for both, so that the images compare pixel for pixel.
 //! - [`closed`]: closed-form answers (van de Hulst's slab, `1 - 2 E3(tau)`, emitting paths).
@@ -27,4 +28,4 @@ pub mod sampling;
 pub mod stage;
 pub mod world;
 
-pub use world::{BandGroup, Spec, Start, World, MAX_GROUP};
+pub use world::{zone_medium, BandGroup, Collision, Spec, Start, World, MAX_GROUP};

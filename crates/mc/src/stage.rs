@@ -1,6 +1,12 @@
 //! The `zonal-reference` stage: reference images (mean and per-pixel standard error) for every
 //! view of a scene, optional element radiosity estimates, and the report. Field list:
 //! `schemas/reference-report.md`.
+//!
+//! The medium traced is the scene's own ([`zonal_media::FineMedium::from_scene`]: homogeneous
+//! boxes exactly, VDB media voxel by voxel at their own size), not the zone grid of the elements
+//! file; the patches are the elements file's. The report says so (`"medium": "scene (own
+//! resolution)"`) and gives `medium_stats`: `voxels` kept, `cells` of the dense voxel grids,
+//! world `bounds`, `kt_integral` per band (m^2) and the `seconds` it took to read.
 
 use crate::render::{element_radiosities, render_frame, ElementEstimate};
 use crate::world::World;
@@ -25,6 +31,9 @@ pub enum ReferenceError {
     /// The elements artifact.
     #[error(transparent)]
     Format(#[from] zonal_format::FormatError),
+    /// Reading the scene's media.
+    #[error(transparent)]
+    Media(#[from] zonal_media::MediaError),
     /// Writing an image.
     #[error(transparent)]
     Image(#[from] RenderError),
@@ -145,10 +154,22 @@ pub fn run(a: &ReferenceArgs) -> Result<ReferenceSummary, ReferenceError> {
         )));
     }
     let nb = e.band_count();
-    let world = World::new(e);
+    // The media as the scene gives them (VDB voxels at their own size), not the zones.
+    let t_medium = Instant::now();
+    let medium = zonal_media::FineMedium::from_scene(&scene)?;
+    let medium_seconds = t_medium.elapsed().as_secs_f64();
+    let medium_json = serde_json::json!({
+        "voxels": medium.voxel_count(),
+        "cells": medium.cell_count(),
+        "bounds": medium.bounds().map(|(lo, hi)| [lo.to_array(), hi.to_array()]),
+        "kt_integral": medium.kt_integral(),
+        "seconds": medium_seconds,
+    });
+    let world = World::with_medium(e, medium);
     let mut report = zonal_format::report::Report::new("zonal-reference");
     report.set("scene", &a.scene).set("elements", &a.elements).set("seed", a.seed).set("bands", &world.elements.bands);
-    report.set("estimator", "path tracing: regular tracking through the zone grid, collision estimator, NEE to emitting patches with MIS (balance heuristic), Russian roulette");
+    report.set("medium", "scene (own resolution)").set("medium_stats", medium_json);
+    report.set("estimator", "path tracing: regular tracking through the scene's media at their own resolution (homogeneous boxes exactly, VDB voxels at their own size), collision estimator, NEE to emitting patches with MIS (balance heuristic), Russian roulette");
     report.set("band_groups", world.groups.iter().map(|g| g.bands.clone()).collect::<Vec<_>>());
     // Images.
     let render_start = Instant::now();

@@ -1,17 +1,24 @@
 //! The scene as the path tracer sees it, and the path tracer itself.
 //!
-//! The medium is exactly the zone grid of the elements file: each grid cell holds one zone with
-//! constant Kt, albedo and emission, or vacuum. Free-flight distances are sampled by **regular
-//! tracking**: the grid is walked cell by cell with the 3D-DDA ([`ZoneGrid::walk`]), optical depth
-//! is accumulated against an exponential variate `-ln(1 - u)`, and the collision point is placed
-//! inside the cell where the variate is used up. For piecewise-constant Kt this is exact (no
-//! majorant, no null collisions, no bias). Transmittance for shadow rays is `exp(-sum Kt dl)` over
-//! the same walk, also exact.
+//! Surfaces are the patches of the elements file. The medium is a [`FineMedium`]: with
+//! [`World::with_medium`] the scene's media at their own resolution (homogeneous boxes exactly,
+//! VDB media voxel by voxel, [`FineMedium::from_scene`]; what the `zonal-reference` stage uses),
+//! with [`World::new`] the zone grid of the elements file itself (one voxel per zone,
+//! [`zone_medium`]), so that a comparison can also measure the zonal method against its own zones.
+//! Either way the medium is piecewise constant, and free-flight distances are sampled by
+//! **regular tracking**: [`FineMedium::walk`] gives the intervals of constant coefficients in
+//! order (3D-DDA through voxel grids, the analytic chord through boxes), optical depth is
+//! accumulated against an exponential variate `-ln(1 - u)`, and the collision point is placed
+//! inside the interval where the variate is used up. For piecewise-constant Kt this is exact (no
+//! majorant, no null collisions, no bias). Transmittance for shadow rays is `exp(-sum Kt dl)`
+//! over the same walk, also exact. The albedo and the emission at a collision are those of the
+//! interval it falls in.
 //!
 //! Estimators (all unbiased):
-//! - Volume: the collision estimator. At a collision in zone k the path scores
-//!   `beta (1 - Om) E / pi` (the source `Ka E / pi` per unit length divided by the collision
-//!   density's `Kt`), then continues with `beta *= Om` in a uniform direction (isotropic phase).
+//! - Volume: the collision estimator. At a collision at `x` the path scores
+//!   `beta (1 - Om(x)) E(x) / pi` (the source `Ka E / pi` per unit length divided by the collision
+//!   density's `Kt`, so that a region emits `4 Ka E V`), then continues with `beta *= Om(x)` in a
+//!   uniform direction (isotropic phase).
 //! - Surfaces: diffuse, one-sided (a back face is black and ends the path); `beta *= rho`,
 //!   cosine-distributed continuation.
 //! - Emitting patches: at every vertex after the camera (and at the start point of a radiosity
@@ -22,15 +29,21 @@
 //!   in full. Volume emission is scored by the collision estimator only.
 //! - Russian roulette from the third vertex on with survival `q = min(0.95, max_b beta_b)`, weight
 //!   divided by `q`; `q <= 0.95` makes every path end even when rho = Om = 1.
+//! - Element radiosities: a patch's `B = E + rho H` at uniform points of the patch; a zone's
+//!   radiosity is the Kt-weighted mean over its cell of the medium's own
+//!   `B(x) = (1 - Om(x)) E(x) + Om(x) H(x)`, so that the zone emits what the medium in its cell
+//!   emits (`4 Kt_k V_k B_k = int_cell 4 Kt B dV`); see [`World::zone_radiosity`].
 //!
-//! Bands are traced together in **band groups**: bands whose Kt agrees in every zone (grey media:
-//! all bands, up to [`MAX_GROUP`] per group) share one free-flight sampling and carry a throughput
-//! per band. Bands with different Kt are traced with independent paths.
+//! Bands are traced together in **band groups**: bands whose Kt is bitwise the same everywhere in
+//! the medium (grey media: all bands, up to [`MAX_GROUP`] per group) share one free-flight
+//! sampling and carry a throughput per band. Bands with different Kt are traced with independent
+//! paths.
 
 use crate::rng::Rng;
 use crate::sampling::{cosine_hemisphere, triangle_point, uniform_sphere};
 use std::f64::consts::PI;
 use zonal_core::{DVec3, Elements, Ray, VACUUM};
+use zonal_media::FineMedium;
 use zonal_trace::{Hit, Tracer};
 
 /// The most bands a group carries at once.
@@ -38,13 +51,11 @@ pub const MAX_GROUP: usize = 8;
 /// A value per band of a group (only the first `group.bands.len()` entries are used).
 pub type Spec = [f64; MAX_GROUP];
 
-/// Bands that share Kt in every zone, traced together.
+/// Bands that share Kt everywhere in the medium, traced together.
 #[derive(Clone, Debug)]
 pub struct BandGroup {
     /// Indices of the scene's bands in this group.
     pub bands: Vec<usize>,
-    /// Kt per grid cell (0 for vacuum).
-    cell_kt: Vec<f64>,
     /// Emitting patches of this group, with the cumulative distribution of their power.
     emit_patch: Vec<u32>,
     emit_cdf: Vec<f64>,
@@ -75,10 +86,39 @@ struct PatchGeom {
     area: f64,
 }
 
-/// Scene, BVH and band groups: everything a path needs, shared read-only by all threads.
+/// What a collision in the medium found: the albedo and emission there, per band of the group.
+#[derive(Clone, Copy, Debug)]
+pub struct Collision {
+    /// Single-scattering albedo per band of the group.
+    pub albedo: Spec,
+    /// Emission `E` per band of the group.
+    pub emission: Spec,
+}
+
+/// The zone grid of `e` as a [`FineMedium`]: one voxel per zone with the zone's Kt, albedo and
+/// emission, vacuum cells empty. Tracing it is tracing the zones.
+pub fn zone_medium(e: &Elements) -> FineMedium {
+    let nb = e.band_count();
+    let Some(grid) = e.grid else { return FineMedium::empty(nb) };
+    let cells = grid.cell_count();
+    let (mut kt, mut al, mut em) = (vec![0.0; cells * nb], vec![0.0; cells * nb], vec![0.0; cells * nb]);
+    for (c, &k) in e.cell_zone.iter().enumerate() {
+        if k != VACUUM {
+            let k = k as usize;
+            kt[c * nb..(c + 1) * nb].copy_from_slice(&e.zone_kt[k * nb..(k + 1) * nb]);
+            al[c * nb..(c + 1) * nb].copy_from_slice(&e.zone_albedo[k * nb..(k + 1) * nb]);
+            em[c * nb..(c + 1) * nb].copy_from_slice(&e.zone_emission[k * nb..(k + 1) * nb]);
+        }
+    }
+    FineMedium::from_voxels(nb, grid, kt, al, em)
+}
+
+/// Scene, BVH, medium and band groups: everything a path needs, shared read-only by all threads.
 pub struct World {
-    /// The elements traced.
+    /// The elements traced (patches; the zones for element radiosities).
     pub elements: Elements,
+    /// The medium traced.
+    pub medium: FineMedium,
     tracer: Tracer,
     patches: Vec<PatchGeom>,
     /// The band groups.
@@ -104,8 +144,16 @@ impl Start {
 }
 
 impl World {
-    /// Prepares `elements` for tracing: builds the BVH and the band groups.
+    /// Prepares `elements` for tracing with their own zones as the medium ([`zone_medium`]).
     pub fn new(elements: Elements) -> World {
+        let medium = zone_medium(&elements);
+        World::with_medium(elements, medium)
+    }
+
+    /// Prepares the patches of `elements` and the medium `medium` for tracing: builds the BVH
+    /// and the band groups. Panics when the band counts differ.
+    pub fn with_medium(elements: Elements, medium: FineMedium) -> World {
+        assert_eq!(medium.bands(), elements.band_count(), "the medium and the elements must have the same bands");
         let e = &elements;
         let tracer = Tracer::new(e);
         let patches: Vec<PatchGeom> = (0..e.patch_count())
@@ -118,28 +166,29 @@ impl World {
             })
             .collect();
         // Scene size, for the self-intersection tolerance.
-        let size = e.bounds().map_or(1.0, |(lo, hi)| (hi - lo).length());
+        let bounds = match (e.bounds(), medium.bounds()) {
+            (Some((a, b)), Some((c, d))) => Some((a.min(c), b.max(d))),
+            (x, None) | (None, x) => x,
+        };
+        let size = bounds.map_or(1.0, |(lo, hi)| (hi - lo).length());
         let eps = 1e-9 * size.max(f64::MIN_POSITIVE);
-        let groups = Self::make_groups(e);
-        World { elements, tracer, patches, groups, eps }
+        let groups = Self::make_groups(e, &medium);
+        World { elements, medium, tracer, patches, groups, eps }
     }
 
-    fn make_groups(e: &Elements) -> Vec<BandGroup> {
+    fn make_groups(e: &Elements, m: &FineMedium) -> Vec<BandGroup> {
         let nb = e.band_count();
-        let z = e.zone_count();
-        // Group bands whose Kt column is identical (bitwise) in every zone.
-        let mut keys: Vec<(Vec<u64>, Vec<usize>)> = vec![];
+        // Group bands whose Kt is identical (bitwise) everywhere in the medium.
+        let mut groups: Vec<Vec<usize>> = vec![];
         for b in 0..nb {
-            let key: Vec<u64> = (0..z).map(|k| e.kt(k, b).to_bits()).collect();
-            match keys.iter_mut().find(|(k, g)| *k == key && g.len() < MAX_GROUP) {
-                Some((_, g)) => g.push(b),
-                None => keys.push((key, vec![b])),
+            match groups.iter_mut().find(|g| m.same_kt(g[0], b) && g.len() < MAX_GROUP) {
+                Some(g) => g.push(b),
+                None => groups.push(vec![b]),
             }
         }
-        keys.into_iter()
-            .map(|(_, bands)| {
-                let b0 = bands[0];
-                let cell_kt = e.cell_zone.iter().map(|&k| if k == VACUUM { 0.0 } else { e.kt(k as usize, b0) }).collect();
+        groups
+            .into_iter()
+            .map(|bands| {
                 let mut emit_patch = vec![];
                 let mut emit_power = vec![];
                 for i in 0..e.patch_count() {
@@ -162,7 +211,7 @@ impl World {
                 for (&i, &p) in emit_patch.iter().zip(&emit_power) {
                     light_pdf_area[i as usize] = p / total / e.patch_area[i as usize];
                 }
-                BandGroup { bands, cell_kt, emit_patch, emit_cdf, emit_power, emit_total: total, light_pdf_area }
+                BandGroup { bands, emit_patch, emit_cdf, emit_power, emit_total: total, light_pdf_area }
             })
             .collect()
     }
@@ -189,22 +238,31 @@ impl World {
     }
 
     /// Regular tracking: samples a collision along `ray` in `(0, t_max)` with density
-    /// `Kt(t) exp(-int_0^t Kt)`. Returns the distance and the zone, or `None` when the ray gets
-    /// through (probability `exp(-int_0^t_max Kt)`).
+    /// `Kt(t) exp(-int_0^t Kt)` (Kt of the group's first band). Returns the distance and the
+    /// albedo and emission there, or `None` when the ray gets through (probability
+    /// `exp(-int_0^t_max Kt)`).
     ///
     /// This is the one free-flight sampler: the camera paths, the radiosity estimates and the
     /// van de Hulst test all call it.
-    pub fn free_flight(&self, g: &BandGroup, ray: &Ray, t_max: f64, rng: &mut Rng) -> Option<(f64, u32)> {
-        let grid = self.elements.grid.as_ref()?;
+    pub fn free_flight(&self, g: &BandGroup, ray: &Ray, t_max: f64, rng: &mut Rng) -> Option<(f64, Collision)> {
+        if self.medium.is_empty() {
+            return None;
+        }
+        let b0 = g.bands[0];
         // _xi_ is the optical depth still to travel before the collision.
         let mut xi = -(1.0 - rng.f64()).ln();
         let mut out = None;
-        grid.walk(ray, 0.0, t_max, |s| {
-            let kt = g.cell_kt[s.cell as usize];
+        self.medium.walk(ray, 0.0, t_max, |s| {
+            let kt = s.kt[b0];
             if kt > 0.0 {
                 let d = kt * (s.t1 - s.t0);
                 if d >= xi {
-                    out = Some((s.t0 + xi / kt, self.elements.cell_zone[s.cell as usize]));
+                    let mut c = Collision { albedo: [0.0; MAX_GROUP], emission: [0.0; MAX_GROUP] };
+                    for (i, &b) in g.bands.iter().enumerate() {
+                        c.albedo[i] = s.albedo[b];
+                        c.emission[i] = s.emission[b];
+                    }
+                    out = Some((s.t0 + xi / kt, c));
                     return false;
                 }
                 xi -= d;
@@ -214,12 +272,12 @@ impl World {
         out
     }
 
-    /// Optical depth `int Kt ds` along `ray` over `[t0, t1]`.
+    /// Optical depth `int Kt ds` along `ray` over `[t0, t1]` (Kt of the group's first band).
     pub fn optical_depth(&self, g: &BandGroup, ray: &Ray, t0: f64, t1: f64) -> f64 {
-        let Some(grid) = self.elements.grid.as_ref() else { return 0.0 };
+        let b0 = g.bands[0];
         let mut sum = 0.0;
-        grid.walk(ray, t0, t1, |s| {
-            sum += g.cell_kt[s.cell as usize] * (s.t1 - s.t0);
+        self.medium.walk(ray, t0, t1, |s| {
+            sum += s.kt[b0] * (s.t1 - s.t0);
             true
         });
         sum
@@ -311,15 +369,14 @@ impl World {
             // Find the surface the ray would reach, then sample a collision before it.
             let hit = self.hit(&ray, skip);
             let t_surf = hit.map_or(f64::INFINITY, |h| h.t);
-            if let Some((t, zone)) = self.free_flight(g, &ray, t_surf, rng) {
-                // Medium collision in _zone_: score emission, next-event estimate, scatter.
+            if let Some((t, c)) = self.free_flight(g, &ray, t_surf, rng) {
+                // Medium collision: score emission, next-event estimate, scatter.
                 let x = ray.at(t);
-                let k = zone as usize;
                 let mut d = [0.0; MAX_GROUP];
                 self.direct(g, x, None, u32::MAX, rng, &mut d);
-                for (s, &b) in g.bands.iter().enumerate() {
-                    let om = e.zone_albedo[k * nb + b];
-                    l[s] += beta[s] * ((1.0 - om) * e.zone_emission[k * nb + b] / PI + om * d[s] / (4.0 * PI));
+                for s in 0..m {
+                    let om = c.albedo[s];
+                    l[s] += beta[s] * ((1.0 - om) * c.emission[s] / PI + om * d[s] / (4.0 * PI));
                     beta[s] *= om;
                 }
                 ray = Ray::new(x, uniform_sphere(rng));
@@ -420,8 +477,13 @@ impl World {
         b
     }
 
-    /// One sample of the radiosity of zone `k`, `B = (1 - Om) E + Om H` (eq. 10), at a uniform
-    /// point of its cell.
+    /// One sample of the radiosity of zone `k`: the Kt-weighted mean over its cell of the
+    /// medium's `B(x) = (1 - Om(x)) E(x) + Om(x) H(x)` (eq. 10 at each point), i.e.
+    /// `B_k = int_cell Kt B dV / (Kt_k V_k)`, from a uniform point `x` of the cell scoring
+    /// `Kt(x) / Kt_k B(x)`. `Kt_k` is the zone's own Kt, which is the cell's volume average of the
+    /// medium's when the elements were built from the same scene (zonal-media keeps the
+    /// integral). With the zones as the medium ([`World::new`]) `Kt(x) = Kt_k` and this is
+    /// `(1 - Om_k) E_k + Om_k H(x)`.
     pub fn zone_radiosity(&self, g: &BandGroup, k: usize, rng: &mut Rng) -> Spec {
         let e = &self.elements;
         let nb = e.band_count();
@@ -430,11 +492,16 @@ impl World {
         let c = e.zone_cell[k];
         let lo = grid.cell_min(c);
         let x = lo + DVec3::new(rng.f64(), rng.f64(), rng.f64()) * DVec3::from(grid.cell);
-        let needs_h = g.bands.iter().any(|&band| e.zone_albedo[k * nb + band] > 0.0);
+        let (mut kt, mut om, mut em) = (vec![0.0; nb], vec![0.0; nb], vec![0.0; nb]);
+        self.medium.at(x, &mut kt, &mut om, &mut em);
+        let needs_h = g.bands.iter().any(|&band| kt[band] > 0.0 && om[band] > 0.0);
         let h = if needs_h { self.incident_4pi(g, x, rng) } else { [0.0; MAX_GROUP] };
         for (s, &band) in g.bands.iter().enumerate() {
-            let om = e.zone_albedo[k * nb + band];
-            b[s] = (1.0 - om) * e.zone_emission[k * nb + band] + om * h[s];
+            let ktk = e.zone_kt[k * nb + band];
+            if ktk > 0.0 && kt[band] > 0.0 {
+                let w = if kt[band] == ktk { 1.0 } else { kt[band] / ktk };
+                b[s] = w * ((1.0 - om[band]) * em[band] + om[band] * h[s]);
+            }
         }
         b
     }

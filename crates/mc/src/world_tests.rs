@@ -4,6 +4,7 @@
 use super::*;
 use crate::closed;
 use zonal_core::ZoneGrid;
+use zonal_media::FineMedium;
 
 /// Appends the six inward faces of the box `[lo, hi]`, each split into `n x n` patches; `mat(p)`
 /// gives (reflectance, emission) of the p-th patch added (same in every band).
@@ -256,4 +257,77 @@ fn bands_with_different_kt_are_traced_apart() {
     let w = World::new(e);
     let groups: Vec<Vec<usize>> = w.groups.iter().map(|g| g.bands.clone()).collect();
     assert_eq!(groups, vec![vec![0, 2], vec![1]]);
+}
+
+#[test]
+fn an_emitting_box_off_the_zone_grid_is_traced_exactly() {
+    // A non-scattering emitting box [0.23, 0.71]^3 (Kt 2, E 3) inside a grid of 0.1 m zones
+    // ([0.2, 0.8]^3): the zones cut it, but the reference traces the box itself. Seen head on
+    // along -z: L = (E / pi) (1 - exp(-Kt d)), d = 0.48.
+    let (lo, hi, kt, em) = (0.23, 0.71, 2.0, 3.0);
+    let mut e = bands(2);
+    let grid = ZoneGrid { origin: [0.2; 3], cell: [0.1; 3], dims: [6, 6, 6] };
+    // The zones of the resampled box: Kt times the covered fraction of each cell.
+    let cover = |i: u32| ((0.2 + 0.1 * (i + 1) as f64).min(hi) - (0.2 + 0.1 * i as f64).max(lo)).max(0.0) / 0.1;
+    set_grid(&mut e, grid, |c| {
+        let [i, j, k] = grid.coords(c);
+        let f = cover(i) * cover(j) * cover(k);
+        (f > 0.0).then_some((kt * f, 0.0, em))
+    });
+    e.check_shapes().unwrap();
+    let medium = FineMedium::from_boxes(2, vec![([lo; 3], [hi; 3], vec![kt; 2], vec![0.0; 2], vec![em; 2])]);
+    let w = World::with_medium(e, medium);
+    assert_eq!(w.groups.len(), 1);
+    let g = &w.groups[0];
+    // Transmittance: the optical depth along any ray through the box is Kt times the chord.
+    let ray = Ray::new(DVec3::new(0.3, 0.6, 2.0), DVec3::new(0.0, 0.0, -1.0));
+    assert!((w.optical_depth(g, &ray, 0.0, 10.0) - kt * (hi - lo)).abs() < 1e-12);
+    let mut rng = Rng::new(21);
+    for (x, y) in [(0.3, 0.6), (0.25, 0.7), (0.5, 0.5)] {
+        let ray = Ray::new(DVec3::new(x, y, 2.0), DVec3::new(0.0, 0.0, -1.0));
+        let xs: Vec<f64> = (0..100_000).map(|_| w.radiance(g, ray, Start::CAMERA, &mut rng)[0]).collect();
+        let (m, se) = stats(&xs);
+        let want = closed::emitting_path_radiance(em, kt * (hi - lo));
+        assert!((m - want).abs() < 3.0 * se, "at ({x}, {y}): L = {m} +- {se}, want {want}");
+    }
+    // The zones themselves would give another answer there: the ray at x = 0.25 crosses cells
+    // that are only 70 % covered along x.
+    let zones = World::new(w.elements.clone());
+    let zray = Ray::new(DVec3::new(0.25, 0.6, 2.0), DVec3::new(0.0, 0.0, -1.0));
+    let tz = zones.optical_depth(&zones.groups[0], &zray, 0.0, 10.0);
+    assert!((tz - 0.7 * kt * (hi - lo)).abs() < 1e-9, "{tz}");
+}
+
+#[test]
+fn isothermal_enclosure_with_a_box_off_the_zone_grid_has_zone_radiosities_eb() {
+    // A closed isothermal room with a scattering box [0.23, 0.71]^3 emitting Eb, zones of 0.1 m
+    // holding its volume average: every zone's radiosity (the Kt-weighted mean over its cell) is
+    // Eb, partly covered cells included.
+    let eb = 1.5;
+    let (lo, hi, kt) = (0.23, 0.71, 3.0);
+    let mut e = bands(1);
+    add_room(&mut e, DVec3::ZERO, DVec3::ONE, 1, false, |p| {
+        let rho = 0.3 + 0.1 * p as f64;
+        (rho, (1.0 - rho) * eb)
+    });
+    let grid = ZoneGrid { origin: [0.0; 3], cell: [0.1; 3], dims: [10, 10, 10] };
+    let cover = |i: u32| ((0.1 * (i + 1) as f64).min(hi) - (0.1 * i as f64).max(lo)).max(0.0) / 0.1;
+    set_grid(&mut e, grid, |c| {
+        let [i, j, k] = grid.coords(c);
+        let f = cover(i) * cover(j) * cover(k);
+        (f > 0.0).then_some((kt * f, 0.6, eb))
+    });
+    let medium = FineMedium::from_boxes(1, vec![([lo; 3], [hi; 3], vec![kt], vec![0.6], vec![eb])]);
+    let w = World::with_medium(e, medium);
+    let g = &w.groups[0];
+    let mut rng = Rng::new(22);
+    let e = &w.elements;
+    // A fully covered zone, and zones covered 70 %, 10 % (corner) along their axes.
+    let cells = [grid.linear(4, 4, 4), grid.linear(2, 4, 4), grid.linear(7, 7, 7), grid.linear(2, 2, 2)];
+    for c in cells {
+        let k = e.cell_zone[c as usize] as usize;
+        let xs: Vec<f64> = (0..4000).map(|_| w.zone_radiosity(g, k, &mut rng)[0]).collect();
+        let (m, se) = stats(&xs);
+        assert!((m - eb).abs() < 4.0 * se, "cell {:?}: B = {m} +- {se}, want {eb}", grid.coords(c));
+    }
 }
