@@ -145,6 +145,21 @@ fn overlapping_boxes_add_with_weighted_albedo_and_emission() {
         false
     });
     assert_eq!(n, 1);
+    // A visit that walks again (a shadow ray from inside a walk) gets its own scratch.
+    let mut inner = 0.0;
+    m.walk(&ray, 0.0, f64::INFINITY, |s| {
+        inner += depth(&m, &ray, s.t0, s.t1)[0];
+        true
+    });
+    assert!(rel(inner, 0.55 + 5.0 * 0.45 + 4.0 * 0.25) < 1e-12);
+    // Disjoint boxes along one ray: passed through one after the other, in order.
+    let d = FineMedium::from_boxes(1, vec![([2.0, 0.0, 0.0], [3.0, 1.0, 1.0], vec![2.0], vec![0.0], vec![0.0]), ([0.0; 3], [1.0; 3], vec![1.0], vec![0.0], vec![0.0])]);
+    let mut segs = vec![];
+    d.walk(&ray, 0.0, f64::INFINITY, |s| {
+        segs.push((s.t0, s.t1, s.kt[0]));
+        true
+    });
+    assert_eq!(segs, vec![(1.0, 2.0, 1.0), (3.0, 4.0, 2.0)]);
     // Random rays: optical depth adds over the two boxes (each alone is exact).
     let a = FineMedium::from_boxes(1, vec![([0.0; 3], [1.0; 3], vec![1.0], vec![0.5], vec![2.0])]);
     let b = FineMedium::from_boxes(1, vec![([0.55, 0.0, 0.0], [1.25, 1.0, 1.0], vec![4.0], vec![0.25], vec![10.0])]);

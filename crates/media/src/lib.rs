@@ -9,7 +9,7 @@
 //! - [`fine`]: the media at their own resolution ([`FineMedium`]: homogeneous boxes and one voxel
 //!   grid per VDB medium, read by the same rules as [`build`]), for ray marching.
 //!
-//! The model (SPEC.md section 1, eqs. 5, 10, 14b): every medium is a set of *sources*, boxes of
+//! The model (docs/model.md section 1, eqs. 5, 10, 14b): every medium is a set of *sources*, boxes of
 //! constant `Ka`, `Ks` and emission `E`: a homogeneous medium is one box, a VDB medium one box per
 //! active voxel (or tile) of its Kt grid. Sources are resampled onto the zone grid by exact volume
 //! overlap, and overlapping media add:
