@@ -18,7 +18,7 @@ fn reference_scenes_parse_and_validate() {
         if name.starts_with("cornell") {
             let dolly = views.iter().find(|(n, _)| n == "dolly-60").expect("dolly-60 path");
             assert_eq!(dolly.1.len(), 60);
-            // SCENES.md: eye (0.5, 0.5, 2.2 - 0.01 f).
+            // docs/scenes.md: eye (0.5, 0.5, 2.2 - 0.01 f).
             for (f, c) in dolly.1.iter().enumerate() {
                 assert!((c.eye[2] - (2.2 - 0.01 * f as f64)).abs() < 1e-12);
                 assert_eq!((c.width, c.height, c.vfov_deg), (256, 256, 40.0));
@@ -28,7 +28,7 @@ fn reference_scenes_parse_and_validate() {
     let fire = LoadedScene::load(&root().join("scenes/blender-fire.json")).unwrap();
     let zonal_scene::Medium::Vdb(zonal_scene::VdbMedium { file, placement, .. }) = &fire.scene.media[0] else { panic!("vdb medium") };
     assert!(fire.resolve(file).exists(), "the VDB file is in the repository");
-    // SCENES.md: local (2, 2, 2) of the domain lands at world (1, 2, -1).
+    // docs/scenes.md: local (2, 2, 2) of the domain lands at world (1, 2, -1).
     assert_eq!(placement.apply([2.0, 2.0, 2.0]), [1.0, 2.0, -1.0]);
 }
 

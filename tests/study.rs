@@ -206,7 +206,7 @@ fn reference_analytic_view_factor() {
 fn isothermal_enclosure_through_all_four_tools() {
     // A closed room (reflectance 0.6 emitting 0.4 Eb) filled with 4 x 4 x 4 zones of Kt 2,
     // albedo 0.7 emitting Eb: B = Eb for every patch and zone whatever the factors' noise (the
-    // rows sum exactly, SPEC.md 3), and every pixel of a camera inside shows Eb / pi. Tolerances:
+    // rows sum exactly, docs/model.md 3), and every pixel of a camera inside shows Eb / pi. Tolerances:
     // 1e-6 relative for the solve (its convergence criterion is far tighter), 1e-5 for pixels
     // (f32 storage and f32 interpolation weights). Both form-factor estimators (the hemicube's
     // self terms come from the summation rule, so its rows sum exactly too).
@@ -350,7 +350,7 @@ fn reference_slab_emissivity() {
 fn emitting_box_seen_head_on_through_the_pipeline() {
     // The box of reference_emitting_box_seen_head_on through the four stages, flat and smooth:
     // non-scattering zones have B = E exactly and the render's segment integral is exact for
-    // constant B (SPEC.md 4), so L = (E/pi)(1 - exp(-Kt)) to the pixel-footprint bias (1e-5,
+    // constant B (docs/model.md 4), so L = (E/pi)(1 - exp(-Kt)) to the pixel-footprint bias (1e-5,
     // see that test) and f32 (1e-6 relative).
     for mode in ["flat", "smooth"] {
         let d = tempdir("study-box-pipeline");

@@ -2,7 +2,7 @@
 //!
 //! - `mpix`: Mpixels/s at 512 x 512 on a cornell-fog-sized element set (10 x 10 patches per
 //!   wall, 2 x 2 on the light, 10^3 zones of Kt = 1.5), flat and smooth, 2 x 2 samples.
-//! - `dolly-60`: the 60 frames of SCENES.md's dolly-60 (256 x 256, rendered and encoded to EXR
+//! - `dolly-60`: the 60 frames of docs/scenes.md's dolly-60 (256 x 256, rendered and encoded to EXR
 //!   and PNG) from one `Renderer`, against one frame; the setup (BVHs, corner radiosities) is
 //!   timed apart because it is done once per run.
 //!

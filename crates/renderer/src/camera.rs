@@ -1,4 +1,4 @@
-//! The pinhole camera of `SCENES.md`, exactly.
+//! The pinhole camera of `docs/scenes.md`, exactly.
 //!
 //! Film coordinates `(u, v)` in `[0,1]^2`, `u` to the right and `v` down, map to the camera-frame
 //! direction `normalize(((2u-1) tan(vfov/2) aspect, (1-2v) tan(vfov/2), -1))`, with
@@ -82,7 +82,7 @@ pub(crate) mod tests {
         let t = 20f64.to_radians().tan();
         for (u, v) in [(0.0, 0.0), (1.0, 0.0), (0.25, 0.75), (0.5, 0.5)] {
             let r = c.ray(u, v);
-            // SCENES.md: normalize(((2u-1) tan 20deg, (1-2v) tan 20deg, -1)) in world space.
+            // docs/scenes.md: normalize(((2u-1) tan 20deg, (1-2v) tan 20deg, -1)) in world space.
             let want = DVec3::new((2.0 * u - 1.0) * t, (1.0 - 2.0 * v) * t, -1.0).normalize();
             assert!((r.dir - want).length() < 1e-15, "{u} {v}: {:?} vs {want:?}", r.dir);
             assert_eq!(r.origin, DVec3::new(0.5, 0.5, 2.2));

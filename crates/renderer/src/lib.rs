@@ -1,5 +1,5 @@
 //! `zonal-renderer`: pictures from one solve, for any number of cameras and camera paths
-//! (`SPEC.md` section 4, seed eq. 13 and 33).
+//! (`docs/model.md` section 4, seed eq. 13 and 33).
 //!
 //! Overview of types:
 //! - [`Renderer`]: everything frame-independent, built once per run (the BVH over the patches and
@@ -9,7 +9,7 @@
 //!   zone-corner means, interpolated; linear along the ray inside a zone).
 //! - [`integrate`]: the closed-form segment integrals (constant and linear B), stable for every
 //!   optical thickness.
-//! - [`camera::PinholeCamera`]: the exact camera model of `SCENES.md`.
+//! - [`camera::PinholeCamera`]: the exact camera model of `docs/scenes.md`.
 //! - [`image`]: the EXR (one `f32` channel per band) and the sRGB PNG preview
 //!   (`schemas/images.md`).
 //! - [`stage`]: the `zonal-render` stage: inputs, input hash, skip, image files, report

@@ -1,4 +1,4 @@
-//! Radiance along camera rays (`SPEC.md` section 4) and whole frames.
+//! Radiance along camera rays (`docs/model.md` section 4) and whole frames.
 //!
 //! For a ray from the eye with first opaque hit at `t_s` (infinity when it escapes):
 //!

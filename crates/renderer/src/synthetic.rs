@@ -88,7 +88,7 @@ pub fn with_vacuum(mut e: Elements, cells: &[u32]) -> Elements {
     e
 }
 
-/// The Cornell room of `SCENES.md` (three bands R, G, B): five one-sided walls of the unit cube,
+/// The Cornell room of `docs/scenes.md` (three bands R, G, B): five one-sided walls of the unit cube,
 /// open at z = 1, each meshed into `n x n` patches, and the light (x, z in [0.4, 0.6] at
 /// y = 0.999, facing down, E = 10 pi) as `nl x nl` patches. Surfaces: floor 0, ceiling 1, back 2,
 /// left 3 (red), right 4 (green), light 5. With `medium = Some((m, kt))` the cube is also filled
