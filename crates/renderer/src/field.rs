@@ -81,7 +81,10 @@ impl Field {
         }
         let (patch_corner_b, grid_corner_b) = match mode {
             RenderMode::Flat => (vec![], vec![]),
-            RenderMode::Smooth | RenderMode::Hybrid => (patch_corners(e, &patch_b, patch_weight.unwrap_or(&e.patch_area), mode == RenderMode::Hybrid), grid_corners(e, &zone_b)),
+            RenderMode::Smooth | RenderMode::Hybrid => {
+                let hybrid = mode == RenderMode::Hybrid;
+                (patch_corners(e, &patch_b, patch_weight.unwrap_or(&e.patch_area), hybrid), grid_corners(e, &zone_b, hybrid))
+            }
         };
         Ok(Field { bands: nb, mode, patch_b, patch_corner_b, grid: e.grid, cell_zone: e.cell_zone.clone(), zone_kt: e.zone_kt.clone(), zone_b, grid_corner_b })
     }
@@ -287,7 +290,12 @@ fn fit_plane(e: &Elements, v: u32, n: DVec3, ring: &[usize], weight: &[f64], val
 
 /// Per grid corner and band: the mean B of the zones among the up to eight cells around it
 /// (0 where all of them are vacuum; such corners are never interpolated from).
-fn grid_corners(e: &Elements, zone_b: &[f64]) -> Vec<f64> {
+///
+/// With `extrapolate` (hybrid mode), a corner that not all eight cells around it share as zones
+/// (the medium's boundary) takes the value at the corner of the weighted least-squares linear
+/// function through the centres of the zones within two cells of it, clamped to [0, 2 max] of the
+/// zones around it: a linear field is then reproduced up to the medium's boundary.
+fn grid_corners(e: &Elements, zone_b: &[f64], extrapolate: bool) -> Vec<f64> {
     let nb = e.band_count();
     let Some(g) = e.grid else { return vec![] };
     let [nx, ny, nz] = g.dims.map(|d| d as usize);
@@ -318,7 +326,107 @@ fn grid_corners(e: &Elements, zone_b: &[f64]) -> Vec<f64> {
         }
     }
     debug_assert!(e.zone_cell.iter().all(|&c| e.cell_zone[c as usize] != VACUUM));
+    if extrapolate {
+        let mut fitted = vec![0.0; nb];
+        for l in 0..cz {
+            for j in 0..cy {
+                for i in 0..cx {
+                    let corner = i + cx * (j + cy * l);
+                    if count[corner] == 0 || count[corner] == 8 {
+                        continue;
+                    }
+                    if fit_corner(e, &g, [i, j, l], zone_b, &mut fitted) {
+                        for (b, f) in fitted.iter().enumerate() {
+                            let hi = around_max(e, &g, [i, j, l], zone_b, b);
+                            out[corner * nb + b] = f.clamp(0.0, 2.0 * hi);
+                        }
+                    }
+                }
+            }
+        }
+    }
     out
+}
+
+/// The zones among the cells with coordinates `c - 2 ..= c + 1` per axis around grid corner `c`
+/// (two cells on each side).
+fn zones_near<'a>(e: &'a Elements, g: &ZoneGrid, c: [usize; 3], reach: usize) -> impl Iterator<Item = (usize, DVec3)> + 'a {
+    let g = *g;
+    let lo = c.map(|v| v.saturating_sub(reach));
+    let hi = [0, 1, 2].map(|a| (c[a] + reach).min(g.dims[a] as usize));
+    (lo[2]..hi[2]).flat_map(move |z| (lo[1]..hi[1]).flat_map(move |y| (lo[0]..hi[0]).map(move |x| (x, y, z)))).filter_map(move |(x, y, z)| {
+        let cell = g.linear(x as u32, y as u32, z as u32);
+        let k = e.cell_zone[cell as usize];
+        (k != VACUUM).then(|| (k as usize, g.cell_center(cell)))
+    })
+}
+
+/// The largest value in band `b` of the zones around corner `c`.
+fn around_max(e: &Elements, g: &ZoneGrid, c: [usize; 3], zone_b: &[f64], b: usize) -> f64 {
+    let nb = e.band_count();
+    zones_near(e, g, c, 1).map(|(k, _)| zone_b[k * nb + b]).fold(0.0, f64::max)
+}
+
+/// The least-squares linear function `a + g . (x - corner)` through the zone centres near corner
+/// `c`, evaluated at the corner into `out`; false when they do not span 3D.
+fn fit_corner(e: &Elements, g: &ZoneGrid, c: [usize; 3], zone_b: &[f64], out: &mut [f64]) -> bool {
+    let nb = e.band_count();
+    let x0 = DVec3::from(g.origin) + DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64) * DVec3::from(g.cell);
+    let scale = DVec3::from(g.cell);
+    let basis = |p: DVec3| {
+        let d = (p - x0) / scale;
+        [1.0, d.x, d.y, d.z]
+    };
+    let mut m = [[0.0f64; 4]; 4];
+    let mut n = 0;
+    for (_, p) in zones_near(e, g, c, 2) {
+        let f = basis(p);
+        for i in 0..4 {
+            for j in 0..4 {
+                m[i][j] += f[i] * f[j];
+            }
+        }
+        n += 1;
+    }
+    if n < 4 {
+        return false;
+    }
+    // Solve M x = r by Gaussian elimination with partial pivoting, once per band.
+    for (b, o) in out.iter_mut().enumerate() {
+        let mut a = m;
+        let mut r = [0.0f64; 4];
+        for (k, p) in zones_near(e, g, c, 2) {
+            let f = basis(p);
+            for i in 0..4 {
+                r[i] += f[i] * zone_b[k * nb + b];
+            }
+        }
+        for col in 0..4 {
+            let piv = (col..4).max_by(|&x, &y| a[x][col].abs().total_cmp(&a[y][col].abs())).unwrap_or(col);
+            if a[piv][col].abs() < 1e-9 * m[0][0] {
+                return false;
+            }
+            a.swap(col, piv);
+            r.swap(col, piv);
+            for row in col + 1..4 {
+                let f = a[row][col] / a[col][col];
+                for k in col..4 {
+                    a[row][k] -= f * a[col][k];
+                }
+                r[row] -= f * r[col];
+            }
+        }
+        let mut x = [0.0f64; 4];
+        for row in (0..4).rev() {
+            let mut v = r[row];
+            for k in row + 1..4 {
+                v -= a[row][k] * x[k];
+            }
+            x[row] = v / a[row][row];
+        }
+        *o = x[0];
+    }
+    true
 }
 
 #[cfg(test)]
@@ -438,6 +546,35 @@ mod tests {
 mod extrapolation_tests {
     use super::*;
     use crate::synthetic::plane;
+
+    /// Hybrid mode: a linear field in the zone centres is reproduced at every grid corner,
+    /// boundary corners included; the seed's mean is off there.
+    #[test]
+    fn linear_zone_field_is_exact_at_boundary_corners_in_hybrid_mode() {
+        use crate::synthetic::box_medium;
+        let e = box_medium([5, 4, 6], [0.1, -0.2, 0.3], [0.2, 0.25, 0.15], 1.0, 1);
+        let g = e.grid.unwrap();
+        let lin = |p: DVec3| 2.0 + 3.0 * p.x - 1.5 * p.y + 0.5 * p.z;
+        let np = e.patch_count();
+        let mut rad = vec![0.0; np + e.zone_count()];
+        for (k, &c) in e.zone_cell.iter().enumerate() {
+            rad[np + k] = lin(g.cell_center(c));
+        }
+        let f = Field::new(&e, &[rad.clone()], RenderMode::Hybrid).unwrap();
+        let smooth = Field::new(&e, &[rad], RenderMode::Smooth).unwrap();
+        let mut out = [0.0];
+        let mut worst_smooth = 0.0f64;
+        for &cell in &e.zone_cell {
+            for r in [DVec3::ZERO, DVec3::ONE, DVec3::new(1.0, 0.0, 0.5), DVec3::splat(0.5)] {
+                let p = g.cell_min(cell) + r * DVec3::from(g.cell);
+                f.zone_b_at(&g, cell, p, &mut out);
+                assert!((out[0] - lin(p)).abs() < 1e-10, "{p:?}: {} vs {}", out[0], lin(p));
+                smooth.zone_b_at(&g, cell, p, &mut out);
+                worst_smooth = worst_smooth.max((out[0] - lin(p)).abs());
+            }
+        }
+        assert!(worst_smooth > 0.1, "{worst_smooth}");
+    }
 
     /// Hybrid mode: a linear field sampled at the patch centroids is reproduced at every vertex,
     /// the plane's boundary and corners included (the mean holds half a patch inside there).
