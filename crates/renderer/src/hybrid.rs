@@ -23,8 +23,9 @@
 //! **Sampling.** `E_d` at a surface hit: `light_samples` points per camera sample, chosen by
 //! emitted power over the emitting patches and uniform in area, from one Owen-scrambled Sobol'
 //! sequence per pixel (so a pixel's camera samples and light samples stratify jointly). `H_d`
-//! along the ray: as many distances, each drawn by equiangular sampling (Kulla & Fajardo 2012)
-//! about its own light point over the ray's stretch in the medium, each with its shadow ray. The
+//! along the ray: `medium_samples` light points, each with a distance drawn by equiangular
+//! sampling (Kulla & Fajardo 2012) about it over the ray's stretch in the medium, each with its
+//! shadow ray. The
 //! standard error of this stochastic part is estimated per camera sample from its light
 //! samples and reported per pixel.
 //!
@@ -176,8 +177,10 @@ pub struct Hybrid {
     pub normal: Vec<DVec3>,
     /// Per patch: openness.
     pub openness: Vec<f64>,
-    /// Light samples per camera sample.
+    /// Light samples per camera sample at the surface hit.
     pub light_samples: u32,
+    /// Light samples (each with an equiangular distance) per camera ray in the medium.
+    pub medium_samples: u32,
     /// Self-intersection offset (m).
     pub eps: f64,
 }
@@ -185,7 +188,7 @@ pub struct Hybrid {
 impl Hybrid {
     /// Prepares the hybrid mode from `e`, the remainder `rest[band][element]` (`H - H^(1)`, W/m^2)
     /// and the medium.
-    pub fn new(e: &Elements, tracer: &Tracer, rest: &[Vec<f64>], medium: FineMedium, light_samples: u32) -> Result<Hybrid, RenderError> {
+    pub fn new(e: &Elements, tracer: &Tracer, rest: &[Vec<f64>], medium: FineMedium, light_samples: u32, medium_samples: u32) -> Result<Hybrid, RenderError> {
         let nb = e.band_count();
         if medium.bands() != nb {
             return Err(RenderError::Input(format!("the medium has {} bands, the elements {nb}", medium.bands())));
@@ -213,6 +216,7 @@ impl Hybrid {
             normal: e.patch_normal.iter().map(|&n| DVec3::from(n)).collect(),
             openness: open,
             light_samples,
+            medium_samples,
             eps: 1e-7 * size.max(f64::MIN_POSITIVE),
         })
     }
@@ -231,13 +235,15 @@ pub struct HybridScratch {
     hb: Vec<f64>,
     hs: Vec<f64>,
     od: Vec<f64>,
-    /// Per light sample and band: the stochastic contribution (for the variance).
+    /// Per surface light sample and band: its contribution (for the variance).
     pub contrib: Vec<f64>,
+    /// Per medium light sample and band: its contribution.
+    pub contrib_medium: Vec<f64>,
 }
 
 impl HybridScratch {
-    /// Storage for `nb` bands and `k` light samples.
-    pub fn new(nb: usize, k: usize) -> Self {
+    /// Storage for `nb` bands, `k` surface and `km` medium light samples.
+    pub fn new(nb: usize, k: usize, km: usize) -> Self {
         HybridScratch {
             seg_t: vec![],
             seg_od: vec![],
@@ -249,6 +255,7 @@ impl HybridScratch {
             hs: vec![0.0; nb],
             od: vec![0.0; nb],
             contrib: vec![0.0; k * nb],
+            contrib_medium: vec![0.0; km * nb],
         }
     }
 }
@@ -279,15 +286,18 @@ impl Hybrid {
         true
     }
 
-    /// Radiance along a camera ray into `out` (one per band, divided by pi), using light sample
-    /// indices `base .. base + light_samples` of `smp`. `s.contrib` receives each light sample's
-    /// share of the result (their mean is the stochastic part).
+    /// Radiance along a camera ray into `out` (one per band, divided by pi), using sample indices
+    /// `base .. base + max(light_samples, medium_samples)` of `smp` (dimensions 0, 1 at the
+    /// surface, 2, 3, 4 in the medium). `s.contrib` and `s.contrib_medium` receive each light
+    /// sample's share (their means are the stochastic part).
     /// Returns the camera ray's first surface hit.
     pub fn radiance(&self, tracer: &Tracer, ray: &Ray, smp: &RowSampler, base: u32, out: &mut [f64], s: &mut HybridScratch) -> Option<zonal_trace::Hit> {
         let nb = out.len();
         let k = self.light_samples as usize;
+        let km = self.medium_samples as usize;
         out.fill(0.0);
         s.contrib.fill(0.0);
+        s.contrib_medium.fill(0.0);
         s.tau.fill(1.0);
         let hit = tracer.closest_hit(ray, 0.0, f64::INFINITY);
         let t_s = hit.map_or(f64::INFINITY, |h| h.t);
@@ -355,7 +365,7 @@ impl Hybrid {
         if lights && !s.seg_t.is_empty() && s.seg_alb.iter().any(|&a| a > 0.0) {
             let (ta, tb) = (s.seg_t[0][0], s.seg_t[s.seg_t.len() - 1][1]);
             if tb > ta {
-                for l in 0..k {
+                for l in 0..km {
                     let idx = base + l as u32;
                     let (j, y) = self.lights.sample(smp.get(idx, 2), smp.get(idx, 3));
                     let delta = (y - ray.origin).dot(ray.dir);
@@ -391,7 +401,7 @@ impl Hybrid {
                         }
                         let tau_cam = (-(s.seg_od[si * nb + b] + kt * (t - t0))).exp();
                         let v = tau_cam * ks * self.lights.emission[j * nb + b] * s.hs[b] * geo;
-                        s.contrib[l * nb + b] += v;
+                        s.contrib_medium[l * nb + b] += v;
                     }
                 }
             }
@@ -429,13 +439,10 @@ impl Hybrid {
                 }
             }
         }
-        let inv_k = 1.0 / k as f64;
         for (b, o) in out.iter_mut().enumerate() {
-            let mut sum = 0.0;
-            for l in 0..k {
-                sum += s.contrib[l * nb + b];
-            }
-            *o = (*o + sum * inv_k) / PI;
+            let surf: f64 = (0..k).map(|l| s.contrib[l * nb + b]).sum::<f64>() / k as f64;
+            let med: f64 = (0..km).map(|l| s.contrib_medium[l * nb + b]).sum::<f64>() / km as f64;
+            *o = (*o + surf + med) / PI;
         }
         hit
     }
@@ -479,7 +486,7 @@ mod tests {
     #[test]
     fn direct_light_on_a_plane_matches_the_closed_form() {
         let (e, b, rest) = light_over_plane();
-        let r = Renderer::hybrid(&e, &b, &rest, FineMedium::empty(1), Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 1024 }).unwrap();
+        let r = Renderer::hybrid(&e, &b, &rest, FineMedium::empty(1), Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 1024, medium_samples: 1024 }).unwrap();
         for &(x, y) in &[(0.5, 0.5), (0.1, 0.2), (0.9, 0.45), (0.35, 0.75)] {
             let ray = Ray::new(DVec3::new(x, y, 0.3), -DVec3::Z);
             let f = point_to_parallel_rectangle(0.3 - x, 0.7 - x, 0.3 - y, 0.7 - y, H);
@@ -503,7 +510,7 @@ mod tests {
         let (e, b, rest) = light_over_plane();
         let kt = 1.7;
         let medium = FineMedium::from_boxes(1, vec![([-1.0, -1.0, 0.0], [2.0, 2.0, H], vec![kt], vec![0.0], vec![0.0])]);
-        let r = Renderer::hybrid(&e, &b, &rest, medium, Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 1024 }).unwrap();
+        let r = Renderer::hybrid(&e, &b, &rest, medium, Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 1024, medium_samples: 1024 }).unwrap();
         let rule = gauss_legendre(48);
         for &(x, y, z0) in &[(0.5, 0.5, 0.3), (0.15, 0.8, 0.5), (0.85, 0.3, 0.2)] {
             let ray = Ray::new(DVec3::new(x, y, z0), -DVec3::Z);
@@ -539,7 +546,7 @@ mod tests {
         let rest = vec![vec![0.0; n]];
         let kt = 0.2;
         let medium = FineMedium::from_boxes(1, vec![([-1.0, -1.0, -1.0], [2.0, 2.0, 2.0], vec![kt], vec![1.0], vec![0.0])]);
-        let r = Renderer::hybrid(&e, &b, &rest, medium, Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 4096 }).unwrap();
+        let r = Renderer::hybrid(&e, &b, &rest, medium, Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 4096, medium_samples: 4096 }).unwrap();
         // Under the light, horizontal, from x = -1 to x = 2 at y = 0.5, z = 0.4.
         let ray = Ray::new(DVec3::new(-1.0, 0.5, 0.4), DVec3::X);
         let rule = gauss_legendre(48);

@@ -79,14 +79,16 @@ pub struct Sampling {
     pub samples_per_axis: u32,
     /// Pixels whose samples see different surfaces are sampled again with m x m (0: off).
     pub edge_samples_per_axis: u32,
-    /// Hybrid mode: light samples per camera sample.
+    /// Hybrid mode: light samples per camera sample at the surface hit.
     pub light_samples: u32,
+    /// Hybrid mode: light samples (with equiangular distances) per camera sample in a medium.
+    pub medium_samples: u32,
 }
 
 impl Sampling {
     /// `n x n` samples, no edge refinement, one light sample.
     pub fn uniform(samples_per_axis: u32) -> Self {
-        Sampling { samples_per_axis, edge_samples_per_axis: 0, light_samples: 1 }
+        Sampling { samples_per_axis, edge_samples_per_axis: 0, light_samples: 1, medium_samples: 1 }
     }
 }
 
@@ -125,8 +127,8 @@ impl Renderer {
 
     /// [`Renderer::new`] with edge refinement.
     pub fn with_sampling(e: &Elements, radiosity: &[Vec<f64>], mode: RenderMode, sampling: Sampling) -> Result<Renderer, RenderError> {
-        if sampling.samples_per_axis == 0 || sampling.light_samples == 0 {
-            return Err(RenderError::Input("samples_per_axis and light_samples must be at least 1".into()));
+        if sampling.samples_per_axis == 0 || sampling.light_samples == 0 || sampling.medium_samples == 0 {
+            return Err(RenderError::Input("samples_per_axis, light_samples and medium_samples must be at least 1".into()));
         }
         if mode == RenderMode::Hybrid {
             return Err(RenderError::Input("the hybrid mode needs the incident flux densities: use Renderer::hybrid".into()));
@@ -138,12 +140,12 @@ impl Renderer {
     /// Prepares the hybrid mode: `radiosity` and `rest` (`H - H^(1)`, see [`crate::hybrid`]) one
     /// vector `[P + Z]` per band, the media at their own resolution.
     pub fn hybrid(e: &Elements, radiosity: &[Vec<f64>], rest: &[Vec<f64>], medium: FineMedium, sampling: Sampling) -> Result<Renderer, RenderError> {
-        if sampling.samples_per_axis == 0 || sampling.light_samples == 0 {
-            return Err(RenderError::Input("samples_per_axis and light_samples must be at least 1".into()));
+        if sampling.samples_per_axis == 0 || sampling.light_samples == 0 || sampling.medium_samples == 0 {
+            return Err(RenderError::Input("samples_per_axis, light_samples and medium_samples must be at least 1".into()));
         }
         let field = Field::new(e, radiosity, RenderMode::Flat)?;
         let tracer = Tracer::new(e);
-        let hybrid = Hybrid::new(e, &tracer, rest, medium, sampling.light_samples)?;
+        let hybrid = Hybrid::new(e, &tracer, rest, medium, sampling.light_samples, sampling.medium_samples)?;
         Ok(Renderer { tracer, field, hybrid: Some(hybrid), sampling, patch_surface: e.patch_surface.clone() })
     }
 
@@ -173,7 +175,7 @@ impl Renderer {
         let mut s = Scratch::new(self.bands());
         match &self.hybrid {
             Some(h) => {
-                let mut hs = HybridScratch::new(self.bands(), h.light_samples as usize);
+                let mut hs = HybridScratch::new(self.bands(), h.light_samples as usize, h.medium_samples as usize);
                 let _ = h.radiance(&self.tracer, ray, &RowSampler::new(0, 0), 0, out, &mut hs);
             }
             None => {
@@ -278,6 +280,8 @@ impl Renderer {
         let n = self.sampling.samples_per_axis;
         let m = self.sampling.edge_samples_per_axis;
         let k = self.sampling.light_samples as usize;
+        let km = self.sampling.medium_samples as usize;
+        let stride = k.max(km) as u32;
         let mut pixels = vec![0f32; w * h * nb];
         let mut errs = vec![0f32; w * h * nb];
         let counts: Vec<(u64, u64)> = pixels
@@ -286,7 +290,7 @@ impl Renderer {
             .enumerate()
             .map(|(j, (row, erow))| {
                 let mut s = Scratch::new(nb);
-                let mut hs = self.hybrid.as_ref().map(|_| HybridScratch::new(nb, k));
+                let mut hs = self.hybrid.as_ref().map(|_| HybridScratch::new(nb, k, km));
                 let mut sample = vec![0.0; nb];
                 let mut pixel = vec![0.0; nb];
                 let mut var = vec![0.0; nb];
@@ -305,8 +309,9 @@ impl Renderer {
                                 let id = match (&self.hybrid, hs.as_mut()) {
                                     (Some(hy), Some(hs)) => {
                                         let q = b * per + a;
-                                        let hit = hy.radiance(&self.tracer, &ray, &smp, q * k as u32, &mut sample, hs);
+                                        let hit = hy.radiance(&self.tracer, &ray, &smp, q * stride, &mut sample, hs);
                                         add_variance(&hs.contrib, k, nb, var);
+                                        add_variance(&hs.contrib_medium, km, nb, var);
                                         self.seen_id(hit)
                                     }
                                     _ => self.radiance_with(&ray, &mut sample, &mut s),

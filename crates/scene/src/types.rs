@@ -606,10 +606,13 @@ pub struct RenderSettings {
     /// it off.
     #[serde(default = "default_edge_spp")]
     pub edge_samples_per_axis: u32,
-    /// Hybrid mode: light samples per camera sample, for the direct light at the surface hit and
-    /// for single scattering along the camera ray (one equiangular distance each).
+    /// Hybrid mode: light samples per camera sample for the direct light at the surface hit.
     #[serde(default = "default_light_samples")]
     pub light_samples: u32,
+    /// Hybrid mode: light samples per camera sample for single scattering along the camera ray
+    /// through a medium (one equiangular distance each).
+    #[serde(default = "default_medium_samples")]
+    pub medium_samples: u32,
     /// Exposure multiplier for the PNG preview only (the EXR is linear radiance).
     #[serde(default = "default_exposure")]
     pub png_exposure: f64,
@@ -624,13 +627,16 @@ fn default_edge_spp() -> u32 {
 fn default_light_samples() -> u32 {
     4
 }
+fn default_medium_samples() -> u32 {
+    12
+}
 fn default_exposure() -> f64 {
     1.0
 }
 
 impl Default for RenderSettings {
     fn default() -> Self {
-        RenderSettings { mode: Default::default(), samples_per_axis: default_spp(), edge_samples_per_axis: default_edge_spp(), light_samples: default_light_samples(), png_exposure: default_exposure() }
+        RenderSettings { mode: Default::default(), samples_per_axis: default_spp(), edge_samples_per_axis: default_edge_spp(), light_samples: default_light_samples(), medium_samples: default_medium_samples(), png_exposure: default_exposure() }
     }
 }
 

@@ -234,6 +234,9 @@ pub(crate) fn validate(file: &Path, s: &Scene) -> Result<(), SceneError> {
     if d.render.light_samples == 0 || d.render.light_samples > 1024 {
         return Err(cx.err("discretisation.render.light_samples", "must be in 1..=1024"));
     }
+    if d.render.medium_samples == 0 || d.render.medium_samples > 1024 {
+        return Err(cx.err("discretisation.render.medium_samples", "must be in 1..=1024"));
+    }
     if !(d.render.png_exposure.is_finite() && d.render.png_exposure > 0.0) {
         return Err(cx.err("discretisation.render.png_exposure", "must be positive"));
     }
