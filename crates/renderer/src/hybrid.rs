@@ -65,13 +65,49 @@ pub struct Lights {
     pub normal: Vec<DVec3>,
     /// Emission per light and band (W/m^2).
     pub emission: Vec<f64>,
+    /// The light's one or two triangles (corners 0,1,2 and 0,2,3 of a quad), and how many.
+    pub tris: Vec<([[DVec3; 3]; 2], u8)>,
+    /// Area (m^2).
+    pub area: Vec<f64>,
+}
+
+/// Below this solid angle (sr) a light is sampled by area (the spherical triangle map loses
+/// precision for tiny triangles, and area sampling is then as good).
+pub const SOLID_ANGLE_BELOW: f64 = 1e-3;
+
+/// The solid angle of the spherical triangle of unit vectors `a`, `b`, `c` (Van Oosterom &
+/// Strackee 1983: no cancellation for small triangles).
+#[inline]
+pub fn solid_angle(a: DVec3, b: DVec3, c: DVec3) -> f64 {
+    let num = a.dot(b.cross(c)).abs();
+    let den = 1.0 + a.dot(b) + b.dot(c) + c.dot(a);
+    2.0 * num.atan2(den)
+}
+
+/// A uniformly distributed direction in the spherical triangle `(a, b, c)` of area `omega` for
+/// `(u1, u2)` in the unit square (Arvo 1995, "Stratified sampling of spherical triangles").
+pub fn spherical_triangle_point(a: DVec3, b: DVec3, c: DVec3, omega: f64, u1: f64, u2: f64) -> DVec3 {
+    let n_ab = a.cross(b).normalize_or_zero();
+    let n_ac = a.cross(c).normalize_or_zero();
+    let alpha = n_ab.dot(n_ac).clamp(-1.0, 1.0).acos();
+    let (sa, ca) = alpha.sin_cos();
+    let cos_c = a.dot(b);
+    let (s, t) = (u1 * omega - alpha).sin_cos();
+    let u = t - ca;
+    let v = s + sa * cos_c;
+    let q = (((v * t - u * s) * ca - v) / ((v * s + u * t) * sa)).clamp(-1.0, 1.0);
+    let c_perp = (c - c.dot(a) * a).normalize_or_zero();
+    let c_hat = q * a + (1.0 - q * q).max(0.0).sqrt() * c_perp;
+    let z = 1.0 - u2 * (1.0 - c_hat.dot(b));
+    let b_perp = (c_hat - c_hat.dot(b) * b).normalize_or_zero();
+    (z * b + (1.0 - z * z).max(0.0).sqrt() * b_perp).normalize()
 }
 
 impl Lights {
     /// The emitting patches of `e` (any band with `E > 0`).
     pub fn new(e: &Elements) -> Lights {
         let nb = e.band_count();
-        let mut l = Lights { patch: vec![], cdf: vec![], pdf_area: vec![], sampler: vec![], normal: vec![], emission: vec![] };
+        let mut l = Lights { patch: vec![], cdf: vec![], pdf_area: vec![], sampler: vec![], normal: vec![], emission: vec![], tris: vec![], area: vec![] };
         let mut power = vec![];
         for i in 0..e.patch_count() {
             let p: f64 = e.patch_emission[i * nb..(i + 1) * nb].iter().sum::<f64>() * e.patch_area[i];
@@ -80,6 +116,8 @@ impl Lights {
                 power.push(p);
                 let c: Vec<DVec3> = e.patch_corners(i).collect();
                 l.sampler.push(PatchSampler::new(&c));
+                l.tris.push(if c.len() == 4 { ([[c[0], c[1], c[2]], [c[0], c[2], c[3]]], 2) } else { ([[c[0], c[1], c[2]]; 2], 1) });
+                l.area.push(e.patch_area[i]);
                 l.normal.push(DVec3::from(e.patch_normal[i]));
                 l.emission.extend_from_slice(&e.patch_emission[i * nb..(i + 1) * nb]);
             }
@@ -115,6 +153,54 @@ impl Lights {
         let lo = if j == 0 { 0.0 } else { self.cdf[j - 1] };
         let a = ((u1 - lo) / (self.cdf[j] - lo)).clamp(0.0, 1.0);
         (j, self.sampler[j].point(a, u2))
+    }
+}
+
+impl Lights {
+    /// Picks a light by power from `u1` and returns it with the rest of `u1` rescaled to [0, 1).
+    #[inline]
+    pub fn choose(&self, u1: f64) -> (usize, f64) {
+        let j = self.cdf.partition_point(|&c| c <= u1).min(self.len() - 1);
+        let lo = if j == 0 { 0.0 } else { self.cdf[j - 1] };
+        (j, ((u1 - lo) / (self.cdf[j] - lo)).clamp(0.0, 1.0 - f64::EPSILON))
+    }
+
+    /// A point `y` of light `j` seen from `x` with the weight `w` of the estimate
+    /// `int_(light j) g(omega) d omega ~ g(y) w`: directions uniform in the light's solid angle
+    /// (its triangles chosen by their solid angles, Arvo's map inside each), `w` the solid angle;
+    /// for a light smaller than [`SOLID_ANGLE_BELOW`] seen from `x`, uniform in area with
+    /// `w = A cos_l / r^2`. `None` when `x` is not in front of the light.
+    #[inline]
+    pub fn sample_from(&self, j: usize, x: DVec3, u1: f64, u2: f64) -> Option<(DVec3, f64)> {
+        let n = self.normal[j];
+        let (tris, count) = &self.tris[j];
+        let v0 = tris[0][0];
+        let h = n.dot(x - v0);
+        if !(h > 0.0) {
+            return None;
+        }
+        let mut om = [0.0; 2];
+        let mut dirs = [[DVec3::ZERO; 3]; 2];
+        for k in 0..*count as usize {
+            for m in 0..3 {
+                dirs[k][m] = (tris[k][m] - x).normalize();
+            }
+            om[k] = solid_angle(dirs[k][0], dirs[k][1], dirs[k][2]);
+        }
+        let total = om[0] + om[1];
+        if total >= SOLID_ANGLE_BELOW {
+            let (k, u) = if *count == 2 && u1 * total >= om[0] { (1, ((u1 * total - om[0]) / om[1]).clamp(0.0, 1.0)) } else { (0, (u1 * total / om[0]).clamp(0.0, 1.0)) };
+            let d = spherical_triangle_point(dirs[k][0], dirs[k][1], dirs[k][2], om[k], u, u2);
+            let denom = -n.dot(d);
+            if denom > 0.0 {
+                return Some((x + d * (h / denom), total));
+            }
+        }
+        let y = self.sampler[j].point(u1, u2);
+        let w = y - x;
+        let r2 = w.length_squared();
+        let cos_l = n.dot(x - y) / r2.sqrt();
+        (cos_l > 0.0).then(|| (y, self.area[j] * cos_l / r2))
     }
 }
 
@@ -367,9 +453,11 @@ impl Hybrid {
             if tb > ta {
                 for l in 0..km {
                     let idx = base + l as u32;
-                    let (j, y) = self.lights.sample(smp.get(idx, 2), smp.get(idx, 3));
-                    let delta = (y - ray.origin).dot(ray.dir);
-                    let dd = (ray.origin + ray.dir * delta - y).length().max(1e-9 * self.eps.max(1e-300));
+                    let (j, u1) = self.lights.choose(smp.get(idx, 2));
+                    // Equiangular about the light's centre; the light point from x_t.
+                    let c = self.lights.sampler[j].point(0.5, 0.5);
+                    let delta = (c - ray.origin).dot(ray.dir);
+                    let dd = (ray.origin + ray.dir * delta - c).length().max(1e-9 * self.eps.max(1e-300));
                     let (th_a, th_b) = (((ta - delta) / dd).atan(), ((tb - delta) / dd).atan());
                     if !(th_b > th_a) {
                         continue;
@@ -384,14 +472,14 @@ impl Hybrid {
                         continue;
                     }
                     let x = ray.at(t);
-                    let w = x - y;
-                    let r2 = w.length_squared();
-                    let cos_l = self.lights.normal[j].dot(w) / r2.sqrt();
-                    if !(cos_l > 0.0) || !self.shadow(tracer, x, y, u32::MAX, &mut s.hs) {
+                    let Some((y, w)) = self.lights.sample_from(j, x, u1, smp.get(idx, 3)) else { continue };
+                    if !self.shadow(tracer, x, y, u32::MAX, &mut s.hs) {
                         continue;
                     }
-                    // 1 / (pdf_t r^2) = (th_b - th_a) / D.
-                    let geo = cos_l * (th_b - th_a) / dd / (4.0 * PI * self.lights.pdf_area[j]);
+                    // H_d = E / (4 pi) int tau d omega; 1 / pdf(t) = (th_b - th_a)(D^2 + s^2) / D;
+                    // the light was chosen with probability P_j / P = pdf_area A.
+                    let st = t - delta;
+                    let geo = w * (th_b - th_a) * (dd * dd + st * st) / dd / (4.0 * PI * self.lights.pdf_area[j] * self.lights.area[j]);
                     let t0 = s.seg_t[si][0];
                     for b in 0..nb {
                         let kt = s.seg_kt[si * nb + b];
@@ -420,18 +508,17 @@ impl Hybrid {
                 let xo = x + n * self.eps;
                 for l in 0..k {
                     let idx = base + l as u32;
-                    let (j, y) = self.lights.sample(smp.get(idx, 0), smp.get(idx, 1));
+                    let (j, u1) = self.lights.choose(smp.get(idx, 0));
                     if self.lights.patch[j] == h.patch {
                         continue;
                     }
-                    let w = y - xo;
-                    let r2 = w.length_squared();
-                    let r = r2.sqrt();
-                    let (cos_x, cos_l) = (n.dot(w) / r, -self.lights.normal[j].dot(w) / r);
-                    if !(cos_x > 0.0 && cos_l > 0.0) || !self.shadow(tracer, xo, y, h.patch, &mut s.od) {
+                    let Some((y, w)) = self.lights.sample_from(j, xo, u1, smp.get(idx, 1)) else { continue };
+                    let cos_x = n.dot((y - xo).normalize());
+                    if !(cos_x > 0.0) || !self.shadow(tracer, xo, y, h.patch, &mut s.od) {
                         continue;
                     }
-                    let geo = cos_x * cos_l / (PI * r2 * self.lights.pdf_area[j]);
+                    // E_d = E / pi int cos_x tau d omega.
+                    let geo = cos_x * w / (PI * self.lights.pdf_area[j] * self.lights.area[j]);
                     for b in 0..nb {
                         let rho = self.reflectance[p * nb + b];
                         s.contrib[l * nb + b] += s.tau[b] * rho * self.lights.emission[j * nb + b] * s.od[b] * geo;
@@ -473,6 +560,14 @@ mod tests {
         (e, vec![b], vec![vec![0.0; n]])
     }
 
+    /// [`light_over_plane`] with the receiver raised to 5 mm under the light.
+    fn e_near() -> Elements {
+        let mut e = Elements { bands: vec!["L".into()], ..Default::default() };
+        add_quad(&mut e, DVec3::new(0.0, 0.0, H - 0.005), DVec3::X, DVec3::Y, 4, 4, 0, &[RHO], &[0.0]);
+        add_quad(&mut e, DVec3::new(0.3, 0.3, H), DVec3::new(0.0, 0.4, 0.0), DVec3::new(0.4, 0.0, 0.0), 2, 2, 1, &[0.0], &[E_L]);
+        e
+    }
+
     /// The radiance the hybrid renderer gives along one ray with `k` light samples.
     fn radiance(r: &Renderer, ray: &Ray) -> f64 {
         let mut out = [0.0];
@@ -486,7 +581,7 @@ mod tests {
     #[test]
     fn direct_light_on_a_plane_matches_the_closed_form() {
         let (e, b, rest) = light_over_plane();
-        let r = Renderer::hybrid(&e, &b, &rest, FineMedium::empty(1), Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 1024, medium_samples: 1024 }).unwrap();
+        let r = Renderer::hybrid(&e, &b, &rest, FineMedium::empty(1), Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 1024, medium_samples: 1024, seed: 0 }).unwrap();
         for &(x, y) in &[(0.5, 0.5), (0.1, 0.2), (0.9, 0.45), (0.35, 0.75)] {
             let ray = Ray::new(DVec3::new(x, y, 0.3), -DVec3::Z);
             let f = point_to_parallel_rectangle(0.3 - x, 0.7 - x, 0.3 - y, 0.7 - y, H);
@@ -494,6 +589,20 @@ mod tests {
             let got = radiance(&r, &ray);
             eprintln!("({x}, {y}): relative error {:.2e}", got / want - 1.0);
             assert!((got / want - 1.0).abs() < 2e-4, "({x}, {y}): {got} vs {want}");
+        }
+        // Close under the light (5 mm, where uniform area samples would spread over a nearly
+        // singular 1/r^2; 4096 samples, measured below 1.7e-4) and beside it, nearly grazing: still
+        // the closed form to 5e-4.
+        let en = e_near();
+        let (bn, rn) = (vec![en.patch_emission.clone()], vec![vec![0.0; en.patch_count()]]);
+        let rl = Renderer::hybrid(&en, &bn, &rn, FineMedium::empty(1), Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 4096, medium_samples: 1, seed: 0 }).unwrap();
+        for &(x, y, hh) in &[(0.5, 0.5, 0.005), (0.31, 0.62, 0.005), (0.05, 0.1, 0.005)] {
+            let ray = Ray::new(DVec3::new(x, y, H - 0.5 * hh), -DVec3::Z);
+            let f = point_to_parallel_rectangle(0.3 - x, 0.7 - x, 0.3 - y, 0.7 - y, hh);
+            let want = RHO * E_L * f / PI;
+            let got = radiance(&rl, &ray);
+            eprintln!("near ({x}, {y}, {hh}): relative error {:.2e}", got / want - 1.0);
+            assert!((got / want - 1.0).abs() < 5e-4, "near ({x}, {y}): {got} vs {want}");
         }
         // The light seen from below shows its own radiance E / pi; from above it is black.
         let got = radiance(&r, &Ray::new(DVec3::new(0.5, 0.5, 0.3), DVec3::Z));
@@ -504,13 +613,15 @@ mod tests {
     /// The same through a homogeneous purely absorbing medium filling the slab between them
     /// (Kt = 1.7, albedo 0): every light path and the camera ray are attenuated,
     /// `L = tau_cam rho / pi int E cos cos exp(-Kt r) / (pi r^2) dA`, integrated by 48 x 48
-    /// Gauss-Legendre points (converged to 1e-10). 2e-4 relative (measured: below 4e-5).
+    /// Gauss-Legendre points (converged to 1e-10). 5e-4 relative (measured: below 1.8e-4; the
+    /// transmittance varies across the light's solid angle, so this estimate is noisier than in
+    /// vacuum).
     #[test]
     fn direct_light_through_an_absorbing_medium_matches_quadrature() {
         let (e, b, rest) = light_over_plane();
         let kt = 1.7;
         let medium = FineMedium::from_boxes(1, vec![([-1.0, -1.0, 0.0], [2.0, 2.0, H], vec![kt], vec![0.0], vec![0.0])]);
-        let r = Renderer::hybrid(&e, &b, &rest, medium, Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 1024, medium_samples: 1024 }).unwrap();
+        let r = Renderer::hybrid(&e, &b, &rest, medium, Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 1024, medium_samples: 1024, seed: 0 }).unwrap();
         let rule = gauss_legendre(48);
         for &(x, y, z0) in &[(0.5, 0.5, 0.3), (0.15, 0.8, 0.5), (0.85, 0.3, 0.2)] {
             let ray = Ray::new(DVec3::new(x, y, z0), -DVec3::Z);
@@ -528,7 +639,7 @@ mod tests {
             let want = (-kt * z0).exp() * RHO * irr / PI;
             let got = radiance(&r, &ray);
             eprintln!("({x}, {y}): relative error {:.2e}", got / want - 1.0);
-            assert!((got / want - 1.0).abs() < 2e-4, "({x}, {y}): {got} vs {want}");
+            assert!((got / want - 1.0).abs() < 5e-4, "({x}, {y}): {got} vs {want}");
         }
     }
 
@@ -546,7 +657,7 @@ mod tests {
         let rest = vec![vec![0.0; n]];
         let kt = 0.2;
         let medium = FineMedium::from_boxes(1, vec![([-1.0, -1.0, -1.0], [2.0, 2.0, 2.0], vec![kt], vec![1.0], vec![0.0])]);
-        let r = Renderer::hybrid(&e, &b, &rest, medium, Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 4096, medium_samples: 4096 }).unwrap();
+        let r = Renderer::hybrid(&e, &b, &rest, medium, Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 4096, medium_samples: 4096, seed: 0 }).unwrap();
         // Under the light, horizontal, from x = -1 to x = 2 at y = 0.5, z = 0.4.
         let ray = Ray::new(DVec3::new(-1.0, 0.5, 0.4), DVec3::X);
         let rule = gauss_legendre(48);

@@ -83,12 +83,14 @@ pub struct Sampling {
     pub light_samples: u32,
     /// Hybrid mode: light samples (with equiangular distances) per camera sample in a medium.
     pub medium_samples: u32,
+    /// Hybrid mode: the seed of the light samples.
+    pub seed: u64,
 }
 
 impl Sampling {
     /// `n x n` samples, no edge refinement, one light sample.
     pub fn uniform(samples_per_axis: u32) -> Self {
-        Sampling { samples_per_axis, edge_samples_per_axis: 0, light_samples: 1, medium_samples: 1 }
+        Sampling { samples_per_axis, edge_samples_per_axis: 0, light_samples: 1, medium_samples: 1, seed: 0 }
     }
 }
 
@@ -296,7 +298,7 @@ impl Renderer {
                 let mut var = vec![0.0; nb];
                 let (mut rays, mut edges) = (0u64, 0u64);
                 for i in 0..w {
-                    let smp = RowSampler::new(0x7a6f_6e61_6c00, (j * w + i) as u64);
+                    let smp = RowSampler::new(0x7a6f_6e61_6c00 ^ self.sampling.seed.wrapping_mul(0x9e37_79b9_7f4a_7c15), (j * w + i) as u64);
                     let mut shade = |per: u32, pixel: &mut [f64], var: &mut [f64]| -> bool {
                         pixel.fill(0.0);
                         var.fill(0.0);

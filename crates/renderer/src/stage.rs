@@ -175,7 +175,7 @@ fn run_hash(inputs: &Inputs, scene: &LoadedScene) -> InputHash {
         h.hash(s);
     }
     h.json(&inputs.elements.bands).json(&r.mode).u64(r.samples_per_axis as u64).f64s(&[r.png_exposure]);
-    h.u64(r.edge_samples_per_axis as u64).u64(r.light_samples as u64).u64(r.medium_samples as u64);
+    h.u64(r.edge_samples_per_axis as u64).u64(r.light_samples as u64).u64(r.medium_samples as u64).u64(r.seed);
     h.finish()
 }
 
@@ -240,7 +240,7 @@ pub fn run_stage(args: &RenderArgs) -> Result<RenderSummary, RenderError> {
 
     // Everything frame-independent, once: the BVH and the corner radiosities.
     let setup = Instant::now();
-    let sampling = Sampling { samples_per_axis: settings.samples_per_axis, edge_samples_per_axis: settings.edge_samples_per_axis, light_samples: settings.light_samples, medium_samples: settings.medium_samples };
+    let sampling = Sampling { samples_per_axis: settings.samples_per_axis, edge_samples_per_axis: settings.edge_samples_per_axis, light_samples: settings.light_samples, medium_samples: settings.medium_samples, seed: settings.seed };
     let renderer = if hybrid {
         let medium = FineMedium::from_scene(&scene).map_err(|e| RenderError::Input(format!("{e}")))?;
         Renderer::hybrid(&inputs.elements, &inputs.radiosity, &inputs.rest, medium, sampling)?

@@ -613,6 +613,9 @@ pub struct RenderSettings {
     /// through a medium (one equiangular distance each).
     #[serde(default = "default_medium_samples")]
     pub medium_samples: u32,
+    /// Hybrid mode: the seed of the light samples (a frame is deterministic for a seed).
+    #[serde(default)]
+    pub seed: u64,
     /// Exposure multiplier for the PNG preview only (the EXR is linear radiance).
     #[serde(default = "default_exposure")]
     pub png_exposure: f64,
@@ -625,10 +628,10 @@ fn default_edge_spp() -> u32 {
     6
 }
 fn default_light_samples() -> u32 {
-    4
+    2
 }
 fn default_medium_samples() -> u32 {
-    12
+    4
 }
 fn default_exposure() -> f64 {
     1.0
@@ -636,7 +639,7 @@ fn default_exposure() -> f64 {
 
 impl Default for RenderSettings {
     fn default() -> Self {
-        RenderSettings { mode: Default::default(), samples_per_axis: default_spp(), edge_samples_per_axis: default_edge_spp(), light_samples: default_light_samples(), medium_samples: default_medium_samples(), png_exposure: default_exposure() }
+        RenderSettings { mode: Default::default(), samples_per_axis: default_spp(), edge_samples_per_axis: default_edge_spp(), light_samples: default_light_samples(), medium_samples: default_medium_samples(), seed: 0, png_exposure: default_exposure() }
     }
 }
 
