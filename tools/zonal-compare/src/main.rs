@@ -13,11 +13,9 @@
 //! channel mismatch, a non-finite value, a negative standard error).
 use anyhow::{bail, Context, Result};
 use clap::Parser;
-use metrics::{Comparison, Image};
+use zonal_compare::metrics::{self, Comparison, Image};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-
-mod metrics;
 
 /// How far an image is from a reference, and where the error lives.
 #[derive(Parser)]
