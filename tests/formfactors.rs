@@ -174,10 +174,13 @@ fn hemicube_and_rays_agree_on_cornell_fog() {
     let d = dir.path();
     let src = util::root().join("scenes/cornell-fog.json");
     let mut scene: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&src).unwrap()).unwrap();
+    // 0.1 m patches and zones, 4096 rays per element (the tolerances below are for these).
+    scene["discretisation"] = serde_json::json!({"patch_size": 0.1, "zone_size": 0.1, "formfactors": {"rays_per_element": 4096}});
+    std::fs::write(d.join("rays.json"), serde_json::to_string_pretty(&scene).unwrap()).unwrap();
     scene["discretisation"]["formfactors"] = serde_json::json!({ "method": "hemicube", "hemicube_resolution": res });
     std::fs::write(d.join("hemicube.json"), serde_json::to_string_pretty(&scene).unwrap()).unwrap();
     std::fs::copy(util::root().join("scenes/dolly-60.json"), d.join("dolly-60.json")).unwrap();
-    let src = src.to_str().unwrap();
+    let src = "rays.json";
     util::run_ok(d, "zonal-voxelize", &["--scene", src, "-o", "elements.zel", "--quiet"]);
     util::run_ok(d, "zonal-formfactors", &["--scene", src, "--elements", "elements.zel", "-o", "rays.zff", "--quiet"]);
     util::run_ok(d, "zonal-formfactors", &["--scene", "hemicube.json", "--elements", "elements.zel", "-o", "hemicube.zff", "--quiet"]);

@@ -2,6 +2,7 @@
 
 mod util;
 
+mod accuracy;
 mod compare;
 mod formats;
 mod render;

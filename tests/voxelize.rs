@@ -23,14 +23,15 @@ fn cornell_fog_zones_are_exact_and_patches_cover_the_walls() {
     let dir = tempdir("voxelize-fog");
     let (e, r) = voxelize(dir.path(), &root().join("scenes/cornell-fog.json"));
     assert_eq!(r["stage"], "zonal-voxelize");
-    assert_eq!((r["zones"].as_u64(), r["empty_zones_left_out"].as_u64(), r["dropped_triangles"].as_u64()), (Some(1000), Some(0), Some(0)));
+    // The scene's 0.05 m zones and patches.
+    assert_eq!((r["zones"].as_u64(), r["empty_zones_left_out"].as_u64(), r["dropped_triangles"].as_u64()), (Some(8000), Some(0), Some(0)));
     assert_eq!(r["patches"].as_u64(), Some(e.patch_count() as u64));
     assert!(r["seconds"].as_f64().unwrap() >= 0.0);
     assert_eq!(r["left_out"], serde_json::json!([]));
     let g = e.grid.unwrap();
-    assert_eq!(g.dims, [10, 10, 10]);
+    assert_eq!(g.dims, [20, 20, 20]);
     for k in 0..e.zone_count() {
-        assert!(rel(e.zone_volume[k], 1e-3) < 1e-12);
+        assert!(rel(e.zone_volume[k], 1.25e-4) < 1e-12);
         for b in 0..3 {
             assert!(rel(e.kt(k, b), 1.5) < 1e-12 && rel(e.zone_albedo[3 * k + b], 0.8) < 1e-12);
         }
@@ -38,14 +39,14 @@ fn cornell_fog_zones_are_exact_and_patches_cover_the_walls() {
     for (i, z) in floats(&r["kt_integral_input"]).into_iter().zip(floats(&r["kt_integral_zones"])) {
         assert!(rel(i, 1.5) < 1e-15 && rel(z, i) < 1e-12);
     }
-    // Five unit walls and the 0.2 m light: areas sum exactly; every patch edge <= 0.1 m.
+    // Five unit walls and the 0.2 m light: areas sum exactly; every patch edge <= 0.05 m.
     assert!(rel(e.patch_area.iter().sum::<f64>(), 5.04) < 1e-12);
     assert!(rel(r["patch_area"].as_f64().unwrap(), 5.04) < 1e-12);
-    assert_eq!(e.patch_count(), 5 * 100 + 4);
+    assert_eq!(e.patch_count(), 5 * 400 + 16);
     assert!(r["max_quad_aspect"].as_f64().unwrap() <= 2.0);
-    // The light's 4 patches face down and emit pi * 10.
+    // The light's 16 patches face down and emit pi * 10.
     let light: Vec<usize> = (0..e.patch_count()).filter(|&i| e.patch_surface[i] == 5).collect();
-    assert_eq!(light.len(), 4);
+    assert_eq!(light.len(), 16);
     for i in light {
         assert_eq!(e.patch_normal[i], [0.0, -1.0, 0.0]);
         assert!(rel(e.patch_emission[3 * i], 31.41592653589793) < 1e-15);

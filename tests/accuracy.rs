@@ -1,0 +1,66 @@
+//! Images at path-tracer accuracy: each reference scene through the real pipeline at its default
+//! settings (hybrid render), its main camera compared with the converged `zonal-reference` image
+//! committed in `tests/data/reference/` (4096 spp; its own noise is in the README there) by the
+//! real `zonal-compare`.
+//!
+//! Tolerances are the accuracy the project promises (8x8-block relMAE at most 1 %, pixel relMAE at
+//! most 2 % where the reference's own pixel noise allows it): the measured values, which include
+//! the reference's noise, are in the comments.
+
+use crate::util::{read_json, root, run_ok, tempdir};
+use std::path::Path;
+
+/// Runs the pipeline for `scenes/<name>.json`'s main camera in `dir` and returns zonal-compare's
+/// JSON against the committed reference.
+fn pipeline_vs_reference(dir: &Path, name: &str) -> serde_json::Value {
+    let scene = root().join(format!("scenes/{name}.json"));
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&scene).unwrap()).unwrap();
+    let cams = serde_json::json!({"name": "main", "frames": [v["cameras"][0].clone()]});
+    std::fs::write(dir.join("main.json"), cams.to_string()).unwrap();
+    let s = scene.to_str().unwrap();
+    run_ok(dir, "zonal-voxelize", &["--scene", s, "-o", "elements.zel", "--quiet"]);
+    run_ok(dir, "zonal-formfactors", &["--scene", s, "--elements", "elements.zel", "-o", "factors.zff", "--quiet"]);
+    for b in ["R", "G", "B"] {
+        run_ok(dir, "zonal-solve", &["--scene", s, "--elements", "elements.zel", "--factors", "factors.zff", "--band", b, "-o", &format!("solution-{b}.zsol"), "--quiet"]);
+    }
+    run_ok(dir, "zonal-render", &["--scene", s, "--elements", "elements.zel", "--solutions", ".", "--images", "images", "--report", "images/main.report.json", "--cameras", "main.json", "--quiet"]);
+    let rep = read_json(&dir.join("images/main.report.json"));
+    assert_eq!(rep["mode"], "hybrid");
+    let reference = root().join(format!("tests/data/reference/{name}/main/0000.exr"));
+    let stderr = root().join(format!("tests/data/reference/{name}/main/0000.stderr.exr"));
+    run_ok(dir, "zonal-compare", &["images/main/0000.exr", reference.to_str().unwrap(), "--stderr", stderr.to_str().unwrap(), "--json", "compare.json", "--quiet"]);
+    let c = read_json(&dir.join("compare.json"));
+    eprintln!("{name}: block relMAE {:.3} %, pixel relMAE {:.3} %, reference noise {:.3} % / {:.3} %", 100.0 * c["block_rel_mae"].as_f64().unwrap(), 100.0 * c["pixel_rel_mae"].as_f64().unwrap(), 100.0 * c["noise"]["block_rel_mae"].as_f64().unwrap(), 100.0 * c["noise"]["pixel_rel_mae"].as_f64().unwrap());
+    c
+}
+
+fn measure(c: &serde_json::Value, key: &str) -> f64 {
+    c[key].as_f64().unwrap()
+}
+
+/// Measured: block 0.32 %, pixel 1.1 % (reference noise 0.06 % / 0.34 %).
+#[test]
+fn cornell_clear_matches_the_path_tracer() {
+    let d = tempdir("accuracy-clear");
+    let c = pipeline_vs_reference(d.path(), "cornell-clear");
+    assert!(measure(&c, "block_rel_mae") <= 0.01 && measure(&c, "pixel_rel_mae") <= 0.02, "{c}");
+}
+
+/// Measured: block 0.41 %, pixel 1.3 % (reference noise 0.08 % / 0.52 %).
+#[test]
+fn cornell_thick_block_matches_the_path_tracer() {
+    let d = tempdir("accuracy-thick-block");
+    let c = pipeline_vs_reference(d.path(), "cornell-thick-block");
+    assert!(measure(&c, "block_rel_mae") <= 0.01 && measure(&c, "pixel_rel_mae") <= 0.02, "{c}");
+}
+
+/// Measured: block 0.58 % (reference noise 0.33 %). The pixel relMAE (3.1 %) is the reference's
+/// own 2.5 % pixel noise plus ours: its bound is the reference's noise plus 2 %.
+#[test]
+fn cornell_fog_matches_the_path_tracer() {
+    let d = tempdir("accuracy-fog");
+    let c = pipeline_vs_reference(d.path(), "cornell-fog");
+    let ref_pixel_noise = c["noise"]["pixel_rel_mae"].as_f64().unwrap();
+    assert!(measure(&c, "block_rel_mae") <= 0.01, "{c}");
+    assert!(measure(&c, "pixel_rel_mae") <= ref_pixel_noise + 0.02, "{c}");
+}
