@@ -250,6 +250,9 @@ fn cornell_clear_is_mirror_symmetric_through_the_real_tools() {
     s["materials"]["red"]["reflectance"] = s["materials"]["white"]["reflectance"].clone();
     s["materials"]["green"]["reflectance"] = s["materials"]["white"]["reflectance"].clone();
     s["discretisation"]["formfactors"]["rays_per_element"] = 16384.into();
+    // The hybrid render's light samples are scrambled per pixel, so mirror pixels differ by
+    // their noise too: 64 light samples per camera sample keep it below the factors' noise.
+    s["discretisation"]["render"] = serde_json::json!({"light_samples": 64});
     write_scene(d, &s);
     let (w, h, channels) = pipeline_image(d);
     let (w, h) = (w as usize, h as usize);

@@ -134,7 +134,7 @@ fn two_squares(dir: &Path, rays: u32) -> String {
         "surfaces": [
             {"type": "quad", "name": "receiver", "origin": [0, 0, 0], "edge_u": [0, 0, 1], "edge_v": [1, 0, 0], "material": "receiver"},
             {"type": "quad", "name": "emitter", "origin": [0, 1, 0], "edge_u": [1, 0, 0], "edge_v": [0, 0, 1], "material": "emitter"}],
-        "discretisation": {"patch_size": 1.0, "formfactors": {"rays_per_element": rays}, "render": {"light_samples": 256}},
+        "discretisation": {"patch_size": 1.0, "formfactors": {"rays_per_element": rays}, "render": {"light_samples": 1024}},
         // Between the planes, looking down at the receiver's middle from the side, 4 x 4 pixels
         // of 2 degrees: every pixel sees the receiver.
         "cameras": [{"name": "side", "eye": [0.5, 0.5, 3.0], "look_at": [0.5, 0.0, 0.5], "vfov_deg": 2.0, "width": 4, "height": 4}]
@@ -167,8 +167,8 @@ fn analytic_view_factor_through_the_pipeline() {
     assert_eq!(b[0][1 - r], SQ_E, "the black emitter's radiosity is its emission");
     // The hybrid render shows the receiver's exact direct light at each sample point,
     // rho E F(x) / pi with F the closed-form point-to-square view factor, averaged over the
-    // pixel's 2 x 2 samples. Tolerance: 4 x 256 Owen-scrambled light samples per pixel on a
-    // smooth integrand, 1e-4 relative (f32 pixels 1e-7).
+    // pixel's 2 x 2 samples. Tolerance: 4 x 1024 Owen-scrambled light samples per pixel on a
+    // smooth integrand, 1e-4 relative (measured 2e-4 at 4 x 256; f32 pixels 1e-7).
     let cam = zonal_renderer::camera::PinholeCamera::new(&zonal_scene::Camera { name: "side".into(), eye: [0.5, 0.5, 3.0], look_at: [0.5, 0.0, 0.5], up: [0.0, 1.0, 0.0], vfov_deg: 2.0, width: 4, height: 4 }).unwrap();
     for (i, px) in image(d.path(), "images", "side", "R").iter().enumerate() {
         let mut want = 0.0;

@@ -397,22 +397,32 @@ impl Hybrid {
             let (tau, ha, hb, od) = (&mut s.tau, &mut s.ha, &mut s.hb, &mut s.od);
             let (seg_t, seg_od, seg_kt, seg_alb) = (&mut s.seg_t, &mut s.seg_od, &mut s.seg_kt, &mut s.seg_alb);
             od.fill(0.0);
+            let mut carried_at = f64::NAN;
+            let carried = &mut carried_at;
             self.medium.walk(ray, 0.0, t_s, |m| {
                 seg_t.push([m.t0, m.t1]);
                 seg_od.extend_from_slice(od);
                 seg_kt.extend_from_slice(m.kt);
                 seg_alb.extend_from_slice(m.albedo);
                 // Sub-segments in the zone cells, where H^rest is trilinear.
+                // The trilinear field is continuous across cell faces, so the exit value of one
+                // piece is the entry value of the next one that starts there (`carried`).
                 let mut piece = |t0: f64, t1: f64, cell: Option<u32>| {
                     match cell {
                         Some(c) => {
                             let g = rest.grid.as_ref().expect("cells come from the grid");
-                            rest.zone_b_at(g, c, ray.at(t0), ha);
+                            if *carried == t0 {
+                                std::mem::swap(ha, hb);
+                            } else {
+                                rest.zone_b_at(g, c, ray.at(t0), ha);
+                            }
                             rest.zone_b_at(g, c, ray.at(t1), hb);
+                            *carried = t1;
                         }
                         None => {
                             ha.fill(0.0);
                             hb.fill(0.0);
+                            *carried = f64::NAN;
                         }
                     }
                     let d = t1 - t0;
