@@ -460,17 +460,26 @@ mod tests {
         }
     }
 
-    #[test]
-    fn linear_zone_field_is_exact_in_the_grid_interior() {
-        let dims = [5, 4, 6];
-        let e = box_medium(dims, [0.1, -0.2, 0.3], [0.2, 0.25, 0.15], 1.0, 1);
+    /// A linear function of position, and a 5 x 4 x 6 grid medium whose zone radiosities are it
+    /// at the zone centres.
+    pub(super) fn lin(p: DVec3) -> f64 {
+        2.0 + 3.0 * p.x - 1.5 * p.y + 0.5 * p.z
+    }
+
+    pub(super) fn linear_zone_box() -> (Elements, ZoneGrid, Vec<f64>) {
+        let e = box_medium([5, 4, 6], [0.1, -0.2, 0.3], [0.2, 0.25, 0.15], 1.0, 1);
         let g = e.grid.unwrap();
-        let lin = |p: DVec3| 2.0 + 3.0 * p.x - 1.5 * p.y + 0.5 * p.z;
         let np = e.patch_count();
         let mut rad = vec![0.0; np + e.zone_count()];
         for (k, &c) in e.zone_cell.iter().enumerate() {
             rad[np + k] = lin(g.cell_center(c));
         }
+        (e, g, rad)
+    }
+
+    #[test]
+    fn linear_zone_field_is_exact_in_the_grid_interior() {
+        let (e, g, rad) = linear_zone_box();
         let f = Field::new(&e, &[rad], RenderMode::Smooth).unwrap();
         let mut out = [0.0];
         let mut checked = 0;
@@ -551,15 +560,8 @@ mod extrapolation_tests {
     /// boundary corners included; the seed's mean is off there.
     #[test]
     fn linear_zone_field_is_exact_at_boundary_corners_in_hybrid_mode() {
-        use crate::synthetic::box_medium;
-        let e = box_medium([5, 4, 6], [0.1, -0.2, 0.3], [0.2, 0.25, 0.15], 1.0, 1);
-        let g = e.grid.unwrap();
-        let lin = |p: DVec3| 2.0 + 3.0 * p.x - 1.5 * p.y + 0.5 * p.z;
-        let np = e.patch_count();
-        let mut rad = vec![0.0; np + e.zone_count()];
-        for (k, &c) in e.zone_cell.iter().enumerate() {
-            rad[np + k] = lin(g.cell_center(c));
-        }
+        use super::tests::{lin, linear_zone_box};
+        let (e, g, rad) = linear_zone_box();
         let f = Field::new(&e, &[rad.clone()], RenderMode::Hybrid).unwrap();
         let smooth = Field::new(&e, &[rad], RenderMode::Smooth).unwrap();
         let mut out = [0.0];
