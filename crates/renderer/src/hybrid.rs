@@ -701,3 +701,36 @@ mod tests {
         assert!((got / want - 1.0).abs() < 1e-3, "{got} vs {want}");
     }
 }
+
+#[cfg(test)]
+mod constant_field_tests {
+    use super::*;
+    use crate::render::Sampling;
+    use crate::synthetic::{cornell, radiosity_from};
+    use crate::Renderer;
+    use zonal_scene::Camera;
+
+    /// docs/model.md section 7's check: with no emitting patch, a room of uniform radiosity B
+    /// (walls of reflectance 0.5 and zones of albedo 0.5, each with H^rest = 2 B) shows B / pi in
+    /// every pixel, through a thin or an opaque medium at the zones' own resolution.
+    #[test]
+    fn uniform_remainder_renders_b_over_pi() {
+        for medium in [None, Some((5, 1.5)), Some((4, 40.0))] {
+            let mut e = cornell(4, 0, medium);
+            e.patch_reflectance.iter_mut().for_each(|r| *r = 0.5);
+            e.zone_albedo.iter_mut().for_each(|a| *a = 0.5);
+            assert!(e.patch_emission.iter().chain(&e.zone_emission).all(|&v| v == 0.0));
+            let b = |band: usize| [2.0, 3.0, 5.0][band];
+            let rad = radiosity_from(&e, |_, band, _| b(band), |_, band, _| b(band));
+            let rest = radiosity_from(&e, |_, band, _| 2.0 * b(band), |_, band, _| 2.0 * b(band));
+            let r = Renderer::hybrid(&e, &rad, &rest, medium_from_zones(&e), Sampling { samples_per_axis: 2, edge_samples_per_axis: 4, light_samples: 2, medium_samples: 2, seed: 0 }).unwrap();
+            assert!(r.hybrid_parts().unwrap().lights.is_empty());
+            let cam = Camera { name: "c".into(), eye: [0.5, 0.5, 2.2], look_at: [0.5, 0.5, 0.5], up: [0.0, 1.0, 0.0], vfov_deg: 40.0, width: 40, height: 40 };
+            let f = r.render(&cam).unwrap();
+            for (k, &v) in f.pixels.iter().enumerate() {
+                let want = b(k % 3) / PI;
+                assert!((v as f64 - want).abs() < 1e-6 * want, "{medium:?} pixel {}: {v} vs {want}", k / 3);
+            }
+        }
+    }
+}
