@@ -376,10 +376,12 @@ fn emitting_box_seen_head_on_through_the_pipeline() {
 #[test]
 fn quick_study_runs_and_its_errors_fall() {
     // zonal-study --quick on cornell-fog (64 x 64 pixels, three rungs of the reference and of
-    // each form-factor estimator): the outputs exist,
+    // each form-factor estimator, hybrid render, and the rays rungs rendered again in the smooth
+    // mode): the outputs exist,
     // the reference's noise-corrected error falls as 1/sqrt(spp) (spp x4 per rung: ratio 2, within
     // 25 %: the estimate of a mean square over 12288 pixel values from a 256-spp reference), and
-    // the zonal image error falls as the settings refine (both estimators).
+    // the zonal image error (pixel and 8x8-block relMAE) falls as the settings refine (both
+    // estimators, and the smooth rendering).
     let d = tempdir("study-quick");
     let scene = crate::util::root().join("scenes/cornell-fog.json");
     let o = std::process::Command::new(crate::util::bin("zonal-study"))
@@ -396,13 +398,20 @@ fn quick_study_runs_and_its_errors_fall() {
     for w in r.windows(2) {
         assert!((w[0] / w[1] - 2.0).abs() < 0.5, "reference errors {r:?}");
     }
-    for est in ["rays", "hemicube"] {
-        let z: Vec<f64> = rows.iter().filter(|r| r["estimator"] == est).map(|r| r["image_rel_mae"].as_f64().unwrap()).collect();
-        assert_eq!(z.len(), 3);
-        assert!(z.windows(2).all(|w| w[1] < w[0]), "zonal ({est}) errors {z:?}");
+    for (est, mode) in [("rays", "hybrid"), ("hemicube", "hybrid"), ("rays", "smooth")] {
+        for k in ["image_rel_mae", "image_block_rel_mae"] {
+            let z: Vec<f64> = rows.iter().filter(|r| r["estimator"] == est && r["render_mode"] == mode).map(|r| r[k].as_f64().unwrap()).collect();
+            assert_eq!(z.len(), 3);
+            assert!(z.windows(2).all(|w| w[1] < w[0]), "zonal ({est}, {mode}) {k} {z:?}");
+        }
     }
+    // The plotted measure and its floor: every point's block error, the converged reference's
+    // block noise.
+    assert!(rows.iter().all(|r| r["image_block_rel_mae"].as_f64().is_some_and(|x| x > 0.0)));
+    assert!(study["reference_noise_block_rel_mae"].as_f64().is_some_and(|x| x > 0.0));
     let csv = std::fs::read_to_string(d.path().join("study/study.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 10, "a header, 3 reference rows, 3 + 3 zonal rows");
+    assert_eq!(csv.lines().count(), 13, "a header, 3 reference rows, 3 + 3 hybrid zonal rows, 3 smooth rows");
+    assert!(csv.lines().next().unwrap().split(',').any(|c| c == "image_block_rel_mae"));
     let png = std::fs::read(d.path().join("study/study.png")).unwrap();
     assert_eq!(&png[1..4], b"PNG");
     assert!(String::from_utf8_lossy(&o.stdout).contains("spp"), "the summary table");

@@ -14,8 +14,8 @@ mod study;
 #[command(name = "zonal-study", version, about)]
 struct Args {
     /// The scene file.
-    #[arg(long)]
-    scene: PathBuf,
+    #[arg(long, required_unless_present = "replot")]
+    scene: Option<PathBuf>,
     /// Output folder (scene copies, artifacts, images, study.csv, study.json, study.png).
     #[arg(long)]
     out: PathBuf,
@@ -28,11 +28,17 @@ struct Args {
     /// No progress output from the tools.
     #[arg(long)]
     quiet: bool,
+    /// Only redraw OUT/study.png from OUT/study.json (no tools run).
+    #[arg(long, conflicts_with_all = ["scene", "quick", "reference_spp"])]
+    replot: bool,
 }
 
 fn main() -> ExitCode {
     zonal_cli::main_wrapper("zonal-study", || {
         let a = Args::parse();
-        study::run(&study::StudyArgs { scene: a.scene, out: a.out, quick: a.quick, reference_spp: a.reference_spp, quiet: a.quiet })
+        match a.scene {
+            Some(scene) if !a.replot => study::run(&study::StudyArgs { scene, out: a.out, quick: a.quick, reference_spp: a.reference_spp, quiet: a.quiet }),
+            _ => study::replot(&a.out),
+        }
     })
 }

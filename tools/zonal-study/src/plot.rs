@@ -55,6 +55,9 @@ pub struct Series {
     pub colour: RGBColor,
     /// Points and their labels (settings).
     pub points: Vec<(Point, String)>,
+    /// Whether the points' labels are drawn (a series whose points share another's settings
+    /// leaves them out).
+    pub labelled: bool,
 }
 
 /// The plot's texts.
@@ -67,6 +70,21 @@ pub struct Labels<'a> {
     pub y: &'a str,
     /// A horizontal dotted line at this error with its legend entry (the reference's noise).
     pub floor: Option<(f64, String)>,
+}
+
+/// A pixel rectangle `[x0, x1) x [y0, y1)` (label placement).
+#[derive(Clone, Copy, Debug)]
+struct Rect {
+    x0: i32,
+    y0: i32,
+    x1: i32,
+    y1: i32,
+}
+
+impl Rect {
+    fn overlap_area(&self, o: &Rect) -> i32 {
+        (self.x1.min(o.x1) - self.x0.max(o.x0)).max(0) * (self.y1.min(o.y1) - self.y0.max(o.y0)).max(0)
+    }
 }
 
 fn draw_err<E: std::fmt::Debug>(path: &Path) -> impl Fn(E) -> anyhow::Error + '_ {
@@ -107,7 +125,10 @@ pub fn plot(path: &Path, labels: &Labels, series: &[Series]) -> anyhow::Result<(
             .bold_line_style(RGBColor(200, 200, 200))
             .draw()
             .map_err(&e)?;
-        for (k, s) in series.iter().enumerate() {
+        // Lines and dots first, then the labels, placed where they cover no dot, no other label
+        // and not the legend.
+        let mut sorted: Vec<Vec<(Point, &str)>> = vec![];
+        for s in series {
             let mut p: Vec<(Point, &str)> = s.points.iter().filter(|p| ok(&p.0)).map(|(p, l)| (*p, l.as_str())).collect();
             p.sort_by(|a, b| a.0.seconds.total_cmp(&b.0.seconds));
             let colour = s.colour;
@@ -117,14 +138,63 @@ pub fn plot(path: &Path, labels: &Labels, series: &[Series]) -> anyhow::Result<(
                 .label(s.name.as_str())
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(3)));
             chart.draw_series(p.iter().map(|(q, _)| Circle::new((q.seconds, q.error), 5, colour.filled()))).map_err(&e)?;
-            let style = TextStyle::from(("sans-serif", 13).into_font()).color(&colour);
-            // Labels above the points for even series, below for odd ones: curves that run
-            // close together keep their labels apart.
-            let offset = if k % 2 == 0 { (8, -18) } else { (8, 6) };
-            chart
-                .draw_series(p.iter().map(|(q, l)| EmptyElement::at((q.seconds, q.error)) + Text::new(l.to_string(), offset, style.clone())))
-                .map_err(&e)?;
+            sorted.push(p);
         }
+        let px = |q: &Point| chart.backend_coord(&(q.seconds, q.error));
+        let (area_x, area_y) = chart.plotting_area().get_pixel_range();
+        let mut taken: Vec<Rect> = sorted.iter().flatten().map(|(q, _)| {
+            let (x, y) = px(q);
+            Rect { x0: x - 6, y0: y - 6, x1: x + 6, y1: y + 6 }
+        }).collect();
+        // The legend (upper right): its entries' widths at the legend's font, a row of about 22
+        // pixels each (plotters' default spacing), the floor and guide included.
+        {
+            let font = TextStyle::from(("sans-serif", 16).into_font());
+            let names = series.iter().map(|s| s.name.clone()).chain(floor.map(|f| f.1.clone())).chain(std::iter::once("error ~ 1/sqrt(time)".to_string()));
+            let (mut wmax, mut n) = (0i32, 0i32);
+            for name in names {
+                wmax = wmax.max(root.estimate_text_size(&name, &font).map_err(&e)?.0 as i32);
+                n += 1;
+            }
+            taken.push(Rect { x0: area_x.end - wmax - 60, y0: area_y.start, x1: area_x.end, y1: area_y.start + 22 * n + 20 });
+        }
+        let label_style = TextStyle::from(("sans-serif", 13).into_font());
+        // Labelled series take turns preferring above and below their points: curves that run
+        // close together keep their labels apart.
+        let mut labelled = 0usize;
+        let mut texts = vec![];
+        for (s, p) in series.iter().zip(&sorted) {
+            if !s.labelled {
+                continue;
+            }
+            let style = label_style.color(&s.colour);
+            let above = labelled % 2 == 0;
+            labelled += 1;
+            for (q, l) in p {
+                let (tw, th) = root.estimate_text_size(l, &label_style).map_err(&e)?;
+                let (tw, th) = (tw as i32, th as i32);
+                let (x, y) = px(q);
+                let (up, down) = (-th - 6, 6);
+                let (ys, alt) = if above { ([up, down], [up - th, down + th]) } else { ([down, up], [down + th, up - th]) };
+                let mut cands = vec![];
+                for dy in ys.into_iter().chain(alt) {
+                    for dx in [8, -8 - tw, -tw / 2] {
+                        cands.push((dx, dy));
+                    }
+                }
+                // The first candidate inside the plot that covers nothing, else the one inside
+                // that covers least.
+                let cost = |&(dx, dy): &(i32, i32)| -> Option<i32> {
+                    let r = Rect { x0: x + dx - 1, y0: y + dy - 1, x1: x + dx + tw + 1, y1: y + dy + th + 1 };
+                    let inside = r.x0 >= area_x.start && r.x1 <= area_x.end && r.y0 >= area_y.start && r.y1 <= area_y.end;
+                    inside.then(|| taken.iter().map(|t| t.overlap_area(&r)).sum())
+                };
+                let (dx, dy) = cands.iter().copied().filter_map(|c| cost(&c).map(|k| (k, c))).min_by_key(|&(k, _)| k).map(|(_, c)| c).unwrap_or(cands[0]);
+                taken.push(Rect { x0: x + dx, y0: y + dy, x1: x + dx + tw, y1: y + dy + th });
+                texts.push(EmptyElement::at((q.seconds, q.error)) + Text::new(l.to_string(), (dx, dy), style.clone()));
+            }
+        }
+        chart.draw_series(texts).map_err(&e)?;
         // A 1/sqrt(t) guide through the reference's first point: an unbiased Monte Carlo
         // estimator's error falls along it.
         if let Some(r) = series.iter().find(|s| s.name.to_lowercase().contains("reference")) {
@@ -181,7 +251,7 @@ mod tests {
     use super::*;
 
     fn series(name: &str, colour: RGBColor, pts: &[(f64, f64)]) -> Series {
-        Series { name: name.into(), colour, points: pts.iter().map(|&(s, e)| (Point { seconds: s, error: e }, format!("{s} s"))).collect() }
+        Series { name: name.into(), colour, points: pts.iter().map(|&(s, e)| (Point { seconds: s, error: e }, format!("{s} s"))).collect(), labelled: true }
     }
 
     #[test]
