@@ -38,7 +38,7 @@ fn measure(c: &serde_json::Value, key: &str) -> f64 {
     c[key].as_f64().unwrap()
 }
 
-/// Measured: block 0.32 %, pixel 1.1 % (reference noise 0.06 % / 0.34 %).
+/// Measured: block 0.23 %, pixel 1.0 % (reference noise 0.06 % / 0.34 %).
 #[test]
 fn cornell_clear_matches_the_path_tracer() {
     let d = tempdir("accuracy-clear");
@@ -46,7 +46,7 @@ fn cornell_clear_matches_the_path_tracer() {
     assert!(measure(&c, "block_rel_mae") <= 0.01 && measure(&c, "pixel_rel_mae") <= 0.02, "{c}");
 }
 
-/// Measured: block 0.41 %, pixel 1.3 % (reference noise 0.08 % / 0.52 %).
+/// Measured: block 0.31 %, pixel 1.2 % (reference noise 0.08 % / 0.52 %).
 #[test]
 fn cornell_thick_block_matches_the_path_tracer() {
     let d = tempdir("accuracy-thick-block");
@@ -54,7 +54,7 @@ fn cornell_thick_block_matches_the_path_tracer() {
     assert!(measure(&c, "block_rel_mae") <= 0.01 && measure(&c, "pixel_rel_mae") <= 0.02, "{c}");
 }
 
-/// Measured: block 0.58 % (reference noise 0.33 %). The pixel relMAE (3.1 %) is the reference's
+/// Measured: block 0.55 % (reference noise 0.33 %). The pixel relMAE (3.0 %) is the reference's
 /// own 2.5 % pixel noise plus ours: its bound is the reference's noise plus 2 %.
 #[test]
 fn cornell_fog_matches_the_path_tracer() {

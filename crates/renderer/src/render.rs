@@ -109,6 +109,8 @@ pub struct Rendered {
 
 /// The id of what a camera sample saw: the scene surface hit, or [`MISS`].
 const MISS: u32 = u32::MAX;
+/// The id of a pixel whose samples saw different things.
+const MIXED: u32 = u32::MAX - 2;
 
 /// Everything that does not depend on the camera: the BVH and the radiosity field. Build it once
 /// per run and render any number of frames with it.
@@ -278,84 +280,128 @@ impl Renderer {
         })?;
         let nb = self.bands();
         let (w, h) = (cam.width as usize, cam.height as usize);
-        let _ = h;
         let n = self.sampling.samples_per_axis;
         let m = self.sampling.edge_samples_per_axis;
-        let k = self.sampling.light_samples as usize;
-        let km = self.sampling.medium_samples as usize;
-        let stride = k.max(km) as u32;
         let mut pixels = vec![0f32; w * h * nb];
         let mut errs = vec![0f32; w * h * nb];
-        let counts: Vec<(u64, u64)> = pixels
-            .par_chunks_mut(w * nb)
-            .zip(errs.par_chunks_mut(w * nb))
-            .enumerate()
-            .map(|(j, (row, erow))| {
-                let mut s = Scratch::new(nb);
-                let mut hs = self.hybrid.as_ref().map(|_| HybridScratch::new(nb, k, km));
-                let mut sample = vec![0.0; nb];
-                let mut pixel = vec![0.0; nb];
-                let mut var = vec![0.0; nb];
-                let (mut rays, mut edges) = (0u64, 0u64);
-                for i in 0..w {
-                    let smp = RowSampler::new(0x7a6f_6e61_6c00 ^ self.sampling.seed.wrapping_mul(0x9e37_79b9_7f4a_7c15), (j * w + i) as u64);
-                    let mut shade = |per: u32, pixel: &mut [f64], var: &mut [f64]| -> bool {
-                        pixel.fill(0.0);
-                        var.fill(0.0);
-                        let mut first = None;
-                        let mut mixed = false;
-                        for b in 0..per {
-                            for a in 0..per {
-                                let (u, v) = cam.sample_uv(i as u32, j as u32, a, b, per);
-                                let ray = cam.ray(u, v);
-                                let id = match (&self.hybrid, hs.as_mut()) {
-                                    (Some(hy), Some(hs)) => {
-                                        let q = b * per + a;
-                                        let hit = hy.radiance(&self.tracer, &ray, &smp, q * stride, &mut sample, hs);
-                                        add_variance(&hs.contrib, k, nb, var);
-                                        add_variance(&hs.contrib_medium, km, nb, var);
-                                        self.seen_id(hit)
-                                    }
-                                    _ => self.radiance_with(&ray, &mut sample, &mut s),
-                                };
-                                mixed |= first.is_some_and(|f| f != id);
-                                first.get_or_insert(id);
-                                for (p, x) in pixel.iter_mut().zip(&sample) {
-                                    *p += x;
-                                }
-                            }
-                        }
-                        let inv = 1.0 / (per * per) as f64;
-                        for p in pixel.iter_mut() {
-                            *p *= inv;
-                        }
-                        for v in var.iter_mut() {
-                            *v *= inv * inv;
-                        }
-                        mixed
-                    };
-                    let mut mixed = shade(n, &mut pixel, &mut var);
-                    rays += (n * n) as u64;
-                    if mixed && m > n {
-                        mixed = shade(m, &mut pixel, &mut var);
-                        let _ = mixed;
-                        rays += (m * m) as u64;
-                        edges += 1;
+        let mut ids = vec![0u32; w * h];
+        // Pass 1: n x n samples at the strata centres; what each pixel saw.
+        pixels.par_chunks_mut(w * nb).zip(errs.par_chunks_mut(w * nb)).zip(ids.par_chunks_mut(w)).enumerate().for_each(|(j, ((row, erow), irow))| {
+            let mut ps = PixelScratch::new(self, nb);
+            for i in 0..w {
+                let (id, mixed) = self.shade_pixel(&cam, i, j, n, false, &mut ps);
+                irow[i] = if mixed { MIXED } else { id };
+                ps.store(i, nb, row, erow);
+            }
+        });
+        // Pass 2: pixels whose samples saw different things, or that saw something else than a
+        // neighbour (an edge that passes between the samples), again with m x m jittered samples.
+        let mut edge_pixels = 0u64;
+        if m > n {
+            let ids = &ids;
+            let edge = |i: usize, j: usize| {
+                let id = ids[j * w + i];
+                id == MIXED || (i > 0 && ids[j * w + i - 1] != id) || (i + 1 < w && ids[j * w + i + 1] != id) || (j > 0 && ids[(j - 1) * w + i] != id) || (j + 1 < h && ids[(j + 1) * w + i] != id)
+            };
+            edge_pixels = pixels
+                .par_chunks_mut(w * nb)
+                .zip(errs.par_chunks_mut(w * nb))
+                .enumerate()
+                .map(|(j, (row, erow))| {
+                    let mut ps = PixelScratch::new(self, nb);
+                    let mut count = 0u64;
+                    for i in (0..w).filter(|&i| edge(i, j)) {
+                        self.shade_pixel(&cam, i, j, m, true, &mut ps);
+                        ps.store(i, nb, row, erow);
+                        count += 1;
                     }
-                    for (o, p) in row[i * nb..(i + 1) * nb].iter_mut().zip(&pixel) {
-                        *o = *p as f32;
-                    }
-                    for (o, v) in erow[i * nb..(i + 1) * nb].iter_mut().zip(&var) {
-                        *o = v.sqrt() as f32;
-                    }
-                }
-                (rays, edges)
-            })
-            .collect();
-        let (camera_rays, edge_pixels) = counts.iter().fold((0, 0), |a, c| (a.0 + c.0, a.1 + c.1));
+                    count
+                })
+                .sum();
+        }
+        let camera_rays = (w * h) as u64 * (n * n) as u64 + edge_pixels * (m * m) as u64;
         let frame = Frame { width: cam.width, height: cam.height, bands: nb, pixels };
         let stderr = self.hybrid.as_ref().map(|_| Frame { width: cam.width, height: cam.height, bands: nb, pixels: errs });
         Ok(Rendered { frame, stderr, camera_rays, edge_pixels })
+    }
+
+    /// Shades pixel `(i, j)` with `per x per` samples (strata centres, or with `jitter` the
+    /// pixel's own Owen-scrambled Sobol' positions, an unbiased coverage estimate where the
+    /// centres would give every pixel along a straight edge the same fractional coverage) into
+    /// `ps.pixel` and `ps.var`. Returns the id the first sample saw and whether the samples
+    /// disagreed.
+    fn shade_pixel(&self, cam: &PinholeCamera, i: usize, j: usize, per: u32, jitter: bool, ps: &mut PixelScratch) -> (u32, bool) {
+        let nb = self.bands();
+        let k = self.sampling.light_samples as usize;
+        let km = self.sampling.medium_samples as usize;
+        let stride = k.max(km) as u32;
+        let pix = (j * cam.width as usize + i) as u64;
+        let smp = RowSampler::new(0x7a6f_6e61_6c00 ^ self.sampling.seed.wrapping_mul(0x9e37_79b9_7f4a_7c15), pix);
+        let edge_smp = RowSampler::new(0x6564_6765 ^ self.sampling.seed, pix);
+        ps.pixel.fill(0.0);
+        ps.var.fill(0.0);
+        let (mut first, mut mixed) = (None, false);
+        for b in 0..per {
+            for a in 0..per {
+                let q = b * per + a;
+                let (u, v) = if jitter {
+                    ((i as f64 + edge_smp.get(q, 0)) / cam.width as f64, (j as f64 + edge_smp.get(q, 1)) / cam.height as f64)
+                } else {
+                    cam.sample_uv(i as u32, j as u32, a, b, per)
+                };
+                let ray = cam.ray(u, v);
+                let id = match (&self.hybrid, ps.hybrid.as_mut()) {
+                    (Some(hy), Some(hs)) => {
+                        let hit = hy.radiance(&self.tracer, &ray, &smp, q * stride, &mut ps.sample, hs);
+                        add_variance(&hs.contrib, k, nb, &mut ps.var);
+                        add_variance(&hs.contrib_medium, km, nb, &mut ps.var);
+                        self.seen_id(hit)
+                    }
+                    _ => self.radiance_with(&ray, &mut ps.sample, &mut ps.scratch),
+                };
+                mixed |= first.is_some_and(|f| f != id);
+                first.get_or_insert(id);
+                for (p, x) in ps.pixel.iter_mut().zip(&ps.sample) {
+                    *p += x;
+                }
+            }
+        }
+        let inv = 1.0 / (per * per) as f64;
+        ps.pixel.iter_mut().for_each(|p| *p *= inv);
+        ps.var.iter_mut().for_each(|v| *v *= inv * inv);
+        (first.unwrap_or(MISS), mixed)
+    }
+}
+
+/// A pixel's working storage, one per row task.
+struct PixelScratch {
+    scratch: Scratch,
+    hybrid: Option<HybridScratch>,
+    sample: Vec<f64>,
+    pixel: Vec<f64>,
+    var: Vec<f64>,
+}
+
+impl PixelScratch {
+    fn new(r: &Renderer, nb: usize) -> Self {
+        let s = &r.sampling;
+        PixelScratch {
+            scratch: Scratch::new(nb),
+            hybrid: r.hybrid.as_ref().map(|_| HybridScratch::new(nb, s.light_samples as usize, s.medium_samples as usize)),
+            sample: vec![0.0; nb],
+            pixel: vec![0.0; nb],
+            var: vec![0.0; nb],
+        }
+    }
+
+    /// Writes the shaded pixel `i` of a row (value and standard error).
+    fn store(&self, i: usize, nb: usize, row: &mut [f32], erow: &mut [f32]) {
+        for (o, p) in row[i * nb..(i + 1) * nb].iter_mut().zip(&self.pixel) {
+            *o = *p as f32;
+        }
+        for (o, v) in erow[i * nb..(i + 1) * nb].iter_mut().zip(&self.var) {
+            *o = v.sqrt() as f32;
+        }
     }
 }
 
