@@ -20,7 +20,8 @@ fn pipeline_vs_reference(dir: &Path, name: &str) -> serde_json::Value {
     let s = scene.to_str().unwrap();
     run_ok(dir, "zonal-voxelize", &["--scene", s, "-o", "elements.zel", "--quiet"]);
     run_ok(dir, "zonal-formfactors", &["--scene", s, "--elements", "elements.zel", "-o", "factors.zff", "--quiet"]);
-    for b in ["R", "G", "B"] {
+    let bands: Vec<String> = v["bands"].as_array().unwrap().iter().map(|b| b["name"].as_str().unwrap().to_string()).collect();
+    for b in &bands {
         run_ok(dir, "zonal-solve", &["--scene", s, "--elements", "elements.zel", "--factors", "factors.zff", "--band", b, "-o", &format!("solution-{b}.zsol"), "--quiet"]);
     }
     run_ok(dir, "zonal-render", &["--scene", s, "--elements", "elements.zel", "--solutions", ".", "--images", "images", "--report", "images/main.report.json", "--cameras", "main.json", "--quiet"]);
@@ -62,5 +63,18 @@ fn cornell_fog_matches_the_path_tracer() {
     let c = pipeline_vs_reference(d.path(), "cornell-fog");
     let ref_pixel_noise = c["noise"]["pixel_rel_mae"].as_f64().unwrap();
     assert!(measure(&c, "block_rel_mae") <= 0.01, "{c}");
+    assert!(measure(&c, "pixel_rel_mae") <= ref_pixel_noise + 0.02, "{c}");
+}
+
+/// Measured: block 1.88 %, pixel 4.3 % (reference noise 0.40 % / 3.1 %), zones at the cache's own
+/// 0.05 m voxels. Limits: block 2 %; pixel: the reference's noise plus 2 %. (At 0.1 m zones the
+/// camera still sees the 0.05 m detail, but the solve's zone-averaged smoke and flame send about
+/// 5 % too much light to the walls: block 5.1 %.)
+#[test]
+fn blender_fire_matches_the_path_tracer() {
+    let d = tempdir("accuracy-fire");
+    let c = pipeline_vs_reference(d.path(), "blender-fire");
+    let ref_pixel_noise = c["noise"]["pixel_rel_mae"].as_f64().unwrap();
+    assert!(measure(&c, "block_rel_mae") <= 0.02, "{c}");
     assert!(measure(&c, "pixel_rel_mae") <= ref_pixel_noise + 0.02, "{c}");
 }
