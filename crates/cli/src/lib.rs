@@ -90,3 +90,22 @@ pub fn touch(path: &std::path::Path) -> std::io::Result<()> {
 pub fn writer(tool: &str) -> String {
     format!("{tool} {}", env!("CARGO_PKG_VERSION"))
 }
+
+/// Runs the tool `exe` with `args` (plus `--quiet` when `quiet`), waiting for it; returns its
+/// wall-clock seconds, or an error with its command line and stderr when it fails. The drivers
+/// (zonal-study, the benchmarks) time the real tools through this.
+pub fn run_timed(exe: &std::path::Path, args: &[&str], quiet: bool) -> anyhow::Result<f64> {
+    use anyhow::Context;
+    let mut all: Vec<&str> = args.to_vec();
+    if quiet {
+        all.push("--quiet");
+    }
+    let t0 = std::time::Instant::now();
+    let o = std::process::Command::new(exe).args(&all).output().with_context(|| format!("cannot start {}", exe.display()))?;
+    let secs = t0.elapsed().as_secs_f64();
+    if !o.status.success() {
+        let name = exe.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
+        anyhow::bail!("{name} {} failed ({}):\n{}", all.join(" "), o.status, String::from_utf8_lossy(&o.stderr).trim_end());
+    }
+    Ok(secs)
+}

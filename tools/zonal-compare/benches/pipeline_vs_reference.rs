@@ -17,10 +17,9 @@
 //!   it); default `tests/data/reference/<scene>/main/0000.exr`. Without it the bench prints a
 //!   `skipped` line and exits 0.
 //! - `ZONAL_BENCH_N0`: the short reference run's spp (default 64).
-use anyhow::{bail, ensure, Context, Result};
+use anyhow::{ensure, Context, Result};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::time::Instant;
 use zonal_compare::metrics::{compare, Image};
 
@@ -58,16 +57,7 @@ struct Tools {
 impl Tools {
     /// Runs tool `name` with `args` and `--quiet`, returning its wall-clock seconds.
     fn run(&self, name: &str, args: &[&str]) -> Result<f64> {
-        let exe = self.dir.join(name);
-        let mut all: Vec<&str> = args.to_vec();
-        all.push("--quiet");
-        let t0 = Instant::now();
-        let o = Command::new(&exe).args(&all).output().with_context(|| format!("cannot start {}", exe.display()))?;
-        let secs = t0.elapsed().as_secs_f64();
-        if !o.status.success() {
-            bail!("{name} {} failed ({}):\n{}", all.join(" "), o.status, String::from_utf8_lossy(&o.stderr).trim_end());
-        }
-        Ok(secs)
+        zonal_cli::run_timed(&self.dir.join(name), args, true)
     }
 }
 

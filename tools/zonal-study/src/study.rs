@@ -7,8 +7,6 @@ use zonal_compare::metrics::{compare, Image};
 use anyhow::{bail, Context};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
-use std::process::Command;
-use std::time::Instant;
 
 /// Block size (pixels) of the block relMAE, as zonal-compare's default.
 pub const BLOCK: usize = 8;
@@ -139,17 +137,7 @@ impl Tools {
         if !exe.exists() {
             bail!("{} is not built: run `cargo build --release --workspace --bins` (zonal-study runs the tools beside it)", exe.display());
         }
-        let mut all: Vec<&str> = args.to_vec();
-        if self.quiet {
-            all.push("--quiet");
-        }
-        let t0 = Instant::now();
-        let o = Command::new(&exe).args(&all).output().with_context(|| format!("cannot start {}", exe.display()))?;
-        let secs = t0.elapsed().as_secs_f64();
-        if !o.status.success() {
-            bail!("{name} {} failed ({}):\n{}", all.join(" "), o.status, String::from_utf8_lossy(&o.stderr).trim_end());
-        }
-        Ok(secs)
+        zonal_cli::run_timed(&exe, args, self.quiet)
     }
 }
 
