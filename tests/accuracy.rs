@@ -64,6 +64,26 @@ fn cornell_fog_matches_the_path_tracer() {
     let ref_pixel_noise = c["noise"]["pixel_rel_mae"].as_f64().unwrap();
     assert!(measure(&c, "block_rel_mae") <= 0.01, "{c}");
     assert!(measure(&c, "pixel_rel_mae") <= ref_pixel_noise + 0.02, "{c}");
+
+    // The render's own noise: the same solve rendered with another light-sample seed. Two
+    // independent images differ by sqrt(2) times the noise of one: it must add less than 0.3 %
+    // block error (measured 0.22 % between the two, 0.15 % each), and the per-pixel standard
+    // error the render reports must not understate it (it is an upper estimate).
+    let dir = d.path();
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(root().join("scenes/cornell-fog.json")).unwrap()).unwrap();
+    v["discretisation"]["render"] = serde_json::json!({"seed": 1});
+    for key in ["camera_paths"] {
+        v[key] = serde_json::json!([]);
+    }
+    std::fs::write(dir.join("seed1.json"), v.to_string()).unwrap();
+    run_ok(dir, "zonal-render", &["--scene", "seed1.json", "--elements", "elements.zel", "--solutions", ".", "--images", "seed1", "--report", "seed1/main.report.json", "--cameras", "main.json", "--quiet"]);
+    run_ok(dir, "zonal-compare", &["seed1/main/0000.exr", "images/main/0000.exr", "--stderr", "images/main/0000.stderr.exr", "--json", "seeds.json", "--quiet"]);
+    let s = read_json(&dir.join("seeds.json"));
+    let between = measure(&s, "block_rel_mae");
+    let predicted = s["noise"]["block_rel_mae"].as_f64().unwrap();
+    eprintln!("cornell-fog render noise: two seeds differ by {:.3} % block relMAE; the stderr image predicts {:.3} % for one", 100.0 * between, 100.0 * predicted);
+    assert!(between > 0.0 && between / 2f64.sqrt() < 0.003, "{s}");
+    assert!(predicted >= between / 2f64.sqrt(), "{s}");
 }
 
 /// Measured: block 1.88 %, pixel 4.3 % (reference noise 0.40 % / 3.1 %), zones at the cache's own
