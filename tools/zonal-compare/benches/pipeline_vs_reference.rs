@@ -3,7 +3,9 @@
 //! block relMAE `eps_z` on frame 0 (= the scene's main camera) against the committed converged
 //! reference; then zonal-reference on frame 0 alone at a short `n0` spp, whose standard-error
 //! image predicts its own block relMAE `e0`. The reference is unbiased with standard error
-//! ~ 1/sqrt(spp), so it reaches `eps_z` at `n* = n0 (e0 / eps_z)^2` spp; a `4 n0` run checks the
+//! ~ 1/sqrt(spp); against the same converged reference (whose own block noise `f` adds in
+//! quadrature) it shows `eps_z` at `n* = n0 (e0 / sqrt(eps_z^2 - f^2))^2` spp (`n_star_vs_truth
+//! = n0 (e0 / eps_z)^2` is the conservative variant, `ratio_vs_truth`); a `4 n0` run checks the
 //! scaling (predicted errors in the ratio ~2). Its cost per spp per frame (start-up taken out, from
 //! 2-spp runs) times `n*` times 60 frames plus its start-up once is the reference's time for the
 //! path at our error. Prints JSON lines (what they mean: tools/zonal-compare/README.md); asserts
@@ -216,18 +218,29 @@ fn main() -> Result<()> {
     let per_spp = (t_n0 - startup_2spp) / (n0 - 2) as f64;
     let per_spp_4n0 = (t_4n0 - startup_2spp) / (4 * n0 - 2) as f64;
     let startup = startup_2spp - 2.0 * per_spp;
-    let n_star = n0 as f64 * (e0 / eps_z).powi(2);
+    // Equal error on the same yardstick: both images judged against the converged reference,
+    // whose own noise f adds in quadrature to a run's (independent Gaussian block means: checked
+    // by `quadrature_check_*`), so the reference's run shows eps_z against it at
+    // e(n) = sqrt(eps_z^2 - f^2). `n_star_vs_truth` instead asks the reference's error against
+    // the truth to reach our error against the noisy reference: conservative (our error keeps the
+    // floor f, the reference's does not).
+    let n_star_vs_truth = n0 as f64 * (e0 / eps_z).powi(2);
+    let e_same = (eps_z * eps_z - truth_noise * truth_noise).max(0.0).sqrt();
+    let n_star = if e_same > 0.0 { n0 as f64 * (e0 / e_same).powi(2) } else { f64::INFINITY };
+    let quad = |e: f64| (e * e + truth_noise * truth_noise).sqrt();
     line("reference", &scene_name, json!({"frame": 0, "n0": n0, "runs": runs.iter().map(|&(spp, t, pr, me)| json!({"spp": spp, "seconds": r4(t),
             "predicted_block_rel_mae": r4(pr), "measured_block_rel_mae_vs_converged": r4(me)})).collect::<Vec<_>>(),
         "startup_2spp_s_median": r4(startup_2spp), "startup_runs": STARTUP_RUNS, "startup_s": r4(startup),
         "e0": r4(e0), "e0_measured_vs_converged": r4(e0_measured), "measured_over_predicted_n0": r4(e0_measured / e0),
         "prediction_ratio_n0_over_4n0": r4(e0 / e4), "measured_ratio_n0_over_4n0": r4(e0_measured / e4_measured),
         "s_per_spp_per_frame": r4(per_spp), "s_per_spp_per_frame_from_4n0": r4(per_spp_4n0),
-        "n_star": r4(n_star)}));
+        "quadrature_check_n0": r4(e0_measured / quad(e0)), "quadrature_check_4n0": r4(e4_measured / quad(e4)),
+        "n_star": r4(n_star), "n_star_vs_truth": r4(n_star_vs_truth)}));
 
     // 4. Equal error, the whole path and per frame.
     let ref_frame = per_spp * n_star;
     let ref_total = ref_frame * n_frames as f64 + startup;
+    let ref_total_vs_truth = per_spp * n_star_vs_truth * n_frames as f64 + startup;
     let our_frame = t_render / n_frames as f64;
     // Frames at which both cost the same (ours has the larger one-time cost): null if the
     // reference's frame is not dearer than ours.
@@ -236,6 +249,7 @@ fn main() -> Result<()> {
     let break_even_error = if total > startup { e0 * (per_spp * n0 as f64 * n_frames as f64 / (total - startup)).sqrt() } else { f64::NAN };
     line("equal_error", &scene_name, json!({"eps_z": r4(eps_z), "n_star": r4(n_star), "frames": n_frames,
         "reference_time_s": r4(ref_total), "our_total_s": r4(total), "ratio": r4(ref_total / total),
+        "n_star_vs_truth": r4(n_star_vs_truth), "ratio_vs_truth": r4(ref_total_vs_truth / total),
         "reference_s_per_frame": r4(ref_frame), "render_s_per_frame": r4(our_frame), "ratio_per_frame": r4(ref_frame / our_frame),
         "our_setup_s": r4(setup), "reference_startup_s": r4(startup),
         "break_even_frames": r4(break_even_frames), "break_even_block_rel_mae": r4(break_even_error),
