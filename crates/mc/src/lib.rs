@@ -1,7 +1,7 @@
 //! `zonal-mc`: an unbiased Monte Carlo volumetric path tracer over the same patches the zonal
 //! pipeline uses and the scene's media at their own resolution ([`zonal_media::FineMedium`]), so
 //! that comparing the two measures the zonal method's discretisation and estimation error, zone
-//! averaging included. [`World::new`] traces the elements' own zones instead ([`world::zone_medium`]).
+//! averaging included. [`World::new`] traces the elements' own zones instead (`FineMedium::from_zones`).
 //!
 //! Overview of types:
 //! - [`World`]: the elements, a BVH over the patches ([`zonal_trace::Tracer`]), the medium and
@@ -28,4 +28,4 @@ pub mod sampling;
 pub mod stage;
 pub mod world;
 
-pub use world::{zone_medium, BandGroup, Collision, Spec, Start, World, MAX_GROUP};
+pub use world::{BandGroup, Collision, Spec, Start, World, MAX_GROUP};

@@ -4,7 +4,7 @@
 //! [`World::with_medium`] the scene's media at their own resolution (homogeneous boxes exactly,
 //! VDB media voxel by voxel, [`FineMedium::from_scene`]; what the `zonal-reference` stage uses),
 //! with [`World::new`] the zone grid of the elements file itself (one voxel per zone,
-//! [`zone_medium`]), so that a comparison can also measure the zonal method against its own zones.
+//! [`FineMedium::from_zones`]), so that a comparison can also measure the zonal method against its own zones.
 //! Either way the medium is piecewise constant, and free-flight distances are sampled by
 //! **regular tracking**: [`FineMedium::walk`] gives the intervals of constant coefficients in
 //! order (3D-DDA through voxel grids, the analytic chord through boxes), optical depth is
@@ -42,7 +42,7 @@
 use crate::rng::Rng;
 use crate::sampling::{cosine_hemisphere, triangle_point, uniform_sphere};
 use std::f64::consts::PI;
-use zonal_core::{DVec3, Elements, Ray, VACUUM};
+use zonal_core::{DVec3, Elements, Ray};
 use zonal_media::FineMedium;
 use zonal_trace::{Hit, Tracer};
 
@@ -95,24 +95,6 @@ pub struct Collision {
     pub emission: Spec,
 }
 
-/// The zone grid of `e` as a [`FineMedium`]: one voxel per zone with the zone's Kt, albedo and
-/// emission, vacuum cells empty. Tracing it is tracing the zones.
-pub fn zone_medium(e: &Elements) -> FineMedium {
-    let nb = e.band_count();
-    let Some(grid) = e.grid else { return FineMedium::empty(nb) };
-    let cells = grid.cell_count();
-    let (mut kt, mut al, mut em) = (vec![0.0; cells * nb], vec![0.0; cells * nb], vec![0.0; cells * nb]);
-    for (c, &k) in e.cell_zone.iter().enumerate() {
-        if k != VACUUM {
-            let k = k as usize;
-            kt[c * nb..(c + 1) * nb].copy_from_slice(&e.zone_kt[k * nb..(k + 1) * nb]);
-            al[c * nb..(c + 1) * nb].copy_from_slice(&e.zone_albedo[k * nb..(k + 1) * nb]);
-            em[c * nb..(c + 1) * nb].copy_from_slice(&e.zone_emission[k * nb..(k + 1) * nb]);
-        }
-    }
-    FineMedium::from_voxels(nb, grid, kt, al, em)
-}
-
 /// Scene, BVH, medium and band groups: everything a path needs, shared read-only by all threads.
 pub struct World {
     /// The elements traced (patches; the zones for element radiosities).
@@ -144,9 +126,9 @@ impl Start {
 }
 
 impl World {
-    /// Prepares `elements` for tracing with their own zones as the medium ([`zone_medium`]).
+    /// Prepares `elements` for tracing with their own zones as the medium ([`FineMedium::from_zones`]).
     pub fn new(elements: Elements) -> World {
-        let medium = zone_medium(&elements);
+        let medium = FineMedium::from_zones(&elements);
         World::with_medium(elements, medium)
     }
 

@@ -2,6 +2,7 @@
 //! times 4 plus a stated bias bound (0 where the estimator is unbiased for the exact scene).
 
 use super::*;
+use zonal_core::VACUUM;
 use crate::closed;
 use zonal_core::ZoneGrid;
 use zonal_media::FineMedium;

@@ -292,6 +292,25 @@ impl FineMedium {
             .sum()
     }
 
+    /// The zone grid of `e` as a fine medium: one voxel per zone with the zone's Kt, albedo and
+    /// emission, vacuum cells empty. Tracing it is tracing the zones (tests, and element sets
+    /// built without a scene).
+    pub fn from_zones(e: &zonal_core::Elements) -> FineMedium {
+        let nb = e.band_count();
+        let Some(grid) = e.grid else { return FineMedium::empty(nb) };
+        let cells = grid.cell_count();
+        let (mut kt, mut al, mut em) = (vec![0.0; cells * nb], vec![0.0; cells * nb], vec![0.0; cells * nb]);
+        for (c, &k) in e.cell_zone.iter().enumerate() {
+            if k != zonal_core::VACUUM {
+                let k = k as usize;
+                kt[c * nb..(c + 1) * nb].copy_from_slice(&e.zone_kt[k * nb..(k + 1) * nb]);
+                al[c * nb..(c + 1) * nb].copy_from_slice(&e.zone_albedo[k * nb..(k + 1) * nb]);
+                em[c * nb..(c + 1) * nb].copy_from_slice(&e.zone_emission[k * nb..(k + 1) * nb]);
+            }
+        }
+        FineMedium::from_voxels(nb, grid, kt, al, em)
+    }
+
     /// Cells of all voxel grids, vacuum included (what the dense index costs: 4 bytes each).
     pub fn cell_count(&self) -> u64 {
         self.pieces.iter().map(|p| if let Shape::Grid { index, .. } = &p.shape { index.len() as u64 } else { 0 }).sum()

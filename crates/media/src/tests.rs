@@ -226,7 +226,11 @@ const TURN: &str = r#"{"origin": [-1,0,1], "x_axis": [1,0,0], "y_axis": [0,0,-1]
 
 #[test]
 fn vdb_resampling_conserves_the_kt_integral_and_places_the_domain() {
-    let s = LoadedScene::load(&repo().join("scenes/blender-fire.json")).unwrap();
+    // The shipped scene at 0.1 m zones (two voxels a zone: resampling, not a copy).
+    let p = repo().join("scenes/blender-fire.json");
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    v["discretisation"]["zone_size"] = 0.1.into();
+    let s = LoadedScene::from_str(&p, &v.to_string()).unwrap();
     let (e, st) = build_ok(&s);
     // The integral of Kt dV over the kept voxels, computed here from the grid directly.
     let mut f = VdbFile::open(&repo().join("scenes/data/fire_zip_full_f030.vdb")).unwrap();

@@ -231,22 +231,6 @@ pub fn openness(e: &Elements, tracer: &Tracer) -> Vec<f64> {
         .collect()
 }
 
-/// A fine medium equal to the zone grid (zone coefficients per cell): for element sets built
-/// without a scene (tests, benchmarks).
-pub fn medium_from_zones(e: &Elements) -> FineMedium {
-    let nb = e.band_count();
-    let Some(grid) = e.grid else { return FineMedium::empty(nb) };
-    let cells = grid.cell_count();
-    let (mut kt, mut albedo, mut emission) = (vec![0.0; cells * nb], vec![0.0; cells * nb], vec![0.0; cells * nb]);
-    for (k, &cell) in e.zone_cell.iter().enumerate() {
-        let c = cell as usize;
-        kt[c * nb..(c + 1) * nb].copy_from_slice(&e.zone_kt[k * nb..(k + 1) * nb]);
-        albedo[c * nb..(c + 1) * nb].copy_from_slice(&e.zone_albedo[k * nb..(k + 1) * nb]);
-        emission[c * nb..(c + 1) * nb].copy_from_slice(&e.zone_emission[k * nb..(k + 1) * nb]);
-    }
-    FineMedium::from_voxels(nb, grid, kt, albedo, emission)
-}
-
 /// Everything the hybrid mode needs besides the BVH.
 pub struct Hybrid {
     /// The emitters.
@@ -723,7 +707,7 @@ mod constant_field_tests {
             let b = |band: usize| [2.0, 3.0, 5.0][band];
             let rad = radiosity_from(&e, |_, band, _| b(band), |_, band, _| b(band));
             let rest = radiosity_from(&e, |_, band, _| 2.0 * b(band), |_, band, _| 2.0 * b(band));
-            let r = Renderer::hybrid(&e, &rad, &rest, medium_from_zones(&e), Sampling { samples_per_axis: 2, edge_samples_per_axis: 4, light_samples: 2, medium_samples: 2, seed: 0 }).unwrap();
+            let r = Renderer::hybrid(&e, &rad, &rest, FineMedium::from_zones(&e), Sampling { samples_per_axis: 2, edge_samples_per_axis: 4, light_samples: 2, medium_samples: 2, seed: 0 }).unwrap();
             assert!(r.hybrid_parts().unwrap().lights.is_empty());
             let cam = Camera { name: "c".into(), eye: [0.5, 0.5, 2.2], look_at: [0.5, 0.5, 0.5], up: [0.0, 1.0, 0.0], vfov_deg: 40.0, width: 40, height: 40 };
             let f = r.render(&cam).unwrap();
