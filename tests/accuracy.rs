@@ -27,6 +27,11 @@ fn pipeline_vs_reference(dir: &Path, name: &str) -> serde_json::Value {
     run_ok(dir, "zonal-render", &["--scene", s, "--elements", "elements.zel", "--solutions", ".", "--images", "images", "--report", "images/main.report.json", "--cameras", "main.json", "--quiet"]);
     let rep = read_json(&dir.join("images/main.report.json"));
     assert_eq!(rep["mode"], "hybrid");
+    // 2 x 2 rays a pixel, and 6 x 6 more for every edge pixel (the room's edges, the light).
+    let px = v["cameras"][0]["width"].as_u64().unwrap() * v["cameras"][0]["height"].as_u64().unwrap();
+    let edges = rep["edge_pixels"].as_u64().unwrap();
+    assert!(edges > 0 && edges < px / 4, "{edges} edge pixels of {px}");
+    assert_eq!(rep["rays"].as_u64().unwrap(), 4 * px + 36 * edges);
     let reference = root().join(format!("tests/data/reference/{name}/main/0000.exr"));
     let stderr = root().join(format!("tests/data/reference/{name}/main/0000.stderr.exr"));
     run_ok(dir, "zonal-compare", &["images/main/0000.exr", reference.to_str().unwrap(), "--stderr", stderr.to_str().unwrap(), "--json", "compare.json", "--quiet"]);

@@ -90,7 +90,9 @@ fn render_hand_solutions_layout_report_and_skips() {
     let mut scene = small_cornell(d, 16, 16);
     // Hand-made radiosities are shown as they are by `smooth` (the hybrid mode would recompute
     // the direct light they leave out).
-    scene["discretisation"]["render"] = serde_json::json!({"mode": "smooth"});
+    // No edge refinement: at 16 px the light covers no whole pixel, and only the strata centres
+    // (all four on the light) show its radiance unmixed.
+    scene["discretisation"]["render"] = serde_json::json!({"mode": "smooth", "edge_samples_per_axis": 0});
     write_scene(d, &scene);
     run_ok(d, "zonal-voxelize", &["--scene", "scene.json", "-o", "elements.zel", "--quiet"]);
     hand_solutions(d, 1.0);
@@ -111,10 +113,9 @@ fn render_hand_solutions_layout_report_and_skips() {
     assert_eq!(rep["frames"], 4);
     assert_eq!(rep["frames_rendered"], 4);
     assert_eq!(rep["pixels"], 4 * 16 * 16);
-    // Default samples_per_axis 2: 4 rays per pixel, and 6 x 6 more for each edge pixel.
-    let edges = rep["edge_pixels"].as_u64().unwrap();
-    assert!(edges > 0 && edges < 4 * 16 * 16 / 2, "{edges}");
-    assert_eq!(rep["rays"].as_u64().unwrap(), 4 * 4 * 16 * 16 + 36 * edges);
+    // Default samples_per_axis 2: 4 rays per pixel (edge refinement is off in this scene).
+    assert_eq!(rep["edge_pixels"].as_u64(), Some(0));
+    assert_eq!(rep["rays"].as_u64().unwrap(), 4 * 4 * 16 * 16);
     assert!(rep["mpix_per_second"].as_f64().unwrap() > 0.0);
     assert!(rep["seconds"].as_f64().unwrap() > 0.0);
     assert_eq!(rep["mode"], "smooth");
@@ -205,10 +206,15 @@ fn render_refuses_solutions_that_do_not_fit() {
 fn cornell_clear_through_the_real_pipeline() {
     let dir = tempdir("render-pipeline");
     let d = dir.path();
-    small_cornell(d, 32, 32);
+    let mut s = small_cornell(d, 32, 32);
+    // No edge refinement: at 32 px the light (1.5 px tall) covers hardly any whole pixel, and only
+    // the strata centres (all four on the light) show its radiance unmixed.
+    s["discretisation"]["render"] = serde_json::json!({"edge_samples_per_axis": 0});
+    write_scene(d, &s);
     pipeline_image(d);
     let rep = read_json(&d.join("images/render.report.json"));
     assert_eq!(rep["frames_rendered"], 4);
+    assert_eq!(rep["edge_pixels"], 0);
     let st = &rep["frame_stats"]["main/0000"];
     for b in 0..3 {
         let hi = st["max"][b].as_f64().unwrap();
