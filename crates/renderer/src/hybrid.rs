@@ -718,3 +718,52 @@ mod constant_field_tests {
         }
     }
 }
+
+#[cfg(test)]
+mod openness_tests {
+    use super::*;
+    use crate::render::Sampling;
+    use crate::synthetic::{cornell, radiosity_from};
+    use crate::Renderer;
+
+    /// The ceiling above the light: the patches it covers see only its black back (openness 0),
+    /// their neighbours partly. A remainder that reaches only the open part of each patch
+    /// (`H^rest = o H`, the element average of a field H on the open part) renders as `rho H /
+    /// pi` at every visible ceiling point next to the light: hidden parts no longer darken their
+    /// neighbours. The seed's area means (weights A, values o H) would be darker there.
+    #[test]
+    fn hidden_patches_do_not_darken_their_neighbours() {
+        // 12 x 12 ceiling patches: the light's edges (x, z = 0.4, 0.6) cut through patches.
+        let e = cornell(12, 2, None);
+        let tracer = Tracer::new(&e);
+        let open = openness(&e, &tracer);
+        let ceiling: Vec<usize> = (0..e.patch_count()).filter(|&i| e.patch_surface[i] == 1).collect();
+        let hidden = ceiling.iter().filter(|&&i| open[i] < HIDDEN_BELOW).count();
+        let partial = ceiling.iter().filter(|&&i| open[i] >= HIDDEN_BELOW && open[i] < 0.999).count();
+        assert_eq!(hidden, 4, "the 2 x 2 ceiling patches wholly above the 0.2 m light");
+        assert!(partial >= 12, "{partial} partly hidden neighbours");
+        let h = 3.0;
+        let rest = radiosity_from(&e, |i, _, _| open[i] * h, |_, _, _| 0.0);
+        let rad = radiosity_from(&e, |i, b, _| e.patch_emission[i * 3 + b], |_, _, _| 0.0);
+        let r = Renderer::hybrid(&e, &rad, &rest, FineMedium::empty(3), Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 1, medium_samples: 1, seed: 0 }).unwrap();
+        let smooth = crate::Field::new(&e, &rest, zonal_scene::RenderMode::Smooth).unwrap();
+        let (mut worst, mut darker) = (0.0f64, 0.0f64);
+        // Rays straight up onto the ceiling just beside the light (x or z in 0.35..0.4 and 0.6..0.65).
+        for &(x, z) in &[(0.37, 0.5), (0.63, 0.45), (0.5, 0.36), (0.45, 0.64), (0.38, 0.38)] {
+            let mut out = [0.0; 3];
+            r.radiance(&Ray::new(DVec3::new(x, 0.5, z), DVec3::Y), &mut out);
+            for (b, o) in out.iter().enumerate() {
+                let want = [0.725, 0.71, 0.68][b] * h / PI;
+                worst = worst.max((o / want - 1.0).abs());
+            }
+            let hit = tracer.closest_hit(&Ray::new(DVec3::new(x, 0.5, z), DVec3::Y), 0.0, f64::INFINITY).unwrap();
+            let mut s = [0.0; 3];
+            smooth.surface_b(hit.patch, &hit.weights, &mut s);
+            darker = darker.max(1.0 - s[0] / h);
+        }
+        eprintln!("beside the light: hybrid off by {worst:.3}, the seed's means darker by {darker:.3}");
+        // The field was made with the same openness estimate, so the correction undoes it exactly.
+        assert!(worst < 1e-9, "hybrid beside the light: {worst}");
+        assert!(darker > 0.08, "the seed's means beside the light: {darker}");
+    }
+}
