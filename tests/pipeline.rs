@@ -109,3 +109,46 @@ fn later_stages_refuse_elements_of_an_edited_scene() {
     }
     assert!(!d.join("solution-R.zsol").exists() && !d.join("f2.zff").exists());
 }
+
+/// A factors file with 50 bytes changed inside its data (a flipped-bits copy on network storage):
+/// every consumer checks the CRC when it opens an artifact, so zonal-solve refuses it naming the
+/// file and the stage to rerun (exit 2, no solution written); `--no-verify` takes it anyway; and
+/// `make` does not take it as current: it recomputes the factors, and the pipeline finishes.
+#[test]
+fn a_corrupt_artifact_is_refused_and_remade() {
+    let tmp = crate::util::tempdir("pipeline-corrupt");
+    let d = tmp.path();
+    small_scene(d, 0.7, 1.5);
+    make(d, &[]);
+    let ff = d.join("out/factors.zff");
+    let mut bytes = std::fs::read(&ff).unwrap();
+    let data = u64::from_le_bytes(bytes[40..48].try_into().unwrap()) as usize;
+    let n = bytes.len() - data;
+    for k in 0..50u64 {
+        // A fixed scatter of positions over the data (splitmix-like steps).
+        let i = data + ((k.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 11) as usize % n);
+        bytes[i] ^= 0x5a;
+    }
+    std::fs::write(&ff, &bytes).unwrap();
+    let scene = d.join("scene.json");
+    let args = |out: &str, extra: &[&str]| {
+        let mut v: Vec<String> = ["--scene", scene.to_str().unwrap(), "--elements", d.join("out/elements.zel").to_str().unwrap(), "--factors", ff.to_str().unwrap(), "--band", "R", "-o", out, "--quiet", "--force"].iter().map(|s| s.to_string()).collect();
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+    let o = Command::new(bin("zonal-solve")).args(args(d.join("trusted-R.zsol").to_str().unwrap(), &["--no-verify"])).output().unwrap();
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("checksum"), "--no-verify still checked");
+    let o = Command::new(bin("zonal-solve")).args(args(d.join("bad-R.zsol").to_str().unwrap(), &[])).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("factors.zff") && err.contains("checksum") && err.contains("rerun zonal-formfactors"), "{err}");
+    assert!(!d.join("bad-R.zsol").exists());
+    // Moved aside, not lost.
+    assert_eq!(std::fs::read(d.join("out/factors.zff.corrupt")).unwrap(), bytes);
+    assert!(!ff.exists());
+    // make: the corrupt factors are not current, so they are made again, and everything after.
+    let log = make(d, &[]);
+    assert!(ran(&log, "zonal-formfactors"), "the corrupt factors were taken as current:\n{log}");
+    let o = Command::new(bin("zonal-inspect")).args(["--verify", ff.to_str().unwrap()]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}

@@ -346,7 +346,45 @@ impl std::fmt::Debug for Artifact {
     }
 }
 
+/// Whether the typed readers check the data CRC when they open an artifact (default on).
+static VERIFY_ON_OPEN: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
+
+/// Turns the CRC check on opening off (`--no-verify`: for a huge file the user trusts) or on.
+pub fn set_verify_on_open(on: bool) {
+    VERIFY_ON_OPEN.store(on, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// Whether the typed readers check the data CRC when they open an artifact.
+pub fn verify_on_open() -> bool {
+    VERIFY_ON_OPEN.load(std::sync::atomic::Ordering::Relaxed)
+}
+
 impl Artifact {
+    /// [`Artifact::open`], then [`Artifact::verify`] unless [`set_verify_on_open`] turned it off:
+    /// what every consumer uses, so that a flipped bit or a truncated copy is refused naming the
+    /// stage to rerun instead of being computed with.
+    ///
+    /// A file whose data fails the check is moved aside to `<file>.corrupt` (nothing is lost, and
+    /// Make, which judges by file times, then remakes it instead of taking it as current).
+    pub fn open_verified(path: &Path, expect: Option<Kind>) -> Result<Artifact, FormatError> {
+        let a = Artifact::open(path, expect)?;
+        if verify_on_open() {
+            if let Err(e) = a.verify() {
+                let kind = a.meta.kind;
+                drop(a);
+                let mut aside = path.as_os_str().to_owned();
+                aside.push(".corrupt");
+                let aside = std::path::PathBuf::from(aside);
+                let moved = match std::fs::rename(path, &aside) {
+                    Ok(()) => format!("moved aside to {}", aside.display()),
+                    Err(err) => format!("could not be moved aside ({err}): delete it"),
+                };
+                return Err(FormatError::new(path, FormatErrorKind::Corrupt { kind, detail: format!("{}; the file {moved}", e.kind) }));
+            }
+        }
+        Ok(a)
+    }
+
     /// Opens and checks `path`: magic, kind, version, byte order, length, metadata and section
     /// bounds. `expect` is the kind the caller needs (`None` accepts any kind, for inspection).
     /// Cheap: the data is mapped, not read; [`Artifact::verify`] checks the CRC.

@@ -7,6 +7,10 @@ use std::path::Path;
 /// True when `path` is a valid artifact of `kind` made from inputs hashing to `hash` (and its
 /// report exists). A stage that finds its output current does no work; it refreshes the file's
 /// time so that Make takes it as fresh.
+///
+/// A file whose data does not match its CRC is not current (it is made again), unless the CRC
+/// check is off ([`crate::container::set_verify_on_open`]).
 pub fn is_current(path: &Path, kind: Kind, hash: &InputHash) -> bool {
-    Artifact::open_current(path, kind, hash).is_ok() && crate::report::report_path(path).exists()
+    let Ok(a) = Artifact::open_current(path, kind, hash) else { return false };
+    (!crate::container::verify_on_open() || a.verify().is_ok()) && crate::report::report_path(path).exists()
 }

@@ -83,7 +83,7 @@ fn triples(v: &[f64]) -> Vec<[f64; 3]> {
 
 /// Opens `path`; when `expected` is given, refuses a file made from other inputs.
 pub fn read(path: &Path, expected: Option<&InputHash>) -> Result<ElementsFile, FormatError> {
-    let a = Artifact::open(path, Some(Kind::Elements))?;
+    let a = Artifact::open_verified(path, Some(Kind::Elements))?;
     if let Some(h) = expected {
         a.check_hash(h)?;
     }

@@ -85,7 +85,7 @@ pub struct Factors {
 impl Factors {
     /// Opens `path`; when `expected` is given, refuses a file made from other inputs.
     pub fn open(path: &Path, expected: Option<&InputHash>) -> Result<Factors, FormatError> {
-        let a = Artifact::open(path, Some(Kind::Factors))?;
+        let a = Artifact::open_verified(path, Some(Kind::Factors))?;
         if let Some(h) = expected {
             a.check_hash(h)?;
         }

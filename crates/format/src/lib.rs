@@ -31,6 +31,6 @@ pub mod solution;
 #[doc(hidden)]
 pub mod testing;
 
-pub use container::{Artifact, ArtifactWriter, Dtype, Kind, SectionInfo};
+pub use container::{set_verify_on_open, verify_on_open, Artifact, ArtifactWriter, Dtype, Kind, SectionInfo};
 pub use error::{FormatError, FormatErrorKind};
 pub use hash::{Hasher, InputHash};

@@ -64,7 +64,7 @@ pub struct Solution {
 
 /// Opens `path`; when `expected` is given, refuses a file made from other inputs.
 pub fn read(path: &Path, expected: Option<&InputHash>) -> Result<Solution, FormatError> {
-    let a = Artifact::open(path, Some(Kind::Solution))?;
+    let a = Artifact::open_verified(path, Some(Kind::Solution))?;
     if let Some(h) = expected {
         a.check_hash(h)?;
     }

@@ -31,6 +31,9 @@ enum Cmd {
         /// Hide the progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Skip the CRC check of the shards.
+        #[arg(long)]
+        no_verify: bool,
     },
 }
 
@@ -58,14 +61,23 @@ pub struct RunArgs {
     /// Hide the progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Skip the CRC check of the elements (for a huge file you trust).
+    #[arg(long)]
+    pub no_verify: bool,
 }
 
 fn main() -> std::process::ExitCode {
     zonal_cli::main_wrapper("zonal-formfactors", || {
         let cli = Cli::parse();
         match cli.cmd {
-            Some(Cmd::Merge { output, shards, quiet }) => stage::merge(&output, &shards, quiet),
-            None => stage::run(&cli.run),
+            Some(Cmd::Merge { output, shards, quiet, no_verify }) => {
+                zonal_format::set_verify_on_open(!no_verify);
+                stage::merge(&output, &shards, quiet)
+            }
+            None => {
+                zonal_format::set_verify_on_open(!cli.run.no_verify);
+                stage::run(&cli.run)
+            }
         }
     })
 }

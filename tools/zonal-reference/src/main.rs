@@ -45,11 +45,16 @@ struct Args {
     /// Elements for --radiosity: all, patches, zones, or indices and ranges A..B, comma-separated.
     #[arg(long, default_value = "all")]
     radiosity_elements: zonal_mc::stage::Selection,
+    /// Skip the CRC check of the input artifacts (for a huge file you trust; it costs one read
+    /// of each input, see README "Reliability").
+    #[arg(long)]
+    no_verify: bool,
 }
 
 fn main() -> ExitCode {
     zonal_cli::main_wrapper("zonal-reference", || {
         let a = Args::parse();
+        zonal_format::set_verify_on_open(!a.no_verify);
         zonal_mc::stage::run(&zonal_mc::stage::ReferenceArgs {
             scene: a.scene,
             elements: a.elements,

@@ -33,11 +33,16 @@ struct Args {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Skip the CRC check of the input artifacts (for a huge file you trust; it costs one read
+    /// of each input, see README "Reliability").
+    #[arg(long)]
+    no_verify: bool,
 }
 
 fn main() -> ExitCode {
     zonal_cli::main_wrapper("zonal-render", || {
         let a = Args::parse();
+        zonal_format::set_verify_on_open(!a.no_verify);
         let args = zonal_renderer::RenderArgs {
             scene: a.scene,
             elements: a.elements,

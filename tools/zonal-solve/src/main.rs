@@ -47,11 +47,16 @@ struct Args {
     /// No progress output.
     #[arg(long)]
     quiet: bool,
+    /// Skip the CRC check of the input artifacts (for a huge file you trust; it costs one read
+    /// of each input, see README "Reliability").
+    #[arg(long)]
+    no_verify: bool,
 }
 
 fn main() -> ExitCode {
     zonal_cli::main_wrapper("zonal-solve", || {
         let a = Args::parse();
+        zonal_format::set_verify_on_open(!a.no_verify);
         let method = a.method.map(|m| match m {
             MethodArg::Auto => zonal_solver::Method::Auto,
             MethodArg::GaussSeidel => zonal_solver::Method::GaussSeidel,
