@@ -152,3 +152,33 @@ fn a_corrupt_artifact_is_refused_and_remade() {
     let o = Command::new(bin("zonal-inspect")).args(["--verify", ff.to_str().unwrap()]).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+/// `--quiet` prints only warnings and errors: no `[info]` line (without it, the stages print their
+/// one-line summaries).
+#[test]
+fn quiet_stages_print_no_info_lines() {
+    let tmp = crate::util::tempdir("pipeline-quiet");
+    let d = tmp.path();
+    small_scene(d, 0.7, 1.5);
+    let s = d.join("scene.json");
+    let e = d.join("elements.zel");
+    let f = d.join("factors.zff");
+    let run = |tool: &str, args: &[&str], env: Option<&str>| {
+        let mut c = Command::new(bin(tool));
+        c.args(args).env_remove("ZONAL_LOG");
+        if let Some(l) = env {
+            c.env("ZONAL_LOG", l);
+        }
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "{tool}: {}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let (s, e, f) = (s.to_str().unwrap(), e.to_str().unwrap(), f.to_str().unwrap());
+    for (tool, args) in [("zonal-voxelize", vec!["--scene", s, "-o", e, "--quiet", "--force"]), ("zonal-formfactors", vec!["--scene", s, "--elements", e, "-o", f, "--quiet", "--force"])] {
+        let err = run(tool, &args, None);
+        assert!(!err.contains("[info]"), "{tool} --quiet printed: {err}");
+        let loud: Vec<&str> = args.iter().copied().filter(|a| *a != "--quiet").collect();
+        let err = run(tool, &loud, None);
+        assert!(err.contains("[info]"), "{tool} without --quiet printed no [info] line: {err}");
+    }
+}

@@ -60,7 +60,19 @@ impl log::Log for StderrLogger {
 /// Logs to stderr; the level comes from `ZONAL_LOG` (error, warn, info, debug, trace; default info).
 pub fn init_logging() {
     let level = std::env::var("ZONAL_LOG").ok().and_then(|s| s.parse().ok()).unwrap_or(log::LevelFilter::Info);
-    let _ = log::set_boxed_logger(Box::new(StderrLogger(level))).map(|()| log::set_max_level(level));
+    // The logger passes everything; the global maximum (here, and in `set_quiet`) filters.
+    let _ = log::set_boxed_logger(Box::new(StderrLogger(log::LevelFilter::Trace))).map(|()| log::set_max_level(level));
+}
+
+/// `--quiet`: only warnings and errors are logged from here on (an explicit `ZONAL_LOG` wins).
+/// Without it the level is `ZONAL_LOG`'s, default info.
+pub fn set_quiet(quiet: bool) {
+    let explicit = std::env::var("ZONAL_LOG").ok().and_then(|s| s.parse::<log::LevelFilter>().ok());
+    log::set_max_level(match explicit {
+        Some(l) => l,
+        None if quiet => log::LevelFilter::Warn,
+        None => log::LevelFilter::Info,
+    });
 }
 
 /// A progress bar on stderr over `len` work units; hidden when stderr is not a terminal or when

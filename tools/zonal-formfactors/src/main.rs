@@ -71,10 +71,12 @@ fn main() -> std::process::ExitCode {
         let cli = Cli::parse();
         match cli.cmd {
             Some(Cmd::Merge { output, shards, quiet, no_verify }) => {
+                zonal_cli::set_quiet(quiet);
                 zonal_format::set_verify_on_open(!no_verify);
                 stage::merge(&output, &shards, quiet)
             }
             None => {
+                zonal_cli::set_quiet(cli.run.quiet);
                 zonal_format::set_verify_on_open(!cli.run.no_verify);
                 stage::run(&cli.run)
             }

@@ -54,6 +54,7 @@ struct Args {
 fn main() -> ExitCode {
     zonal_cli::main_wrapper("zonal-reference", || {
         let a = Args::parse();
+        zonal_cli::set_quiet(a.quiet);
         zonal_format::set_verify_on_open(!a.no_verify);
         zonal_mc::stage::run(&zonal_mc::stage::ReferenceArgs {
             scene: a.scene,

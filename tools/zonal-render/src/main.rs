@@ -42,6 +42,7 @@ struct Args {
 fn main() -> ExitCode {
     zonal_cli::main_wrapper("zonal-render", || {
         let a = Args::parse();
+        zonal_cli::set_quiet(a.quiet);
         zonal_format::set_verify_on_open(!a.no_verify);
         let args = zonal_renderer::RenderArgs {
             scene: a.scene,

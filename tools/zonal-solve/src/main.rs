@@ -56,6 +56,7 @@ struct Args {
 fn main() -> ExitCode {
     zonal_cli::main_wrapper("zonal-solve", || {
         let a = Args::parse();
+        zonal_cli::set_quiet(a.quiet);
         zonal_format::set_verify_on_open(!a.no_verify);
         let method = a.method.map(|m| match m {
             MethodArg::Auto => zonal_solver::Method::Auto,

@@ -36,6 +36,7 @@ struct Args {
 fn main() -> ExitCode {
     zonal_cli::main_wrapper("zonal-study", || {
         let a = Args::parse();
+        zonal_cli::set_quiet(a.quiet);
         match a.scene {
             Some(scene) if !a.replot => study::run(&study::StudyArgs { scene, out: a.out, quick: a.quick, reference_spp: a.reference_spp, quiet: a.quiet }),
             _ => study::replot(&a.out),

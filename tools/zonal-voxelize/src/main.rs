@@ -24,6 +24,7 @@ struct Args {
 fn main() -> ExitCode {
     zonal_cli::main_wrapper("zonal-voxelize", || {
         let a = Args::parse();
+        zonal_cli::set_quiet(a.quiet);
         zonal_voxelize::run(&zonal_voxelize::Options { scene: a.scene, output: a.output, force: a.force, quiet: a.quiet }).map(|_| ())
     })
 }
