@@ -63,8 +63,9 @@ impl Tools {
     }
 }
 
-fn p(x: &Path) -> &str {
-    x.to_str().expect("UTF-8 path")
+/// A path as a command-line argument; the tools take UTF-8 paths.
+fn p(x: &Path) -> Result<&str> {
+    x.to_str().with_context(|| format!("{}: not a UTF-8 path (set TMPDIR to a folder with a UTF-8 name)", x.display()))
 }
 
 /// An EXR as zonal-render and zonal-reference write it (channels sorted by name).
@@ -98,9 +99,14 @@ fn r4(x: f64) -> Value {
 }
 
 fn line(kind: &str, scene: &str, mut v: Value) {
-    let mut o = json!({"bench": "pipeline_vs_reference", "line": kind, "scene": scene});
-    o.as_object_mut().unwrap().append(v.as_object_mut().unwrap());
-    println!("{o}");
+    let mut o = serde_json::Map::new();
+    o.insert("bench".into(), json!("pipeline_vs_reference"));
+    o.insert("line".into(), json!(kind));
+    o.insert("scene".into(), json!(scene));
+    if let Value::Object(fields) = &mut v {
+        o.append(fields);
+    }
+    println!("{}", Value::Object(o));
 }
 
 fn main() -> Result<()> {
@@ -155,18 +161,18 @@ fn main() -> Result<()> {
 
     // The pipeline.
     let (el, ff) = (d.join("elements.zel"), d.join("factors.zff"));
-    let t_vox = tools.run("zonal-voxelize", &["--scene", p(&sc), "-o", p(&el)])?;
-    let t_ff = tools.run("zonal-formfactors", &["--scene", p(&sc), "--elements", p(&el), "-o", p(&ff)])?;
+    let t_vox = tools.run("zonal-voxelize", &["--scene", p(&sc)?, "-o", p(&el)?])?;
+    let t_ff = tools.run("zonal-formfactors", &["--scene", p(&sc)?, "--elements", p(&el)?, "-o", p(&ff)?])?;
     let mut t_solve = serde_json::Map::new();
     for b in &bands {
         let so = d.join(format!("solution-{b}.zsol"));
-        let t = tools.run("zonal-solve", &["--scene", p(&sc), "--elements", p(&el), "--factors", p(&ff), "--band", b, "-o", p(&so)])?;
+        let t = tools.run("zonal-solve", &["--scene", p(&sc)?, "--elements", p(&el)?, "--factors", p(&ff)?, "--band", b, "-o", p(&so)?])?;
         t_solve.insert(b.clone(), json!(t));
     }
     let t_solve_sum: f64 = t_solve.values().filter_map(Value::as_f64).sum();
     let images = d.join("images");
     let cams = d.join(&path_file);
-    let t_render = tools.run("zonal-render", &["--scene", p(&sc), "--elements", p(&el), "--solutions", p(d), "--images", p(&images), "--report", p(&images.join(format!("{PATH}.report.json"))), "--cameras", p(&cams)])?;
+    let t_render = tools.run("zonal-render", &["--scene", p(&sc)?, "--elements", p(&el)?, "--solutions", p(d)?, "--images", p(&images)?, "--report", p(&images.join(format!("{PATH}.report.json")))?, "--cameras", p(&cams)?])?;
     let rendered = (0..n_frames).filter(|&k| zonal_renderer::stage::frame_path(&images, PATH, k, "exr").exists()).count();
     ensure!(rendered == n_frames, "zonal-render wrote {rendered} of {n_frames} frames");
     let setup = t_vox + t_ff + t_solve_sum;
@@ -194,7 +200,7 @@ fn main() -> Result<()> {
     std::fs::write(&f0, serde_json::to_string(&json!({"name": FRAME0, "frames": [frames[0].clone()]}))?)?;
     let reference = |spp: u32, seed: u32, tag: &str| -> Result<(f64, PathBuf)> {
         let out = d.join(format!("reference-{tag}"));
-        let t = tools.run("zonal-reference", &["--scene", p(&sc), "--elements", p(&el), "--images", p(&out), "--cameras", p(&f0), "--spp", &spp.to_string(), "--seed", &seed.to_string()])?;
+        let t = tools.run("zonal-reference", &["--scene", p(&sc)?, "--elements", p(&el)?, "--images", p(&out)?, "--cameras", p(&f0)?, "--spp", &spp.to_string(), "--seed", &seed.to_string()])?;
         Ok((t, out))
     };
     let startup_2spp = median((0..STARTUP_RUNS).map(|k| reference(2, 1000 + k as u32, &format!("2spp-{k}")).map(|r| r.0)).collect::<Result<Vec<_>>>()?);
