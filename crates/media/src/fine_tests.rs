@@ -296,21 +296,11 @@ fn overlapping_vdb_and_box_add_and_match_point_sampling() {
 }
 
 #[test]
-fn from_voxels_is_the_zone_field() {
+fn from_zones_is_the_zone_field() {
     let (_, _, e, _) = fire();
     let grid = e.grid.unwrap();
     let nb = e.band_count();
-    let cells = grid.cell_count();
-    let (mut kt, mut al, mut em) = (vec![0.0; cells * nb], vec![0.0; cells * nb], vec![0.0; cells * nb]);
-    for (c, &k) in e.cell_zone.iter().enumerate() {
-        if k != zonal_core::VACUUM {
-            let k = k as usize;
-            kt[c * nb..(c + 1) * nb].copy_from_slice(&e.zone_kt[k * nb..(k + 1) * nb]);
-            al[c * nb..(c + 1) * nb].copy_from_slice(&e.zone_albedo[k * nb..(k + 1) * nb]);
-            em[c * nb..(c + 1) * nb].copy_from_slice(&e.zone_emission[k * nb..(k + 1) * nb]);
-        }
-    }
-    let m = FineMedium::from_voxels(nb, grid, kt, al, em);
+    let m = FineMedium::from_zones(&e);
     assert_eq!(m.voxel_count(), e.zone_count() as u64);
     let (mut k, mut a, mut x) = (vec![0.0; nb], vec![0.0; nb], vec![0.0; nb]);
     for z in 0..e.zone_count() {
