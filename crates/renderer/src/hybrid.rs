@@ -69,6 +69,8 @@ pub struct Lights {
     pub tris: Vec<([[DVec3; 3]; 2], u8)>,
     /// Area (m^2).
     pub area: Vec<f64>,
+    /// A point in the middle of each light (the anchor of equiangular sampling).
+    pub centre: Vec<DVec3>,
 }
 
 /// Below this solid angle (sr) a light is sampled by area (the spherical triangle map loses
@@ -107,7 +109,7 @@ impl Lights {
     /// The emitting patches of `e` (any band with `E > 0`).
     pub fn new(e: &Elements) -> Lights {
         let nb = e.band_count();
-        let mut l = Lights { patch: vec![], cdf: vec![], pdf_area: vec![], sampler: vec![], normal: vec![], emission: vec![], tris: vec![], area: vec![] };
+        let mut l = Lights { patch: vec![], cdf: vec![], pdf_area: vec![], sampler: vec![], normal: vec![], emission: vec![], tris: vec![], area: vec![], centre: vec![] };
         let mut power = vec![];
         for i in 0..e.patch_count() {
             let p: f64 = e.patch_emission[i * nb..(i + 1) * nb].iter().sum::<f64>() * e.patch_area[i];
@@ -115,7 +117,9 @@ impl Lights {
                 l.patch.push(i as u32);
                 power.push(p);
                 let c: Vec<DVec3> = e.patch_corners(i).collect();
-                l.sampler.push(PatchSampler::new(&c));
+                let sampler = PatchSampler::new(&c);
+                l.centre.push(sampler.point(0.5, 0.5));
+                l.sampler.push(sampler);
                 l.tris.push(if c.len() == 4 { ([[c[0], c[1], c[2]], [c[0], c[2], c[3]]], 2) } else { ([[c[0], c[1], c[2]]; 2], 1) });
                 l.area.push(e.patch_area[i]);
                 l.normal.push(DVec3::from(e.patch_normal[i]));
@@ -145,18 +149,7 @@ impl Lights {
         self.patch.is_empty()
     }
 
-    /// A light point for `(u1, u2)` in the unit square: light `j` by power from `u1`, the point
-    /// uniform on it from the rest of `u1` and `u2` (keeping the stratification of `(u1, u2)`).
-    #[inline]
-    pub fn sample(&self, u1: f64, u2: f64) -> (usize, DVec3) {
-        let j = self.cdf.partition_point(|&c| c <= u1).min(self.len() - 1);
-        let lo = if j == 0 { 0.0 } else { self.cdf[j - 1] };
-        let a = ((u1 - lo) / (self.cdf[j] - lo)).clamp(0.0, 1.0);
-        (j, self.sampler[j].point(a, u2))
-    }
-}
 
-impl Lights {
     /// Picks a light by power from `u1` and returns it with the rest of `u1` rescaled to [0, 1).
     #[inline]
     pub fn choose(&self, u1: f64) -> (usize, f64) {
@@ -449,7 +442,7 @@ impl Hybrid {
                     let idx = base + l as u32;
                     let (j, u1) = self.lights.choose(smp.get(idx, 2));
                     // Equiangular about the light's centre; the light point from x_t.
-                    let c = self.lights.sampler[j].point(0.5, 0.5);
+                    let c = self.lights.centre[j];
                     let delta = (c - ray.origin).dot(ray.dir);
                     let dd = (ray.origin + ray.dir * delta - c).length().max(1e-9 * self.eps.max(1e-300));
                     let (th_a, th_b) = (((ta - delta) / dd).atan(), ((tb - delta) / dd).atan());

@@ -163,11 +163,6 @@ impl Renderer {
         self.hybrid.as_ref()
     }
 
-    /// Camera rays cast per pixel without edge refinement.
-    pub fn rays_per_pixel(&self) -> u64 {
-        (self.sampling.samples_per_axis as u64).pow(2)
-    }
-
     /// The first surface hit, preferring a coincident front face over a back face.
     fn surface_hit(&self, ray: &Ray) -> Option<Hit> {
         self.tracer.closest_hit(ray, 0.0, f64::INFINITY)
@@ -337,17 +332,16 @@ impl Renderer {
         let stride = k.max(km) as u32;
         let pix = (j * cam.width as usize + i) as u64;
         let smp = RowSampler::new(0x7a6f_6e61_6c00 ^ self.sampling.seed.wrapping_mul(0x9e37_79b9_7f4a_7c15), pix);
-        let edge_smp = RowSampler::new(0x6564_6765 ^ self.sampling.seed, pix);
+        let edge_smp = jitter.then(|| RowSampler::new(0x6564_6765 ^ self.sampling.seed, pix));
         ps.pixel.fill(0.0);
         ps.var.fill(0.0);
         let (mut first, mut mixed) = (None, false);
         for b in 0..per {
             for a in 0..per {
                 let q = b * per + a;
-                let (u, v) = if jitter {
-                    ((i as f64 + edge_smp.get(q, 0)) / cam.width as f64, (j as f64 + edge_smp.get(q, 1)) / cam.height as f64)
-                } else {
-                    cam.sample_uv(i as u32, j as u32, a, b, per)
+                let (u, v) = match &edge_smp {
+                    Some(es) => ((i as f64 + es.get(q, 0)) / cam.width as f64, (j as f64 + es.get(q, 1)) / cam.height as f64),
+                    None => cam.sample_uv(i as u32, j as u32, a, b, per),
                 };
                 let ray = cam.ray(u, v);
                 let id = match (&self.hybrid, ps.hybrid.as_mut()) {
