@@ -13,6 +13,7 @@
 pub mod elements;
 pub mod geom;
 pub mod grid;
+pub mod hierarchy;
 pub mod memory;
 pub mod sampling;
 pub mod special;

@@ -68,12 +68,87 @@ pub fn write(path: &Path, writer: &str, input_hash: InputHash, bands: &[String],
 /// The optional `info` key holding the estimator settings (see [`write`]).
 pub const SETTINGS_KEY: &str = "settings";
 
+/// The `info` key of a hierarchical file ([`HierInfo`]); dense files do not have it.
+pub const HIERARCHY_KEY: &str = "hierarchy";
+
+/// The hierarchy of a hierarchical factors file (`info.hierarchy`).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct HierInfo {
+    /// Tree nodes K (`2 N - 1`).
+    pub nodes: u64,
+    /// Blocks L.
+    pub blocks: u64,
+    /// Share entries E (rows' own deposits in far blocks).
+    pub shares: u64,
+    /// Per matrix, the unit of `block_sums` (m^2).
+    pub unit: Vec<f64>,
+    /// The `link_ratio` the blocks were built with.
+    pub link_ratio: f64,
+    /// The `link_tolerance` the blocks were built with.
+    pub link_tolerance: f64,
+    /// The `cluster_cone_deg` the tree was built with.
+    pub cluster_cone_deg: f64,
+}
+
+/// The arrays of a hierarchical file.
+#[derive(Clone, Copy, Debug)]
+pub struct HierData<'a> {
+    /// u32 [K, 2]: children of each node (`u32::MAX` for a leaf), nodes in preorder.
+    pub tree_child: &'a [u32],
+    /// u32 [K]: the element of a leaf (`u32::MAX` for an inner node).
+    pub tree_element: &'a [u32],
+    /// u32 [L, 2]: the blocks `(a, b)`, `a <= b`, sorted.
+    pub blocks: &'a [u32],
+    /// A complete file (rows `0..N`): `block_g` f64 [M, L], the exchange area of every block
+    /// (m^2). A shard: `block_sums` f64 [M, L, 2], the deposits per block from the rows under its
+    /// first and its second node, integers of `unit` (added exactly by `merge`).
+    pub values: &'a [f64],
+    /// Whether `values` is `block_g` (a complete file) rather than `block_sums` (a shard).
+    pub complete: bool,
+    /// u32 [E]: the row (element) of each share entry, ascending.
+    pub share_row: &'a [u32],
+    /// u32 [E]: `2 block + side` of each share entry.
+    pub share_block: &'a [u32],
+    /// f64 [E, M]: each entry's deposit (m^2) per matrix (all matrices; `hier_data` gives them all).
+    pub share_value: &'a [f64],
+}
+
+/// Writes a hierarchical factors file: `info.hierarchy` and the sections `weight`, `escape`
+/// ([M, rows]), `tree_child`, `tree_element`, `blocks`, `block_sums` (`schemas/factors.md`).
+#[allow(clippy::too_many_arguments)] // one argument per section group and header field
+pub fn write_hierarchical(path: &Path, writer: &str, input_hash: InputHash, bands: &[String], info: &FactorsInfo, settings: Option<&serde_json::Value>, hier: &HierInfo, data: HierData, weight: &[f64], escape: &[f64]) -> Result<(), FormatError> {
+    let (m, r) = (info.matrices, info.rows());
+    let mut w = ArtifactWriter::new(Kind::Factors, writer, input_hash, bands);
+    let mut v = serde_json::to_value(info).expect("plain data");
+    if let Some(obj) = v.as_object_mut() {
+        if let Some(s) = settings {
+            obj.insert(SETTINGS_KEY.to_string(), s.clone());
+        }
+        obj.insert(HIERARCHY_KEY.to_string(), serde_json::to_value(hier).expect("plain data"));
+    }
+    w.info(v);
+    w.section("weight", &[m, r], Data::F64(weight)).section("escape", &[m, r], Data::F64(escape));
+    w.section("tree_child", &[hier.nodes, 2], Data::U32(data.tree_child)).section("tree_element", &[hier.nodes], Data::U32(data.tree_element));
+    w.section("blocks", &[hier.blocks, 2], Data::U32(data.blocks));
+    if data.complete {
+        w.section("block_g", &[m, hier.blocks], Data::F64(data.values));
+    } else {
+        w.section("block_sums", &[m, hier.blocks, 2], Data::F64(data.values));
+    }
+    w.section("share_row", &[hier.shares], Data::U32(data.share_row)).section("share_block", &[hier.shares], Data::U32(data.share_block));
+    w.section("share_value", &[hier.shares, m], Data::F64(data.share_value));
+    w.write(path)
+}
+
 /// An opened `FACTORS` file; the matrices stay memory-mapped.
 pub struct Factors {
     /// The container.
     pub artifact: Artifact,
     /// Its metadata.
     pub info: FactorsInfo,
+    /// The hierarchy of a hierarchical file (`None`: dense rows in `g`).
+    pub hierarchy: Option<HierInfo>,
 }
 
 impl Factors {
@@ -88,9 +163,33 @@ impl Factors {
         if info.band_matrix.len() != a.meta().bands.len() || info.band_matrix.iter().any(|&m| m as u64 >= info.matrices) || info.row_start > info.row_end || info.row_end > info.n() {
             return Err(corrupt("band_matrix or row range inconsistent with the counts".into()));
         }
-        let f = Factors { artifact: a, info };
+        let hierarchy = match a.meta().info.get(HIERARCHY_KEY) {
+            None => None,
+            Some(v) => Some(serde_json::from_value::<HierInfo>(v.clone()).map_err(|e| corrupt(format!("info.hierarchy: {e}")))?),
+        };
+        let f = Factors { artifact: a, info, hierarchy };
         let (m, r, n) = (f.info.matrices, f.info.rows(), f.info.n());
-        f.artifact.f32s("g", Some(&[m, r, n]))?;
+        match &f.hierarchy {
+            None => {
+                f.artifact.f32s("g", Some(&[m, r, n]))?;
+            }
+            Some(h) => {
+                if h.unit.len() as u64 != m || h.nodes != (2 * n).saturating_sub(1) {
+                    return Err(corrupt(format!("info.hierarchy: {} units for {m} matrices, {} nodes for {n} elements", h.unit.len(), h.nodes)));
+                }
+                f.artifact.u32s("tree_child", Some(&[h.nodes, 2]))?;
+                f.artifact.u32s("tree_element", Some(&[h.nodes]))?;
+                f.artifact.u32s("blocks", Some(&[h.blocks, 2]))?;
+                f.artifact.u32s("share_row", Some(&[h.shares]))?;
+                f.artifact.u32s("share_block", Some(&[h.shares]))?;
+                f.artifact.f64s("share_value", Some(&[h.shares, m]))?;
+                if f.info.row_start == 0 && f.info.row_end == n {
+                    f.artifact.f64s("block_g", Some(&[m, h.blocks]))?;
+                } else {
+                    f.artifact.f64s("block_sums", Some(&[m, h.blocks, 2]))?;
+                }
+            }
+        }
         f.artifact.f64s("weight", Some(&[m, r]))?;
         f.artifact.f64s("escape", Some(&[m, r]))?;
         Ok(f)
@@ -107,8 +206,32 @@ impl Factors {
     pub fn matrix_of_band(&self, b: usize) -> usize {
         self.info.band_matrix[b] as usize
     }
-    /// Matrix `m` as [rows, N] f32, row-major.
+    /// Whether the file is hierarchical (blocks, no dense rows).
+    pub fn is_hierarchical(&self) -> bool {
+        self.hierarchy.is_some()
+    }
+    /// The hierarchical arrays of matrix `m` (`None` for a dense file).
+    pub fn hier_data(&self, m: usize) -> Option<HierData<'_>> {
+        let h = self.hierarchy.as_ref()?;
+        let complete = self.info.row_start == 0 && self.info.row_end == self.info.n();
+        let per = if complete { h.blocks as usize } else { 2 * h.blocks as usize };
+        let all = self.artifact.f64s(if complete { "block_g" } else { "block_sums" }, None).ok()?;
+        Some(HierData {
+            tree_child: self.artifact.u32s("tree_child", None).ok()?,
+            tree_element: self.artifact.u32s("tree_element", None).ok()?,
+            blocks: self.artifact.u32s("blocks", None).ok()?,
+            values: all.get(m * per..(m + 1) * per)?,
+            complete,
+            share_row: self.artifact.u32s("share_row", None).ok()?,
+            share_block: self.artifact.u32s("share_block", None).ok()?,
+            share_value: self.artifact.f64s("share_value", None).ok()?,
+        })
+    }
+    /// Matrix `m` as [rows, N] f32, row-major (empty for a hierarchical file).
     pub fn g(&self, m: usize) -> &[f32] {
+        if self.is_hierarchical() {
+            return &[];
+        }
         let all = self.artifact.f32s("g", None).expect("checked in open");
         let len = self.info.rows() as usize * self.n();
         &all[m * len..(m + 1) * len]

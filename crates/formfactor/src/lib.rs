@@ -21,6 +21,7 @@
 
 pub mod analytic;
 pub mod hemicube;
+pub mod hierarchy;
 pub mod rays;
 pub mod sampling;
 pub mod smooth;
@@ -59,6 +60,12 @@ pub enum Error {
     /// Shards that do not fit together.
     #[error("cannot merge: {0}")]
     Merge(String),
+    /// The hierarchy needs more blocks than allowed.
+    #[error("the hierarchy needs more than {limit} blocks")]
+    TooManyBlocks {
+        /// The limit.
+        limit: usize,
+    },
 }
 
 /// Rows of the exchange-area matrices as estimated (before smoothing) or after it.

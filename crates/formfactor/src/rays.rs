@@ -26,7 +26,7 @@ use std::ops::Range;
 use zonal_core::{DVec3, Elements, Ray};
 
 /// Shoots row `i`'s rays into `s` (fractions of the ray count).
-fn shoot_row(t: &Transport, st: &Settings, i: usize, s: &mut Scratch) {
+pub(crate) fn shoot_row(t: &Transport, st: &Settings, i: usize, s: &mut Scratch) {
     let nr = st.rays_per_element;
     let smp = RowSampler::new(st.seed, i as u64);
     let w = 1.0 / nr as f64;

@@ -39,15 +39,44 @@ pub(crate) struct Scratch {
     pub esc: Vec<f64>,
     pub steps: u64,
     pub rays: u64,
+    /// Per element, whether it is in `touched` (empty unless tracking).
+    pub seen: Vec<bool>,
+    /// The elements deposited on since the last [`Scratch::clear_tracked`], when tracking.
+    pub touched: Vec<u32>,
 }
 
 impl Scratch {
     pub fn new(m: usize, n: usize) -> Self {
-        Scratch { tau: vec![1.0; m], acc: vec![0.0; m * n], esc: vec![0.0; m], steps: 0, rays: 0 }
+        Scratch { tau: vec![1.0; m], acc: vec![0.0; m * n], esc: vec![0.0; m], steps: 0, rays: 0, seen: vec![], touched: vec![] }
+    }
+    /// A scratch that lists the elements it deposits on (for sparse rows: the hierarchy).
+    pub fn tracking(m: usize, n: usize) -> Self {
+        Scratch { seen: vec![false; n], ..Scratch::new(m, n) }
     }
     pub fn clear(&mut self) {
         self.acc.fill(0.0);
         self.esc.fill(0.0);
+    }
+    /// Clears only what was touched (O(touched), not O(n)).
+    pub fn clear_tracked(&mut self) {
+        let n = self.seen.len();
+        for &j in &self.touched {
+            for mi in 0..self.esc.len() {
+                self.acc[mi * n + j as usize] = 0.0;
+            }
+            self.seen[j as usize] = false;
+        }
+        self.touched.clear();
+        self.esc.fill(0.0);
+    }
+    #[inline]
+    fn mark(seen: &mut [bool], touched: &mut Vec<u32>, j: usize) {
+        if let Some(s) = seen.get_mut(j) {
+            if !*s {
+                *s = true;
+                touched.push(j as u32);
+            }
+        }
     }
 }
 
@@ -83,7 +112,7 @@ impl<'a> Transport<'a> {
         let t_end = hit.map_or(f64::INFINITY, |h| h.t);
         if let Some(grid) = &self.grid {
             let cell_zone = &self.e.cell_zone;
-            let (tau, acc, steps) = (&mut s.tau, &mut s.acc, &mut s.steps);
+            let (tau, acc, steps, seen, touched) = (&mut s.tau, &mut s.acc, &mut s.steps, &mut s.seen, &mut s.touched);
             grid.walk(ray, 0.0, t_end, |seg| {
                 let z = cell_zone[seg.cell as usize];
                 if z == VACUUM {
@@ -92,6 +121,9 @@ impl<'a> Transport<'a> {
                 *steps += 1;
                 let len = seg.t1 - seg.t0;
                 let z = z as usize;
+                if deposit_zones {
+                    Scratch::mark(seen, touched, p + z);
+                }
                 let mut alive = false;
                 for mi in 0..m {
                     let t = tau[mi];
@@ -116,6 +148,7 @@ impl<'a> Transport<'a> {
         }
         match hit {
             Some(h) if h.front => {
+                Scratch::mark(&mut s.seen, &mut s.touched, h.patch as usize);
                 for mi in 0..m {
                     s.acc[mi * n + h.patch as usize] += w * s.tau[mi];
                 }

@@ -617,6 +617,18 @@ impl FormFactorSettings {
         if self.hemicube_resolution < MIN_HEMICUBE_RESOLUTION {
             return Err(("hemicube_resolution", format!("must be at least {MIN_HEMICUBE_RESOLUTION} (default 128)")));
         }
+        if !(self.link_ratio > 0.0 && self.link_ratio <= 10.0) {
+            return Err(("link_ratio", format!("= {} must be in (0, 10] (default 0.5)", self.link_ratio)));
+        }
+        if !(self.link_tolerance > 0.0 && self.link_tolerance <= 1.0) {
+            return Err(("link_tolerance", format!("= {} must be in (0, 1] (default 1e-3)", self.link_tolerance)));
+        }
+        if !(self.cluster_cone_deg >= 0.0 && self.cluster_cone_deg < 90.0) {
+            return Err(("cluster_cone_deg", format!("= {} must be in [0, 90) (default 15)", self.cluster_cone_deg)));
+        }
+        if self.exchange == ExchangeStorage::Hierarchical && self.method != FormFactorMethod::Rays {
+            return Err(("exchange", "= \"hierarchical\" needs method \"rays\" (the hemi-cube estimator fills dense rows)".into()));
+        }
         Ok(())
     }
 }
@@ -642,6 +654,58 @@ pub struct FormFactorSettings {
     /// Hemi-cube face resolution in cells (`hemicube`).
     #[serde(default = "default_hemicube")]
     pub hemicube_resolution: u32,
+    /// How the exchange areas are stored: every pair (`dense`), blocks of clusters
+    /// (`hierarchical`, docs/model.md section 8), or `auto` (dense where it fits, default).
+    #[serde(default)]
+    pub exchange: ExchangeStorage,
+    /// `hierarchical`: two clusters share one block when the larger one's diameter is at most
+    /// this fraction of the gap between them (smaller: more blocks, closer to dense).
+    #[serde(default = "default_link_ratio")]
+    pub link_ratio: f64,
+    /// `hierarchical`: the largest estimated error of one block, as a fraction of the smaller
+    /// side's weight (docs/model.md section 8; smaller: more blocks, closer to dense).
+    #[serde(default = "default_link_tolerance")]
+    pub link_tolerance: f64,
+    /// `hierarchical`: patches whose normals spread by more than this angle (degrees) are not
+    /// clustered together.
+    #[serde(default = "default_cluster_cone")]
+    pub cluster_cone_deg: f64,
+}
+
+/// `discretisation.formfactors.exchange`: how the exchange areas are stored.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+#[value(rename_all = "snake_case")]
+pub enum ExchangeStorage {
+    /// Dense where the N x N matrices take at most `AUTO_DENSE_BYTES` and fit the memory
+    /// budget, else hierarchical (default).
+    #[default]
+    Auto,
+    /// Every pair of elements (f32 [M, N, N]).
+    Dense,
+    /// Blocks of clusters, O(N log N) (docs/model.md section 8).
+    Hierarchical,
+}
+
+impl ExchangeStorage {
+    /// The name used on the command line, in scenes and in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            ExchangeStorage::Auto => "auto",
+            ExchangeStorage::Dense => "dense",
+            ExchangeStorage::Hierarchical => "hierarchical",
+        }
+    }
+}
+
+fn default_link_ratio() -> f64 {
+    0.5
+}
+fn default_link_tolerance() -> f64 {
+    1e-3
+}
+fn default_cluster_cone() -> f64 {
+    15.0
 }
 
 fn default_rays() -> u32 {
@@ -653,7 +717,16 @@ fn default_hemicube() -> u32 {
 
 impl Default for FormFactorSettings {
     fn default() -> Self {
-        FormFactorSettings { method: Default::default(), rays_per_element: default_rays(), seed: 0, hemicube_resolution: default_hemicube() }
+        FormFactorSettings {
+            method: Default::default(),
+            rays_per_element: default_rays(),
+            seed: 0,
+            hemicube_resolution: default_hemicube(),
+            exchange: Default::default(),
+            link_ratio: default_link_ratio(),
+            link_tolerance: default_link_tolerance(),
+            cluster_cone_deg: default_cluster_cone(),
+        }
     }
 }
 

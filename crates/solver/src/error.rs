@@ -79,4 +79,10 @@ pub enum SolveError {
         /// Number of negative off-diagonal entries.
         negative: usize,
     },
+    /// A method that sweeps stored rows was asked for on hierarchical factors.
+    #[error("{method} sweeps stored rows, but these factors are hierarchical (blocks of clusters, no rows): use --method cg (the default) or jacobi")]
+    NeedsRows {
+        /// The method asked for.
+        method: &'static str,
+    },
 }

@@ -10,13 +10,16 @@ use rayon::prelude::*;
 /// Rows below this count run on one thread (rayon's overhead dominates small products).
 const PARALLEL_ROWS: usize = 256;
 
-/// One exchange matrix with its row weights and escape areas, borrowed.
+/// One exchange matrix with its row weights and escape areas, borrowed: dense rows, or the
+/// blocks of a hierarchical file ([`Exchange::hierarchical`]).
 #[derive(Clone, Copy, Debug)]
 pub struct Exchange<'a> {
     /// N.
     pub n: usize,
-    /// G, f32 [N, N] row-major, m^2.
+    /// G, f32 [N, N] row-major, m^2 (empty for hierarchical factors).
     pub g: &'a [f32],
+    /// The block operator of hierarchical factors (`None`: dense rows in `g`).
+    pub blocks: Option<&'a zonal_core::hierarchy::BlockOperator>,
     /// Row weights `A_i` or `4 Kt V`, m^2.
     pub weight: &'a [f64],
     /// Per row, the part of the weight that reaches no element, m^2.
@@ -132,7 +135,21 @@ impl<'a> Exchange<'a> {
         if escape.len() != n {
             return Err(SolveError::Shape { what: "escape", got: escape.len(), want: n });
         }
-        Ok(Exchange { n, g, weight, escape })
+        Ok(Exchange { n, g, blocks: None, weight, escape })
+    }
+
+    /// Hierarchical factors: the block operator (which holds the weights) and the escape areas.
+    pub fn hierarchical(op: &'a zonal_core::hierarchy::BlockOperator, escape: &'a [f64]) -> Result<Self, SolveError> {
+        let n = op.n();
+        if escape.len() != n {
+            return Err(SolveError::Shape { what: "escape", got: escape.len(), want: n });
+        }
+        Ok(Exchange { n, g: &[], blocks: Some(op), weight: &op.weight, escape })
+    }
+
+    /// Whether G is stored as dense rows ([`Exchange::row`] is available).
+    pub fn is_dense(&self) -> bool {
+        self.blocks.is_none()
     }
 
     /// Row `i` of G.
@@ -153,6 +170,18 @@ impl<'a> Exchange<'a> {
 
     fn rows_kernel(&self, rows: &[usize], x: &[f64], y: &mut [f64], diff: bool) {
         debug_assert_eq!(rows.len(), y.len());
+        if let Some(op) = self.blocks {
+            let mut all = vec![0.0; self.n];
+            if diff {
+                op.apply_diff(x, &mut all);
+            } else {
+                op.apply(x, &mut all);
+            }
+            for (v, &i) in y.iter_mut().zip(rows) {
+                *v = all[i];
+            }
+            return;
+        }
         let block = |(y, rows): (&mut [f64], &[usize])| {
             if rows.len() == 4 {
                 let g = [self.row(rows[0]), self.row(rows[1]), self.row(rows[2]), self.row(rows[3])];
@@ -181,6 +210,9 @@ impl<'a> Exchange<'a> {
             if !self.escape[i].is_finite() {
                 return Err(SolveError::NonFinite { what: "escape", row: i });
             }
+        }
+        if let Some(op) = self.blocks {
+            return self.block_stats(op);
         }
         // Per row: (off-diagonal sum, self term, negatives, most negative relative, finite).
         let per_row = |i: usize| {
@@ -221,9 +253,31 @@ impl<'a> Exchange<'a> {
         Ok(st)
     }
 
+    /// [`Exchange::row_stats`] of hierarchical factors: the row sums through the operator.
+    fn block_stats(&self, op: &zonal_core::hierarchy::BlockOperator) -> Result<RowStats, SolveError> {
+        if let Some(k) = op.g.iter().position(|v| !v.is_finite()) {
+            return Err(SolveError::NonFinite { what: "g", row: k });
+        }
+        let mut st = RowStats { offdiag_sum: Vec::with_capacity(self.n), stored_diag: op.self_term.clone(), ..Default::default() };
+        st.negative = op.g.iter().filter(|&&v| v < 0.0).count();
+        for i in 0..self.n {
+            let off = op.row_sum[i] - op.self_term[i];
+            let w = self.weight[i];
+            if w > 0.0 {
+                st.max_defect = st.max_defect.max(((op.row_sum[i] + self.escape[i]) - w).abs() / w);
+            }
+            st.offdiag_sum.push(off);
+        }
+        Ok(st)
+    }
+
     /// The largest reciprocity defect `|G_ij - G_ji| / min(W_i, W_j)` over pairs with both
-    /// weights positive, in cache-friendly tiles.
+    /// weights positive, in cache-friendly tiles (0 for hierarchical factors: one block serves
+    /// both directions).
     pub fn reciprocity_defect(&self) -> f64 {
+        if self.blocks.is_some() {
+            return 0.0;
+        }
         const T: usize = 64;
         let n = self.n;
         let tiles: Vec<usize> = (0..n.div_ceil(T)).collect();

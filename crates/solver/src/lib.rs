@@ -107,6 +107,9 @@ pub fn solve_observed(x: Exchange, input: &BandInput, settings: &Settings, obser
         Method::Cg if !symmetric => return Err(SolveError::NotSymmetric { defect: reciprocity_defect, limit: SYMMETRY_LIMIT }),
         m => m,
     };
+    if !x.is_dense() && method == Method::GaussSeidel {
+        return Err(SolveError::NeedsRows { method: method.name() });
+    }
     if !sys.restored {
         log::warn!("the stored exchange rows conserve only to {:.2e} of their weight (> {:.0e}): self terms kept as stored; the energy balance shows the defect", sys.stats.max_defect, system::RESTORE_TOLERANCE);
     }

@@ -132,7 +132,7 @@ pub fn closed_box(patch_side: usize, zone_side: usize, kt_l: f64, size: f64, ope
 impl Synthetic {
     /// The exchange matrix over the f32 copy.
     pub fn exchange(&self) -> crate::Exchange<'_> {
-        crate::Exchange { n: self.n, g: &self.g, weight: &self.weight, escape: &self.escape }
+        crate::Exchange { n: self.n, g: &self.g, blocks: None, weight: &self.weight, escape: &self.escape }
     }
     /// The isothermal check's materials: reflectance `rho` and emission `(1 - rho) eb` on every
     /// patch, albedo `om` and emission `eb` in every zone; the exact solution of a closed box is

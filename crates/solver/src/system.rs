@@ -168,7 +168,10 @@ impl<'a> System<'a> {
             return Err(SolveError::Shape { what: "materials", got: input.n(), want: n });
         }
         let stats = x.row_stats()?;
-        let restored = stats.max_defect <= RESTORE_TOLERANCE;
+        // Hierarchical rows conserve only in the mean over a cluster (the weights share a block's
+        // exchange): the summation rule is always restored from the escapes, and the defect
+        // (how unevenly the blocks share) is reported.
+        let restored = stats.max_defect <= RESTORE_TOLERANCE || !x.is_dense();
         let (mut leak, mut diag) = (Vec::with_capacity(n), Vec::with_capacity(n));
         for i in 0..n {
             if restored {
@@ -229,6 +232,25 @@ impl<'a> System<'a> {
         let own_loss = |i: usize| w[i] * (1.0 - self.r[i]) / self.r[i] + self.leak[i];
         let candidate: Vec<bool> = (0..n).map(|i| self.eliminated[i].is_none() && own_loss(i) <= SINGULAR_THRESHOLD * w[i]).collect();
         if !candidate.iter().any(|&c| c) {
+            return Ok(());
+        }
+        if !self.x.is_dense() {
+            // No rows to walk: all lossless candidates taken as one group; what they pass to the
+            // others (G 1_others) leaves it.
+            let others: Vec<f64> = (0..n).map(|i| if candidate[i] { 0.0 } else { 1.0 }).collect();
+            let all: Vec<usize> = (0..n).collect();
+            let mut out = vec![0.0; n];
+            self.x.mul_rows(&all, &others, &mut out);
+            let (mut lost, mut weight, mut count, mut first) = (0.0, 0.0, 0usize, usize::MAX);
+            for i in (0..n).filter(|&i| candidate[i]) {
+                lost += own_loss(i) + out[i];
+                weight += w[i];
+                count += 1;
+                first = first.min(i);
+            }
+            if lost <= SINGULAR_THRESHOLD * weight {
+                return Err(SolveError::Singular { count, first, lost: lost / weight, threshold: SINGULAR_THRESHOLD });
+            }
             return Ok(());
         }
         let mut seen = vec![false; n];

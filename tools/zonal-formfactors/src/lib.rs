@@ -9,6 +9,8 @@ use zonal_format::report::Report;
 use zonal_format::{Hasher, InputHash, Kind};
 use zonal_formfactor::{Method, RawRows, Settings};
 
+pub mod hier;
+
 /// Flags of the estimation run.
 #[derive(clap::Args)]
 pub struct RunArgs {
@@ -24,6 +26,9 @@ pub struct RunArgs {
     /// Estimator (default: the scene's discretisation.formfactors.method).
     #[arg(long, value_enum)]
     pub method: Option<zonal_scene::FormFactorMethod>,
+    /// How the factors are stored (default: the scene's discretisation.formfactors.exchange).
+    #[arg(long, value_enum)]
+    pub exchange: Option<zonal_scene::ExchangeStorage>,
     /// Compute only rows A..B (a shard, unsmoothed; join shards with `merge`).
     #[arg(long)]
     pub rows: Option<String>,
@@ -42,8 +47,8 @@ pub struct RunArgs {
     pub no_verify: bool,
 }
 
-const TOOL: &str = "zonal-formfactors";
-const SHARD_SUFFIX: &str = "-shard";
+pub(crate) const TOOL: &str = "zonal-formfactors";
+pub(crate) const SHARD_SUFFIX: &str = "-shard";
 
 /// The input hash: geometry hash of the elements, estimator settings, row range. A merge of shards
 /// that cover every row gets the hash of the unsharded run (rows `0..N`), rebuilt from the
@@ -104,7 +109,10 @@ pub fn run(a: &RunArgs) -> Result<()> {
     let out = required(&a.output, "-o")?;
     let scene = zonal_scene::LoadedScene::load(scene_path)?;
     let ff = &scene.scene.discretisation.formfactors;
-    let settings = Settings { method: a.method.unwrap_or(ff.method), ..*ff };
+    let settings = Settings { method: a.method.unwrap_or(ff.method), exchange: a.exchange.unwrap_or(ff.exchange), ..*ff };
+    if let Err((field, why)) = settings.check() {
+        bail!("{}: discretisation.formfactors.{field} {why}", scene_path.display());
+    }
     let method = settings.method;
     let ef = zonal_format::elements::read(elements_path, None)?;
     zonal_cli::inputs::check_elements(&scene, &ef)?;
@@ -116,6 +124,11 @@ pub fn run(a: &RunArgs) -> Result<()> {
         None => full.clone(),
     };
     let shard = a.rows.is_some();
+    let budget = zonal_cli::memory_budget()?;
+    let (storage, why) = hier::choose(&settings, e, &budget);
+    if storage == zonal_scene::ExchangeStorage::Hierarchical {
+        return hier::run(a, &scene, &ef, &settings, rows, &why, out, &budget, t0);
+    }
     let hash = input_hash(&ef.info.geometry_hash, &settings, rows.clone());
     if a.check {
         let current = !a.force && zonal_format::current::is_current(out, Kind::Factors, &hash);
@@ -130,7 +143,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
     if zonal_cli::skip_if_current(TOOL, out, Kind::Factors, &hash, a.force, &[])? {
         return Ok(());
     }
-    check_memory(&scene, e, &rows, &zonal_cli::memory_budget()?)?;
+    check_memory(&scene, e, &rows, &budget)?;
     let pb = zonal_cli::progress(rows.len() as u64, "factors", a.quiet);
     let (mut f, stats) = zonal_formfactor::compute(e, &settings, rows.clone(), &|k| pb.inc(k)).with_context(|| format!("{}", elements_path.display()))?;
     pb.finish_and_clear();
@@ -250,6 +263,9 @@ fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], f:
 pub fn merge(out: &Path, shards: &[PathBuf], _quiet: bool) -> Result<()> {
     let t0 = std::time::Instant::now();
     if let Some(p) = shards.first() {
+        if Factors::open(p, None)?.is_hierarchical() {
+            return hier::merge(out, shards, t0);
+        }
         // The shards' rows are copied in, then joined: twice the merged matrices.
         let info = Factors::open(p, None)?.info.clone();
         let n = info.patches.saturating_add(info.zones);

@@ -93,7 +93,12 @@ pub fn run(req: &Request) -> anyhow::Result<()> {
 
     let m = factors.matrix_of_band(b);
     zonal_solver::system::check_weights(el, b, factors.weight(m)).with_context(|| format!("{}: band {}", req.factors.display(), req.band))?;
-    let x = zonal_solver::Exchange::new(factors.n(), factors.g(m), factors.weight(m), factors.escape(m)).with_context(|| req.factors.display().to_string())?;
+    let op = block_operator(&req.factors, &factors, m)?;
+    let x = match &op {
+        Some(op) => zonal_solver::Exchange::hierarchical(op, factors.escape(m)),
+        None => zonal_solver::Exchange::new(factors.n(), factors.g(m), factors.weight(m), factors.escape(m)),
+    }
+    .with_context(|| req.factors.display().to_string())?;
     if !req.quiet {
         log::info!("band {}: {} elements ({} patches, {} zones), method {}", req.band, el.element_count(), el.patch_count(), el.zone_count(), method.name());
     }
@@ -189,6 +194,26 @@ pub fn run(req: &Request) -> anyhow::Result<()> {
         log::info!("band {}: {} in {} iterations, residual {:.2e}, energy balance {:.2e}, {:.3} s", req.band, o.method.name(), o.iterations, o.relative_residual, en.energy_balance_error, solve_seconds);
     }
     Ok(())
+}
+
+/// The block operator of matrix `m` of hierarchical factors (`None` for dense ones): the tree
+/// and the blocks checked, the blocks' exchange areas from their integer sums.
+pub fn block_operator(path: &Path, factors: &Factors, m: usize) -> anyhow::Result<Option<zonal_core::hierarchy::BlockOperator>> {
+    let Some(d) = factors.hier_data(m) else { return Ok(None) };
+    let child: Vec<[u32; 2]> = d.tree_child.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
+    let tree = zonal_core::hierarchy::Tree::new(factors.n(), child, d.tree_element.to_vec()).map_err(|w| anyhow::anyhow!("{}: the cluster tree is corrupt: {w}; re-run zonal-formfactors", path.display()))?;
+    let blocks: Vec<[u32; 2]> = d.blocks.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
+    zonal_core::hierarchy::check_blocks(&tree, &blocks, false).map_err(|w| anyhow::anyhow!("{}: the blocks are corrupt: {w}; re-run zonal-formfactors", path.display()))?;
+    if !d.complete {
+        anyhow::bail!("{}: holds only some rows' deposits (a shard): merge the shards first with `zonal-formfactors merge`", path.display());
+    }
+    let g: Vec<f64> = d.values.to_vec();
+    let mm = factors.info.matrices as usize;
+    if d.share_row.iter().any(|&r| r as usize >= factors.n()) || d.share_block.iter().any(|&c| (c / 2) as usize >= blocks.len()) {
+        anyhow::bail!("{}: a share entry names an element or block outside the file; re-run zonal-formfactors", path.display());
+    }
+    let shares = zonal_core::hierarchy::Shares { row: d.share_row.to_vec(), code: d.share_block.to_vec(), value: d.share_value.iter().skip(m).step_by(mm.max(1)).copied().collect() };
+    Ok(Some(zonal_core::hierarchy::BlockOperator::new(tree, &blocks, g, factors.weight(m).to_vec(), Some(shares))))
 }
 
 fn short(h: &str) -> &str {

@@ -1,0 +1,584 @@
+//! The hierarchical exchange (docs/model.md section 8): the cluster tree over patches and zones,
+//! the blocks that partition the element pairs, and the estimate of every block's exchange area
+//! with the `rays` estimator's own rays.
+//!
+//! - [`build`]: the tree and the blocks. Patches and zones are split apart first, patches whose
+//!   normals spread wider than `cluster_cone_deg` by their normals, then every set at the median
+//!   of the longest axis of its centres (a k-d tree; over a cubic zone grid, an octree's levels
+//!   in three steps). Two nodes form one block when both are *homogeneous* (zones only, or
+//!   patches within the cone) and the larger one's diameter is at most `link_ratio` times the gap
+//!   between their boxes, or when both are parts of one plane (they exchange nothing); two leaves
+//!   always do (the near field, exact pairs).
+//! - [`estimate`]: the rays of every row, exactly as the dense estimator shoots them (same seed,
+//!   same points, same deposits), each deposit added to the block that holds its pair. Sums are
+//!   kept as integers of a fixed unit (`2^-52` of the matrix's total weight) added atomically, so
+//!   they are the same whatever the thread count, the order or the row shards; a block's exchange
+//!   area is the mean of its two directions, `G_ab = (D_ab + D_ba) / 2`: symmetric by construction.
+
+use crate::transport::{row_weights, Scratch, Transport};
+use crate::{Error, Settings, Stats};
+use rayon::prelude::*;
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+use std::ops::Range;
+use std::sync::atomic::{AtomicU64, Ordering};
+use zonal_core::hierarchy::{Tree, NONE};
+use zonal_core::{DVec3, Elements};
+
+/// Sums are integers of `total weight / 2^52`, exact in f64 and in any order.
+pub const UNITS: f64 = 4503599627370496.0; // 2^52
+
+/// The tree and its blocks.
+#[derive(Clone, Debug)]
+pub struct Hierarchy {
+    /// The cluster tree (nodes in preorder).
+    pub tree: Tree,
+    /// The blocks `(a, b)`, `a <= b`, sorted.
+    pub blocks: Vec<[u32; 2]>,
+    /// Blocks between two leaves (the near field, self pairs included).
+    pub near_blocks: usize,
+    /// Deepest leaf (the root has depth 0).
+    pub depth: usize,
+}
+
+/// What a node's members are, for the admissibility of its blocks.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Class {
+    /// Zones only.
+    Zones,
+    /// Patches of one plane: normal and offset `n . x`.
+    Plane([f64; 3], f64),
+    /// Patches within the normal cone.
+    Cone,
+    /// Anything else: never one side of a far block.
+    Mixed,
+}
+
+struct Node {
+    child: [u32; 2],
+    element: u32,
+    lo: DVec3,
+    hi: DVec3,
+    class: Class,
+    /// Sum of `A` (patches) and `max_b Kt V` (zones): the node's exchange capacity (m^2).
+    capacity: f64,
+    /// Largest Kt of its zones over the bands (1/m).
+    kt_max: f64,
+}
+
+struct Ctx<'a> {
+    e: &'a Elements,
+    center: Vec<DVec3>,
+    lo: Vec<DVec3>,
+    hi: Vec<DVec3>,
+    capacity: Vec<f64>,
+    kt_max: Vec<f64>,
+    cone_cos: f64,
+    /// Plane tolerance (m).
+    eps: f64,
+    nodes: Vec<Node>,
+    depth: usize,
+}
+
+impl Ctx<'_> {
+    fn class(&self, items: &[u32]) -> Class {
+        let p = self.e.patch_count() as u32;
+        let patches = items.iter().filter(|&&i| i < p).count();
+        if patches == 0 {
+            return Class::Zones;
+        }
+        if patches < items.len() {
+            return Class::Mixed;
+        }
+        let nrm = |i: u32| DVec3::from(self.e.patch_normal[i as usize]);
+        let n0 = nrm(items[0]);
+        let off0 = n0.dot(self.center[items[0] as usize]);
+        if items.iter().all(|&i| (nrm(i) - n0).length() <= 1e-9 && (n0.dot(self.center[i as usize]) - off0).abs() <= self.eps) {
+            return Class::Plane(n0.to_array(), off0);
+        }
+        let mean: DVec3 = items.iter().map(|&i| nrm(i)).sum();
+        if mean.length() < 1e-12 {
+            return Class::Mixed;
+        }
+        let m = mean.normalize();
+        if items.iter().all(|&i| nrm(i).dot(m) >= self.cone_cos) {
+            Class::Cone
+        } else {
+            Class::Mixed
+        }
+    }
+
+    /// Builds the subtree over `items` (preorder) and returns its root.
+    fn node(&mut self, items: &mut [u32], depth: usize) -> u32 {
+        let id = self.nodes.len() as u32;
+        self.depth = self.depth.max(depth);
+        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        for &i in items.iter() {
+            lo = lo.min(self.lo[i as usize]);
+            hi = hi.max(self.hi[i as usize]);
+        }
+        let class = self.class(items);
+        let (mut capacity, mut kt_max) = (0.0, 0.0f64);
+        for &i in items.iter() {
+            capacity += self.capacity[i as usize];
+            kt_max = kt_max.max(self.kt_max[i as usize]);
+        }
+        self.nodes.push(Node { child: [NONE, NONE], element: NONE, lo, hi, class, capacity, kt_max });
+        if items.len() == 1 {
+            self.nodes[id as usize].element = items[0];
+            return id;
+        }
+        let mid = self.split(items, class);
+        let (left, right) = items.split_at_mut(mid);
+        let c0 = self.node(left, depth + 1);
+        let c1 = self.node(right, depth + 1);
+        self.nodes[id as usize].child = [c0, c1];
+        id
+    }
+
+    /// Reorders `items` and returns the split point (both sides non-empty).
+    fn split(&self, items: &mut [u32], class: Class) -> usize {
+        let p = self.e.patch_count() as u32;
+        let n = items.len();
+        if class == Class::Mixed {
+            // Patches apart from zones first.
+            items.sort_unstable_by_key(|&i| (i >= p, i));
+            let k = items.iter().filter(|&&i| i < p).count();
+            if k > 0 && k < n {
+                return k;
+            }
+            // Patches spreading too wide: split the normal component of widest range at its middle.
+            let nrm = |i: u32| DVec3::from(self.e.patch_normal[i as usize]);
+            let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+            for &i in items.iter() {
+                lo = lo.min(nrm(i));
+                hi = hi.max(nrm(i));
+            }
+            let ax = (hi - lo).max_position();
+            let cut = 0.5 * (lo[ax] + hi[ax]);
+            items.sort_unstable_by(|&a, &b| (nrm(a)[ax] >= cut, a).cmp(&(nrm(b)[ax] >= cut, b)));
+            let k = items.iter().filter(|&&i| nrm(i)[ax] < cut).count();
+            if k > 0 && k < n {
+                return k;
+            }
+        }
+        // The median of the longest axis of the centres (ties by element number).
+        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        for &i in items.iter() {
+            lo = lo.min(self.center[i as usize]);
+            hi = hi.max(self.center[i as usize]);
+        }
+        let ax = (hi - lo).max_position();
+        let c = &self.center;
+        let mid = n / 2;
+        items.select_nth_unstable_by(mid, |&a, &b| c[a as usize][ax].total_cmp(&c[b as usize][ax]).then(a.cmp(&b)));
+        mid
+    }
+}
+
+/// Distance between two boxes (0 when they touch or overlap).
+fn gap(a: &Node, b: &Node) -> f64 {
+    let d = (a.lo - b.hi).max(b.lo - a.hi).max(DVec3::ZERO);
+    d.length()
+}
+
+fn diameter(a: &Node) -> f64 {
+    (a.hi - a.lo).length()
+}
+
+/// Whether `a` and `b` may share one block: both homogeneous, and either parts of one plane, or
+/// far enough (`link_ratio`) with a small estimated error: the fraction of the smaller side's
+/// capacity the block carries, bounded by `C_max / (pi r^2)` (transmittance at most 1), times the
+/// relative spread of the exchange over the block's pairs, about `2 D / r + Kt_max D` (distance
+/// and transmittance), at most `link_tolerance`.
+fn admissible(a: &Node, b: &Node, ratio: f64, tolerance: f64, eps: f64) -> bool {
+    if a.class == Class::Mixed || b.class == Class::Mixed {
+        return false;
+    }
+    if let (Class::Plane(na, oa), Class::Plane(nb, ob)) = (a.class, b.class) {
+        if (DVec3::from(na) - DVec3::from(nb)).length() <= 1e-9 && (oa - ob).abs() <= eps {
+            return true; // parts of one plane see nothing of each other
+        }
+    }
+    let g = gap(a, b);
+    let d = diameter(a).max(diameter(b));
+    if !(g > 0.0 && d <= ratio * g) {
+        return false;
+    }
+    let r = (0.5 * (a.lo + a.hi - b.lo - b.hi)).length().max(g);
+    let fraction = a.capacity.max(b.capacity) / (std::f64::consts::PI * r * r);
+    let spread = (2.0 * d / r + a.kt_max.max(b.kt_max) * d).min(1.0);
+    fraction * spread <= tolerance
+}
+
+/// Builds the tree over every element of `e` and the blocks for settings `s`; refuses, before
+/// allocating them, more than `max_blocks` blocks.
+pub fn build(e: &Elements, s: &Settings, max_blocks: usize) -> Result<Hierarchy, Error> {
+    let n = e.element_count();
+    let p = e.patch_count();
+    if n == 0 {
+        let tree = Tree::new(0, vec![], vec![]).map_err(Error::Elements)?;
+        return Ok(Hierarchy { tree, blocks: vec![], near_blocks: 0, depth: 0 });
+    }
+    let (mut center, mut lo, mut hi) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+    for i in 0..p {
+        let (mut l, mut h) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        for c in e.patch_corners(i) {
+            l = l.min(c);
+            h = h.max(c);
+        }
+        center.push(DVec3::from(e.patch_centroid[i]));
+        lo.push(l);
+        hi.push(h);
+    }
+    if let Some(g) = &e.grid {
+        for k in 0..e.zone_count() {
+            let c = e.zone_cell[k];
+            center.push(g.cell_center(c));
+            let l = g.cell_min(c);
+            lo.push(l);
+            hi.push(l + DVec3::from(g.cell));
+        }
+    }
+    let scale = e.bounds().map_or(1.0, |(l, h)| (h - l).length().max(f64::MIN_POSITIVE));
+    let eps = 1e-9 * scale;
+    let nb = e.band_count();
+    let mut capacity = e.patch_area.clone();
+    let mut kt_max = vec![0.0; p];
+    for k in 0..e.zone_count() {
+        let kt = (0..nb).map(|b| e.kt(k, b)).fold(0.0, f64::max);
+        capacity.push(kt * e.zone_volume[k]);
+        kt_max.push(kt);
+    }
+    let mut ctx = Ctx { e, center, lo, hi, capacity, kt_max, cone_cos: s.cluster_cone_deg.to_radians().cos(), eps, nodes: Vec::with_capacity(2 * n - 1), depth: 0 };
+    let mut items: Vec<u32> = (0..n as u32).collect();
+    ctx.node(&mut items, 0);
+    let nodes = ctx.nodes;
+    let leaf = |a: u32| nodes[a as usize].child[0] == NONE;
+    // Dual traversal from (root, root).
+    let mut blocks: Vec<[u32; 2]> = vec![];
+    let mut near = 0usize;
+    let mut stack: Vec<(u32, u32)> = vec![(0, 0)];
+    while let Some((a, b)) = stack.pop() {
+        if blocks.len() >= max_blocks {
+            return Err(Error::TooManyBlocks { limit: max_blocks });
+        }
+        if a == b {
+            if leaf(a) {
+                blocks.push([a, a]);
+                near += 1;
+            } else {
+                let [c0, c1] = nodes[a as usize].child;
+                stack.extend([(c1, c1), (c0, c1), (c0, c0)]);
+            }
+            continue;
+        }
+        let (na, nb) = (&nodes[a as usize], &nodes[b as usize]);
+        if leaf(a) && leaf(b) {
+            blocks.push([a.min(b), a.max(b)]);
+            near += 1;
+        } else if admissible(na, nb, s.link_ratio, s.link_tolerance, eps) {
+            blocks.push([a.min(b), a.max(b)]);
+        } else if leaf(a) || (!leaf(b) && diameter(nb) > diameter(na)) {
+            let [c0, c1] = nb.child;
+            stack.extend([(a, c1), (a, c0)]);
+        } else {
+            let [c0, c1] = na.child;
+            stack.extend([(c1, b), (c0, b)]);
+        }
+    }
+    blocks.sort_unstable();
+    let child = nodes.iter().map(|x| x.child).collect();
+    let element = nodes.iter().map(|x| x.element).collect();
+    let tree = Tree::new(n, child, element).map_err(|w| Error::Elements(format!("cluster tree: {w}")))?;
+    Ok(Hierarchy { tree, blocks, near_blocks: near, depth: ctx.depth })
+}
+
+/// A multiplicative hasher for node numbers (the row maps are hot).
+#[derive(Default)]
+struct NodeHasher(u64);
+
+impl Hasher for NodeHasher {
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0 ^ b as u64).wrapping_mul(0x100000001b3);
+        }
+    }
+    fn write_u32(&mut self, x: u32) {
+        self.0 = (x as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    }
+    fn finish(&self) -> u64 {
+        self.0
+    }
+}
+
+type NodeMap<V> = HashMap<u32, V, BuildHasherDefault<NodeHasher>>;
+
+/// Rows of a hierarchical estimate (a shard holds some rows' deposits in every block).
+#[derive(Clone, Debug, PartialEq)]
+pub struct HierRows {
+    /// Number of patches P.
+    pub patches: usize,
+    /// Number of zones Z.
+    pub zones: usize,
+    /// Number of matrices M.
+    pub matrices: usize,
+    /// For each band, its matrix.
+    pub band_matrix: Vec<u32>,
+    /// Rows whose rays are in the sums.
+    pub rows: Range<usize>,
+    /// f64 [M, blocks, 2]: the deposits in every block from the rows under its first node (0)
+    /// and under its second (1), in integer units.
+    pub sums: Vec<f64>,
+    /// Per matrix, the unit of `sums` (m^2): the total weight of its elements / 2^52.
+    pub unit: Vec<f64>,
+    /// f64 [M, rows]: weights (m^2).
+    pub weight: Vec<f64>,
+    /// f64 [M, rows]: what each row sends to no element (m^2).
+    pub escape: Vec<f64>,
+    /// Every row's own deposits in its far blocks (how a block's exchange is shared).
+    pub shares: Shares,
+    /// Deposits that found no block (0 when the blocks partition the pairs).
+    pub unplaced: u64,
+}
+
+/// The rows' own deposits in their far blocks, in row order: entry `e` says row `row[e]` put
+/// `value[e * M + m]` (m^2, matrix m) into block `block[e] / 2`, from its side `block[e] % 2`.
+/// A far block's exchange is shared out in these proportions on both sides (a rank-one block,
+/// `zonal_core::hierarchy::BlockOperator`), not by weight.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Shares {
+    /// Row (element) of each entry.
+    pub row: Vec<u32>,
+    /// `2 block + side` of each entry.
+    pub block: Vec<u32>,
+    /// f64 [E, M]: the row's deposit (m^2).
+    pub value: Vec<f64>,
+}
+
+/// The units of each matrix's sums: its elements' total weight / 2^52.
+pub fn units(e: &Elements, kts: &[Vec<f64>]) -> Vec<f64> {
+    let area: f64 = e.patch_area.iter().sum();
+    kts.iter()
+        .map(|kt| {
+            let total = area + kt.iter().zip(&e.zone_volume).map(|(k, v)| 4.0 * k * v).sum::<f64>();
+            if total > 0.0 {
+                total / UNITS
+            } else {
+                1.0
+            }
+        })
+        .collect()
+}
+
+/// Estimates rows `rows` into the blocks of `h` (see the module documentation). `progress` is
+/// called with the number of rows finished since its last call.
+pub fn estimate(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>, progress: &(dyn Fn(u64) + Sync)) -> (HierRows, Stats) {
+    let t0 = std::time::Instant::now();
+    let (t, band_matrix) = Transport::new(e);
+    let (m, n) = (t.m, t.n);
+    let l = h.blocks.len();
+    let unit = units(e, &crate::band_matrices(e).1);
+    let inc = zonal_core::hierarchy::Incidence::new(h.tree.len(), &h.blocks);
+    let sums: Vec<AtomicU64> = (0..m * l * 2).map(|_| AtomicU64::new(0)).collect();
+    let unplaced = AtomicU64::new(0);
+    let tree = &h.tree;
+    struct Work {
+        s: Scratch,
+        map: NodeMap<u32>,
+        row: NodeMap<usize>,
+        acc: Vec<(u32, f64)>,
+    }
+    let far = |code: u32| {
+        let [a, b] = h.blocks[(code / 2) as usize];
+        !(tree.is_leaf(a as usize) && tree.is_leaf(b as usize))
+    };
+    #[allow(clippy::type_complexity)]
+    let per_row: Vec<(Vec<f64>, Vec<f64>, u64, u64, f64, Vec<(u32, f64)>)> = rows
+        .clone()
+        .into_par_iter()
+        .map_init(
+            || Work { s: Scratch::tracking(m, n), map: NodeMap::default(), row: NodeMap::default(), acc: vec![] },
+            |wk, i| {
+                let s = &mut wk.s;
+                s.clear_tracked();
+                s.rays = 0;
+                s.steps = 0;
+                crate::rays::shoot_row(&t, st, i, s);
+                let w = row_weights(&t, i);
+                // The blocks of row i: every ancestor's blocks, by their other side.
+                wk.map.clear();
+                let mut a = tree.leaf[i];
+                loop {
+                    for q in inc.of(a as usize) {
+                        // Entry 2 block + side: side 0 when the row is under the block's first node.
+                        let blk = inc.block[q];
+                        let side = (h.blocks[blk as usize][0] != a) as u32;
+                        wk.map.insert(inc.other[q], 2 * blk + side);
+                    }
+                    if a == 0 {
+                        break;
+                    }
+                    a = tree.parent[a as usize];
+                }
+                wk.row.clear();
+                wk.acc.clear();
+                let mut var = 0.0;
+                let mut lost = 0u64;
+                for &j in &s.touched {
+                    let mut b = tree.leaf[j as usize];
+                    let block = loop {
+                        if let Some(&blk) = wk.map.get(&b) {
+                            break Some(blk);
+                        }
+                        if b == 0 {
+                            break None;
+                        }
+                        b = tree.parent[b as usize];
+                    };
+                    let Some(blk) = block else {
+                        lost += 1;
+                        continue;
+                    };
+                    let slot = *wk.row.entry(blk).or_insert_with(|| {
+                        wk.acc.extend((0..m).map(|_| (blk, 0.0)));
+                        wk.acc.len() / m - 1
+                    });
+                    for mi in 0..m {
+                        let f = s.acc[mi * n + j as usize];
+                        wk.acc[slot * m + mi].1 += w[mi] * f;
+                        if mi == 0 {
+                            var += f * (1.0 - f);
+                        }
+                    }
+                }
+                for (k, &(blk, amount)) in wk.acc.iter().enumerate() {
+                    let mi = k % m;
+                    let q = (amount / unit[mi]).round();
+                    if q > 0.0 {
+                        sums[mi * 2 * l + blk as usize].fetch_add(q as u64, Ordering::Relaxed);
+                    }
+                }
+                if lost > 0 {
+                    unplaced.fetch_add(lost, Ordering::Relaxed);
+                }
+                let esc: Vec<f64> = (0..m).map(|mi| w[mi] * s.esc[mi]).collect();
+                // This row's own shares of its far blocks (m^2, matrix-fastest).
+                let shares: Vec<(u32, f64)> = wk.acc.iter().copied().filter(|&(code, _)| far(code)).collect();
+                progress(1);
+                (w, esc, s.rays, s.steps, var / st.rays_per_element as f64, shares)
+            },
+        )
+        .collect();
+    let r = rows.len();
+    let (mut weight, mut escape) = (vec![0.0; m * r], vec![0.0; m * r]);
+    let (mut rays, mut steps, mut var) = (0u64, 0u64, 0.0);
+    let (mut share_row, mut share_block, mut share_value) = (vec![], vec![], vec![]);
+    for (k, (w, es, ry, sp, v, sh)) in per_row.into_iter().enumerate() {
+        for c in sh.chunks_exact(m) {
+            share_row.push((rows.start + k) as u32);
+            share_block.push(c[0].0);
+            share_value.extend(c.iter().map(|x| x.1));
+        }
+        for mi in 0..m {
+            weight[mi * r + k] = w[mi];
+            escape[mi * r + k] = es[mi];
+        }
+        rays += ry;
+        steps += sp;
+        var += v;
+    }
+    let sums: Vec<f64> = sums.into_iter().map(|a| a.into_inner() as f64).collect();
+    let se = if r > 0 { Some((var / r as f64).sqrt()) } else { None };
+    let stats = Stats { rays, grid_steps: steps, standard_error: se, seconds: t0.elapsed().as_secs_f64() };
+    let shares = Shares { row: share_row, block: share_block, value: share_value };
+    let out = HierRows { patches: e.patch_count(), zones: e.zone_count(), matrices: m, band_matrix, rows, sums, unit, weight, escape, shares, unplaced: unplaced.into_inner() };
+    (out, stats)
+}
+
+/// Joins hierarchical shards (any order) that cover every row once: the sums add (exact integers),
+/// weights and escapes are concatenated.
+pub fn merge(mut shards: Vec<HierRows>) -> Result<HierRows, Error> {
+    shards.sort_by_key(|s| s.rows.start);
+    let Some(first) = shards.first() else { return Err(Error::Merge("no shards given".into())) };
+    let n = first.patches + first.zones;
+    let mut next = 0;
+    for s in &shards {
+        if (s.patches, s.zones, s.matrices, &s.band_matrix, &s.unit, s.sums.len()) != (first.patches, first.zones, first.matrices, &first.band_matrix, &first.unit, first.sums.len()) {
+            return Err(Error::Merge("the shards were computed from different elements or blocks".into()));
+        }
+        if s.rows.start != next {
+            return Err(Error::Merge(format!("rows {next}..{} are missing or given twice (next shard starts at row {})", s.rows.start.max(next), s.rows.start)));
+        }
+        next = s.rows.end;
+    }
+    if next != n {
+        return Err(Error::Merge(format!("rows {next}..{n} are missing")));
+    }
+    let m = first.matrices;
+    let mut out = HierRows { rows: 0..n, sums: vec![0.0; first.sums.len()], weight: Vec::with_capacity(m * n), escape: Vec::with_capacity(m * n), shares: Shares::default(), unplaced: 0, ..first.clone() };
+    for s in &shards {
+        out.shares.row.extend_from_slice(&s.shares.row);
+        out.shares.block.extend_from_slice(&s.shares.block);
+        out.shares.value.extend_from_slice(&s.shares.value);
+        for (o, v) in out.sums.iter_mut().zip(&s.sums) {
+            *o += v;
+        }
+        out.unplaced += s.unplaced;
+    }
+    for mi in 0..m {
+        for s in &shards {
+            let r = s.rows.len();
+            out.weight.extend_from_slice(&s.weight[mi * r..(mi + 1) * r]);
+            out.escape.extend_from_slice(&s.escape[mi * r..(mi + 1) * r]);
+        }
+    }
+    Ok(out)
+}
+
+/// Exchange areas of the blocks of matrix `mi` (m^2) from a full set of rows: the self pair's one
+/// direction; otherwise the two directions' variance-weighted mean, the block form of the dense
+/// smoothing's (`smooth.rs`): row i estimates `G_ij` with a variance of about `w_i d_j G_ij / n`
+/// (`d_j` = 1 for a patch, the zone's self-absorbed fraction `G_jj / w_j` for a zone), so a
+/// block's direction from `a` has about `w_a d_b D_ab / n`, with `w_a` the mean weight of `a`'s
+/// elements and `d_b` the weighted mean of `d` over `b`:
+///
+/// `G_ab = (w_b d_a D_ab + w_a d_b D_ba) / (w_b d_a + w_a d_b)`.
+pub fn block_g(h: &HierRows, tree: &Tree, blocks: &[[u32; 2]], mi: usize) -> Vec<f64> {
+    let l = blocks.len();
+    let n = h.patches + h.zones;
+    let w = &h.weight[mi * n..(mi + 1) * n];
+    let sums = &h.sums[mi * 2 * l..(mi + 1) * 2 * l];
+    let unit = h.unit[mi];
+    let mut d = vec![1.0; n];
+    for (k, &[a, b]) in blocks.iter().enumerate() {
+        if a == b {
+            let e = tree.element[a as usize] as usize;
+            if e >= h.patches && w[e] > 0.0 {
+                d[e] = (sums[2 * k] * unit / w[e]).clamp(1e-6, 1.0);
+            }
+        }
+    }
+    let node_w = tree.sums(|e| w[e]);
+    let node_wd = tree.sums(|e| w[e] * d[e]);
+    let count = tree.sums(|_| 1.0);
+    blocks
+        .iter()
+        .enumerate()
+        .map(|(k, &[a, b])| {
+            let (dab, dba) = (sums[2 * k] * unit, sums[2 * k + 1] * unit);
+            if a == b {
+                return dab;
+            }
+            let (a, b) = (a as usize, b as usize);
+            let (wa, wb) = (node_w[a] / count[a], node_w[b] / count[b]);
+            let (da, db) = (if node_w[a] > 0.0 { node_wd[a] / node_w[a] } else { 1.0 }, if node_w[b] > 0.0 { node_wd[b] / node_w[b] } else { 1.0 });
+            let (ca, cb) = (wb * da, wa * db);
+            if ca + cb > 0.0 {
+                (ca * dab + cb * dba) / (ca + cb)
+            } else {
+                0.5 * (dab + dba)
+            }
+        })
+        .collect()
+}

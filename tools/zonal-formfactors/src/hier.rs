@@ -1,0 +1,292 @@
+//! Hierarchical factors (`discretisation.formfactors.exchange`, docs/model.md section 8): the
+//! choice of `auto`, the run, the merge of hierarchical shards, and their report fields.
+
+use anyhow::{anyhow, bail, Context, Result};
+use std::path::{Path, PathBuf};
+use zonal_core::hierarchy::{BlockOperator, Tree};
+use zonal_core::memory::{human, Budget};
+use zonal_format::factors::{Factors, FactorsInfo, HierData, HierInfo};
+use zonal_format::report::Report;
+use zonal_format::{Hasher, InputHash, Kind};
+use zonal_formfactor::hierarchy::{self, HierRows, Hierarchy};
+use zonal_formfactor::{Method, Settings};
+use zonal_scene::ExchangeStorage;
+
+use crate::{RunArgs, SHARD_SUFFIX, TOOL};
+
+/// `auto` keeps dense factors up to this size (all matrices): below it a dense solve is as fast
+/// and exact per pair.
+pub const AUTO_DENSE_BYTES: u64 = 1 << 30;
+
+/// Bytes per block while estimating: the pair, two incidence entries, the atomic sums and the
+/// finished sums of every matrix.
+fn bytes_per_block(m: usize) -> u64 {
+    8 + 16 + 16 * m as u64
+}
+
+/// What `exchange` resolves to for these elements: `Dense` or `Hierarchical`, and why.
+pub fn choose(s: &Settings, e: &zonal_core::Elements, budget: &Budget) -> (ExchangeStorage, String) {
+    let dense = zonal_formfactor::predicted_bytes(e, &(0..e.element_count()));
+    match s.exchange {
+        ExchangeStorage::Auto if s.method == Method::Rays && (dense > AUTO_DENSE_BYTES || dense > budget.bytes / 2) => {
+            (ExchangeStorage::Hierarchical, format!("exchange auto: dense factors would take {} (over {} or half the memory budget)", human(dense), human(AUTO_DENSE_BYTES)))
+        }
+        ExchangeStorage::Auto => (ExchangeStorage::Dense, format!("exchange auto: dense factors take {}", human(dense))),
+        other => (other, format!("exchange {}", other.name())),
+    }
+}
+
+fn hash(geometry_hash: &str, s: &Settings, rows: std::ops::Range<usize>) -> InputHash {
+    let mut h = Hasher::new("zonal-formfactors hierarchical v1");
+    h.str(geometry_hash).u64(s.rays_per_element as u64).u64(s.seed).f64s(&[s.link_ratio, s.link_tolerance, s.cluster_cone_deg]);
+    h.u64(rows.start as u64).u64(rows.end as u64);
+    h.finish()
+}
+
+fn settings_json(s: &Settings) -> serde_json::Value {
+    serde_json::json!({ "method": "rays", "exchange": "hierarchical", "rays_per_element": s.rays_per_element, "seed": s.seed, "link_ratio": s.link_ratio, "link_tolerance": s.link_tolerance, "cluster_cone_deg": s.cluster_cone_deg })
+}
+
+fn settings_from_json(v: &serde_json::Value) -> Option<Settings> {
+    let s = Settings {
+        method: Method::Rays,
+        exchange: ExchangeStorage::Hierarchical,
+        rays_per_element: u32::try_from(v.get("rays_per_element")?.as_u64()?).ok()?,
+        seed: v.get("seed")?.as_u64()?,
+        link_ratio: v.get("link_ratio")?.as_f64()?,
+        link_tolerance: v.get("link_tolerance")?.as_f64()?,
+        cluster_cone_deg: v.get("cluster_cone_deg")?.as_f64()?,
+        ..Settings::default()
+    };
+    (settings_json(&s) == *v).then_some(s)
+}
+
+/// Builds the hierarchy within the memory budget, or refuses with the ways out.
+fn build(scene_path: &Path, e: &zonal_core::Elements, s: &Settings, budget: &Budget) -> Result<Hierarchy> {
+    let n = e.element_count() as u64;
+    let m = zonal_formfactor::band_matrices(e).1.len();
+    // The tree (two nodes per element with their boxes) and a row scratch per thread.
+    let fixed = zonal_core::memory::product(&[n, 2, 96]).saturating_add(zonal_core::memory::product(&[n, m as u64, 8, std::thread::available_parallelism().map_or(1, |t| t.get()) as u64]));
+    if let Err(over) = budget.check(fixed, format!("the cluster tree over {n} elements")) {
+        bail!("{}: {over}: make discretisation.patch_size or zone_size larger, or raise {}", scene_path.display(), zonal_cli::MEMORY_LIMIT_VAR);
+    }
+    let max_blocks = ((budget.bytes - fixed) / bytes_per_block(m)).min((1u64 << 31) - 1) as usize;
+    hierarchy::build(e, s, max_blocks).map_err(|err| match err {
+        zonal_formfactor::Error::TooManyBlocks { limit } => anyhow!(
+            "{}: the hierarchy over {n} elements needs more than {limit} blocks ({} at {} B each, the memory budget {}): raise discretisation.formfactors.link_ratio (now {}; larger links, fewer blocks), make patch_size or zone_size larger, or raise {}",
+            scene_path.display(),
+            human(limit as u64 * bytes_per_block(m)),
+            bytes_per_block(m),
+            human(budget.bytes),
+            s.link_ratio,
+            zonal_cli::MEMORY_LIMIT_VAR
+        ),
+        other => anyhow!("{}: {other}", scene_path.display()),
+    })
+}
+
+/// The hierarchical run of `zonal-formfactors` (after `choose` picked it).
+#[allow(clippy::too_many_arguments)] // the pieces run() has already loaded
+pub fn run(a: &RunArgs, scene: &zonal_scene::LoadedScene, ef: &zonal_format::elements::ElementsFile, s: &Settings, rows: std::ops::Range<usize>, why: &str, out: &Path, budget: &Budget, t0: std::time::Instant) -> Result<()> {
+    let e = &ef.elements;
+    let n = e.element_count();
+    let shard = rows != (0..n);
+    let h = hash(&ef.info.geometry_hash, s, rows.clone());
+    if a.check {
+        let current = !a.force && zonal_format::current::is_current(out, Kind::Factors, &h);
+        if current {
+            zonal_cli::touch(out)?;
+            zonal_cli::touch(&zonal_format::report::report_path(out))?;
+        }
+        println!("{}", serde_json::json!({ "up_to_date": current, "rows": n }));
+        return Ok(());
+    }
+    let _lock = zonal_format::lock::OutputLock::acquire(out, TOOL)?;
+    if zonal_cli::skip_if_current(TOOL, out, Kind::Factors, &h, a.force, &[])? {
+        return Ok(());
+    }
+    let tb = std::time::Instant::now();
+    let hier = build(&scene.path, e, s, budget)?;
+    let build_seconds = tb.elapsed().as_secs_f64();
+    let dense = zonal_formfactor::predicted_bytes(e, &(0..n));
+    log::info!("{}: {n} elements, {} blocks ({} near), depth {}, built in {build_seconds:.2} s ({why})", scene.path.display(), hier.blocks.len(), hier.near_blocks, hier.depth);
+    let pb = zonal_cli::progress(rows.len() as u64, "factors", a.quiet);
+    let (f, stats) = hierarchy::estimate(e, s, &hier, rows.clone(), &|k| pb.inc(k));
+    pb.finish_and_clear();
+    if f.unplaced > 0 {
+        bail!("{}: {} deposits found no block: the hierarchy is not a partition of the pairs (a bug; please report it with the scene)", scene.path.display(), f.unplaced);
+    }
+    let mut report = Report::new(TOOL);
+    report.set("method", "rays").set("rays_per_element", s.rays_per_element).set("seed", s.seed);
+    report.set("rays", stats.rays).set("grid_steps", stats.grid_steps);
+    report.set("rays_per_second", if stats.seconds > 0.0 { stats.rays as f64 / stats.seconds } else { 0.0 });
+    report.set("estimate_seconds", stats.seconds).set("standard_error_estimate", stats.standard_error);
+    report.set("row_start", rows.start).set("row_end", rows.end).set("shard", shard);
+    report.set("hierarchy_build_seconds", build_seconds);
+    zonal_cli::say_ineffective(&mut report, &scene.path, zonal_scene::ineffective::for_formfactors(&scene.scene, Method::Rays));
+    if e.zone_count() == 0 {
+        report.left_out("volume factors (SiVk, VkVm)", "the scene has no medium");
+    }
+    if f.matrices == 1 && e.band_count() > 1 {
+        report.left_out("one matrix per band", "the media are grey (or absent): one matrix serves every band");
+    }
+    report.left_out(format!("dense N x N factors ({})", human(dense)), format!("{why}: {n} elements are stored as blocks of clusters (docs/model.md section 8)"));
+    finish(out, &ef.info.geometry_hash, h, &e.bands, hier, f, s, shard, dense, report, t0)
+}
+
+/// Writes the file (a complete one without its empty blocks) and the report.
+#[allow(clippy::too_many_arguments)] // one argument per piece of the file and its report
+fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], mut hier: Hierarchy, mut f: HierRows, s: &Settings, shard: bool, dense: u64, mut report: Report, t0: std::time::Instant) -> Result<()> {
+    let m = f.matrices;
+    let all_blocks = hier.blocks.len();
+    if !shard {
+        // Blocks that received nothing (parts of one plane, pairs that see nothing) are dropped.
+        let l = hier.blocks.len();
+        let g: Vec<Vec<f64>> = (0..m).map(|mi| hierarchy::block_g(&f, &hier.tree, &hier.blocks, mi)).collect();
+        let keep: Vec<bool> = (0..l).map(|k| g.iter().any(|gm| gm[k] != 0.0)).collect();
+        let kept = keep.iter().filter(|&&k| k).count();
+        let mut values = Vec::with_capacity(m * kept);
+        for gm in &g {
+            values.extend((0..l).filter(|&k| keep[k]).map(|k| gm[k]));
+        }
+        let mut it = keep.iter();
+        hier.blocks.retain(|_| *it.next().unwrap_or(&false));
+        f.sums = values; // from here on: G per block, [M, L]
+        // Renumber the share entries' blocks; entries of dropped blocks go (their deposits
+        // rounded to nothing).
+        let mut new_index = vec![u32::MAX; l];
+        let mut next = 0u32;
+        for k in 0..l {
+            if keep[k] {
+                new_index[k] = next;
+                next += 1;
+            }
+        }
+        let old = std::mem::take(&mut f.shares);
+        for (e, (&r, &c)) in old.row.iter().zip(&old.block).enumerate() {
+            let k = new_index[(c / 2) as usize];
+            if k != u32::MAX {
+                f.shares.row.push(r);
+                f.shares.block.push(2 * k + c % 2);
+                f.shares.value.extend_from_slice(&old.value[e * m..(e + 1) * m]);
+            }
+        }
+        report.left_out(format!("{} blocks that exchange nothing", l - kept), "no ray joined their clusters (parts of one plane, or hidden from each other)");
+    }
+    let l = hier.blocks.len();
+    let n = f.patches + f.zones;
+    let per_block = if shard { 8 + 16 * m } else { 8 + 8 * m };
+    let bytes = (hier.tree.len() * 12 + l * per_block + 16 * m * f.rows.len() + f.shares.row.len() * (8 + 8 * m)) as u64;
+    report.set("share_entries", f.shares.row.len());
+    report.set("exchange", "hierarchical").set("link_ratio", s.link_ratio).set("link_tolerance", s.link_tolerance).set("cluster_cone_deg", s.cluster_cone_deg);
+    report.set("nodes", hier.tree.len()).set("depth", hier.depth).set("blocks", l).set("blocks_built", all_blocks).set("near_blocks", hier.near_blocks);
+    report.set("blocks_per_element", l as f64 / n.max(1) as f64).set("factors_bytes", bytes).set("dense_bytes", dense);
+    report.set("matrices", m).set("patches", f.patches).set("zones", f.zones);
+    if !shard {
+        // The estimated error: how unevenly each element's rows come out when the blocks share
+        // their exchange by weight (0 for dense rows of the same rays).
+        let blocks: Vec<[u32; 2]> = hier.blocks.clone();
+        let mut defects = vec![];
+        for mi in 0..m {
+            let g = f.sums[mi * l..(mi + 1) * l].to_vec();
+            let w = f.weight[mi * n..(mi + 1) * n].to_vec();
+            let op = BlockOperator::new(hier.tree.clone(), &blocks, g, w, Some(shares_of(&f.shares.row, &f.shares.block, &f.shares.value, m, mi)));
+            let (mut sq, mut count, mut max) = (0.0, 0usize, 0.0f64);
+            for i in 0..n {
+                let wi = op.weight[i];
+                if wi > 0.0 {
+                    let d = (op.row_sum[i] + f.escape[mi * n + i] - wi) / wi;
+                    sq += d * d;
+                    count += 1;
+                    max = max.max(d.abs());
+                }
+            }
+            defects.push(serde_json::json!({"matrix": mi, "rms": if count > 0 { (sq / count as f64).sqrt() } else { 0.0 }, "max": max}));
+        }
+        report.set("row_sum_defect", defects);
+    }
+    let info = FactorsInfo {
+        method: if shard { format!("rays{SHARD_SUFFIX}") } else { "rays".into() },
+        patches: f.patches as u64,
+        zones: f.zones as u64,
+        matrices: m as u64,
+        band_matrix: f.band_matrix.clone(),
+        row_start: f.rows.start as u64,
+        row_end: f.rows.end as u64,
+        elements_geometry_hash: geometry_hash.to_string(),
+    };
+    let hi = HierInfo { nodes: hier.tree.len() as u64, blocks: l as u64, shares: f.shares.row.len() as u64, unit: f.unit.clone(), link_ratio: s.link_ratio, link_tolerance: s.link_tolerance, cluster_cone_deg: s.cluster_cone_deg };
+    let child: Vec<u32> = hier.tree.child.iter().flatten().copied().collect();
+    let blocks: Vec<u32> = hier.blocks.iter().flatten().copied().collect();
+    let data = HierData { tree_child: &child, tree_element: &hier.tree.element, blocks: &blocks, values: &f.sums, complete: !shard, share_row: &f.shares.row, share_block: &f.shares.block, share_value: &f.shares.value };
+    zonal_format::factors::write_hierarchical(out, &zonal_cli::writer(TOOL), hash, bands, &info, Some(&settings_json(s)), &hi, data, &f.weight, &f.escape)?;
+    let seconds = t0.elapsed().as_secs_f64();
+    report.write(out, seconds).with_context(|| format!("{}: cannot write the report", out.display()))?;
+    log::info!("{}: hierarchical, rows {}..{} of {} patches + {} zones, {l} blocks ({:.1} per element), {} instead of {} dense, {seconds:.2} s", out.display(), f.rows.start, f.rows.end, f.patches, f.zones, l as f64 / n.max(1) as f64, human(bytes), human(dense));
+    Ok(())
+}
+
+/// Matrix `mi`'s share entries for the block operator (values are `[E, M]`, matrix-fastest).
+pub fn shares_of(row: &[u32], block: &[u32], value: &[f64], m: usize, mi: usize) -> zonal_core::hierarchy::Shares {
+    zonal_core::hierarchy::Shares { row: row.to_vec(), code: block.to_vec(), value: value.iter().skip(mi).step_by(m.max(1)).copied().collect() }
+}
+
+/// The tree and blocks of an opened hierarchical file, checked.
+pub fn read_hierarchy(path: &Path, fa: &Factors) -> Result<Hierarchy> {
+    let d = fa.hier_data(0).ok_or_else(|| anyhow!("{}: not a hierarchical factors file", path.display()))?;
+    let child: Vec<[u32; 2]> = d.tree_child.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
+    let tree = Tree::new(fa.n(), child, d.tree_element.to_vec()).map_err(|w| anyhow!("{}: the cluster tree is corrupt: {w}; re-run zonal-formfactors", path.display()))?;
+    let blocks: Vec<[u32; 2]> = d.blocks.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
+    Ok(Hierarchy { tree, blocks, near_blocks: 0, depth: 0 })
+}
+
+/// `zonal-formfactors merge` of hierarchical shards.
+pub fn merge(out: &Path, shards: &[PathBuf], t0: std::time::Instant) -> Result<()> {
+    let mut parts = vec![];
+    let mut first: Option<(FactorsInfo, Vec<String>, serde_json::Value, Hierarchy)> = None;
+    for p in shards {
+        let fa = Factors::open(p, None)?;
+        let info = fa.info.clone();
+        if !info.method.ends_with(SHARD_SUFFIX) || !fa.is_hierarchical() {
+            bail!("{}: not a hierarchical shard (method {:?}); merge joins files made with --rows from one scene", p.display(), info.method);
+        }
+        let bands = fa.artifact.meta().bands.clone();
+        let settings = fa.settings().cloned().unwrap_or(serde_json::Value::Null);
+        let hier = read_hierarchy(p, &fa)?;
+        let hi = fa.hierarchy.clone().ok_or_else(|| anyhow!("{}: no hierarchy", p.display()))?;
+        if let Some((f0, b0, s0, h0)) = &first {
+            if f0.elements_geometry_hash != info.elements_geometry_hash || *b0 != bands || *s0 != settings || h0.tree != hier.tree || h0.blocks != hier.blocks {
+                bail!("{}: made from other elements, bands, settings or blocks than {}; recompute the shards from one ELEMENTS file and one scene", p.display(), shards[0].display());
+            }
+        }
+        let m = info.matrices as usize;
+        let sums: Vec<f64> = (0..m).flat_map(|k| fa.hier_data(k).map(|d| d.values.to_vec()).unwrap_or_default()).collect();
+        parts.push(HierRows {
+            patches: info.patches as usize,
+            zones: info.zones as usize,
+            matrices: m,
+            band_matrix: info.band_matrix.clone(),
+            rows: info.row_start as usize..info.row_end as usize,
+            sums,
+            unit: hi.unit.clone(),
+            shares: fa.hier_data(0).map(|d| hierarchy::Shares { row: d.share_row.to_vec(), block: d.share_block.to_vec(), value: d.share_value.to_vec() }).unwrap_or_default(),
+            weight: (0..m).flat_map(|k| fa.weight(k).to_vec()).collect(),
+            escape: (0..m).flat_map(|k| fa.escape(k).to_vec()).collect(),
+            unplaced: 0,
+        });
+        if first.is_none() {
+            first = Some((info, bands, settings, hier));
+        }
+    }
+    let (info0, bands, settings, hier) = first.ok_or_else(|| anyhow!("merge: give at least one shard"))?;
+    let f = hierarchy::merge(parts)?;
+    let s = settings_from_json(&settings).ok_or_else(|| anyhow!("{}: the shard records no hierarchical settings this zonal-formfactors wrote (info.settings {settings})", shards[0].display()))?;
+    let mut report = Report::new(TOOL);
+    report.set("merged_shards", shards.len());
+    report.set("method", "rays").set("rays_per_element", s.rays_per_element).set("seed", s.seed).set("row_start", 0).set("row_end", f.rows.end).set("shard", false);
+    let n = f.rows.end;
+    let h = hash(&info0.elements_geometry_hash, &s, 0..n);
+    // The dense size for the report, from the counts alone.
+    let dense = zonal_core::memory::product(&[f.matrices as u64, n as u64, n as u64, 4]);
+    finish(out, &info0.elements_geometry_hash, h, &bands, hier, f, &s, false, dense, report, t0)
+}
