@@ -223,96 +223,144 @@ impl Incidence {
     }
 }
 
-/// The rows' own shares of the far blocks of one matrix: entry `e` says element `row[e]` deposited
-/// `value[e]` (m^2) in block `code[e] / 2` from the block's side `code[e] % 2`.
-#[derive(Clone, Debug, Default)]
-pub struct Shares {
-    /// Element of each entry.
-    pub row: Vec<u32>,
-    /// `2 block + side`.
-    pub code: Vec<u32>,
-    /// The deposit (m^2).
-    pub value: Vec<f64>,
+/// Where the members of the far blocks are: a far block `(a, b)` (not two leaves) has one entry
+/// per element of `a` (in leaf order, [`Tree::leaf_order`]) and then one per element of `b`; a
+/// near block has none. Entries of all far blocks follow each other in block order.
+#[derive(Clone, Debug)]
+pub struct Members {
+    /// Per block, its first entry (`u64::MAX` for a near block).
+    pub offset: Vec<u64>,
+    /// Per node, `(first, count)` in leaf order.
+    pub ranges: Vec<(u32, u32)>,
+    /// Per element, its position in leaf order.
+    pub rank: Vec<u32>,
+    total: u64,
+}
+
+impl Members {
+    /// The layout of `blocks` over `tree`.
+    pub fn new(tree: &Tree, blocks: &[[u32; 2]]) -> Members {
+        let ranges = tree.ranges();
+        let mut rank = vec![0u32; tree.leaf.len()];
+        for (e, &l) in tree.leaf.iter().enumerate() {
+            rank[e] = ranges[l as usize].0;
+        }
+        let mut offset = Vec::with_capacity(blocks.len());
+        let mut total = 0u64;
+        for &[a, b] in blocks {
+            if tree.is_leaf(a as usize) && tree.is_leaf(b as usize) {
+                offset.push(u64::MAX);
+            } else {
+                offset.push(total);
+                total += (ranges[a as usize].1 + ranges[b as usize].1) as u64;
+            }
+        }
+        Members { offset, ranges, rank, total }
+    }
+    /// Entries E.
+    pub fn entries(&self) -> usize {
+        self.total as usize
+    }
+    /// The entries of `side` (0: the block's first node, 1: its second) of block `k` (`None` for
+    /// a near block). `blocks[k]` must be the block the layout was made from.
+    pub fn side_of(&self, k: usize, side: usize, block: [u32; 2]) -> Option<std::ops::Range<usize>> {
+        let off = self.offset[k];
+        if off == u64::MAX {
+            return None;
+        }
+        let ca = self.ranges[block[0] as usize].1 as usize;
+        let cb = self.ranges[block[1] as usize].1 as usize;
+        let off = off as usize;
+        Some(if side == 0 { off..off + ca } else { off + ca..off + ca + cb })
+    }
+}
+
+/// [`Members`] with its blocks, for lookups by block number.
+pub struct MemberIndex<'a> {
+    /// The layout.
+    pub members: Members,
+    blocks: &'a [[u32; 2]],
+}
+
+impl<'a> MemberIndex<'a> {
+    /// The layout of `blocks` over `tree`.
+    pub fn new(tree: &Tree, blocks: &'a [[u32; 2]]) -> Self {
+        MemberIndex { members: Members::new(tree, blocks), blocks }
+    }
+    /// Entries E.
+    pub fn entries(&self) -> usize {
+        self.members.entries()
+    }
+    /// The entry of element `e` on `side` of block `k` (`None` for a near block).
+    #[inline]
+    pub fn entry(&self, k: u32, side: u32, e: usize) -> Option<usize> {
+        let r = self.side(k as usize, side as usize)?;
+        let node = self.blocks[k as usize][side as usize] as usize;
+        Some(r.start + (self.members.rank[e] - self.members.ranges[node].0) as usize)
+    }
+    /// The entries of `side` of block `k`.
+    pub fn side(&self, k: usize, side: usize) -> Option<std::ops::Range<usize>> {
+        self.members.side_of(k, side, self.blocks[k])
+    }
+}
+
+impl std::ops::Deref for MemberIndex<'_> {
+    type Target = Members;
+    fn deref(&self) -> &Members {
+        &self.members
+    }
 }
 
 /// The operator `x -> G x` of one matrix's blocks.
 ///
-/// A far block with shares on both sides is **rank one**: `G_ij = G_ab s_i t_j` with `s_i =
-/// D_{i->b} / D_ab` the share of i's own rays among a's deposits in b (and `t_j` likewise from
-/// b's side), so each element keeps the part of the exchange its rays found (its row sums stay
-/// its own estimate) and the block stays symmetric. Every other block (pairs of leaves, and a far
-/// block that one side's rays never reached) shares by weight: `G_ij = (W_i / W_a)(W_j / W_b)
-/// G_ab`, through upward weighted averages, a gather over the blocks of every node and a downward
-/// push. O(nodes + blocks + share entries) per product.
+/// A near block (two leaves) is one pair: `G_ij = G_ab`. A far block is **rank one**: `G_ij =
+/// G_ab s_i t_j`, with `s` the shares of `a`'s members in its exchange with `b` (summing to 1;
+/// estimated from the members' own rays and the rays of `b` landing on them) and `t` those of
+/// `b`'s members: each member keeps the part of the exchange that the rays found for it, and the
+/// block stays symmetric. O(near blocks + far-block members) per product.
 #[derive(Clone, Debug)]
 pub struct BlockOperator {
     /// The tree.
     pub tree: Tree,
-    /// Node-to-block incidence.
-    pub incidence: Incidence,
+    /// The blocks.
+    pub blocks: Vec<[u32; 2]>,
     /// Per block, its exchange area `G_ab` (m^2).
     pub g: Vec<f64>,
+    /// The far blocks' member shares (f64 [E], [`Members`]).
+    pub share: Vec<f64>,
+    /// The layout of `share`.
+    pub members: Members,
+    /// The elements in leaf order.
+    pub order: Vec<u32>,
     /// Per element, its weight (m^2).
     pub weight: Vec<f64>,
-    /// Per node, the sum of its elements' weights.
-    pub node_weight: Vec<f64>,
     /// Per element, `(G 1)_i` (self term included).
     pub row_sum: Vec<f64>,
     /// Per element, the self term `G_ii` (its leaf's self block, 0 when it has none).
     pub self_term: Vec<f64>,
-    /// The share entries of the rank-one blocks, with `value[e] / D(code[e])` (the share) in
-    /// place of the deposit.
-    pub shares: Shares,
-    /// Per block, `G_ab` for a rank-one block (0 for the others, which are in `g`).
-    pub rank_one: Vec<f64>,
 }
 
 impl BlockOperator {
-    /// The operator of blocks `blocks` with exchange areas `g` over `tree`, for elements of
-    /// weights `weight`.
-    pub fn new(tree: Tree, blocks: &[[u32; 2]], mut g: Vec<f64>, weight: Vec<f64>, shares: Option<Shares>) -> BlockOperator {
-        let l = blocks.len();
-        let mut rank_one = vec![0.0; l];
-        let mut shares = shares.unwrap_or_default();
-        if !shares.row.is_empty() {
-            // Per block and side, the sum of the deposits; both positive: rank one.
-            let mut d = vec![0.0; 2 * l];
-            for (&c, &v) in shares.code.iter().zip(&shares.value) {
-                if let Some(x) = d.get_mut(c as usize) {
-                    *x += v;
-                }
-            }
-            for k in 0..l {
-                if d[2 * k] > 0.0 && d[2 * k + 1] > 0.0 && blocks[k][0] != blocks[k][1] {
-                    rank_one[k] = g[k];
-                    g[k] = 0.0;
-                }
-            }
-            let keep: Vec<bool> = shares.code.iter().map(|&c| ((c / 2) as usize) < l && rank_one[(c / 2) as usize] != 0.0).collect();
-            let mut it = keep.iter();
-            shares.row.retain(|_| *it.next().unwrap_or(&false));
-            let mut it = keep.iter();
-            shares.code.retain(|_| *it.next().unwrap_or(&false));
-            let mut it = keep.iter();
-            shares.value.retain(|_| *it.next().unwrap_or(&false));
-            for (v, &c) in shares.value.iter_mut().zip(&shares.code) {
-                *v /= d[c as usize];
-            }
+    /// The operator of `blocks` with exchange areas `g` and far-block shares `share` over
+    /// `tree`, for elements of weights `weight`. Refuses arrays of the wrong length.
+    pub fn new(tree: Tree, blocks: Vec<[u32; 2]>, g: Vec<f64>, share: Vec<f64>, weight: Vec<f64>) -> Result<BlockOperator, String> {
+        let members = Members::new(&tree, &blocks);
+        if g.len() != blocks.len() || share.len() != members.entries() || weight.len() != tree.leaf.len() {
+            return Err(format!("{} exchange areas for {} blocks, {} shares for {} far-block members, {} weights for {} elements", g.len(), blocks.len(), share.len(), members.entries(), weight.len(), tree.leaf.len()));
         }
-        let incidence = Incidence::new(tree.len(), blocks);
-        let node_weight = tree.sums(|e| weight[e]);
         let mut self_term = vec![0.0; weight.len()];
         for (l, &[a, b]) in blocks.iter().enumerate() {
             if a == b {
                 self_term[tree.element[a as usize] as usize] = g[l];
             }
         }
-        let mut op = BlockOperator { tree, incidence, g, weight, node_weight, row_sum: vec![], self_term, shares, rank_one };
+        let order = tree.leaf_order();
+        let mut op = BlockOperator { tree, blocks, g, share, members, order, weight, row_sum: vec![], self_term };
         let ones = vec![1.0; op.weight.len()];
         let mut rs = vec![0.0; op.weight.len()];
         op.apply(&ones, &mut rs);
         op.row_sum = rs;
-        op
+        Ok(op)
     }
 
     /// N.
@@ -323,47 +371,38 @@ impl BlockOperator {
     /// `y = G x` over all elements.
     pub fn apply(&self, x: &[f64], y: &mut [f64]) {
         let t = &self.tree;
-        let k = t.len();
-        // Upward: the weighted mean of x over every node.
-        let s = t.sums(|e| self.weight[e] * x[e]);
-        let avg: Vec<f64> = (0..k).map(|a| if self.node_weight[a] > 0.0 { s[a] / self.node_weight[a] } else { 0.0 }).collect();
-        // Gather: what each node receives through its blocks, per unit of its weight.
-        let gather = |a: usize| -> f64 {
-            let w = self.node_weight[a];
-            if w <= 0.0 {
-                return 0.0;
+        let n = self.n();
+        // In leaf order, so that every node's members are contiguous.
+        let xs: Vec<f64> = self.order.iter().map(|&e| x[e as usize]).collect();
+        let mut ys = vec![0.0; n];
+        let r = &self.members.ranges;
+        for (k, &[a, b]) in self.blocks.iter().enumerate() {
+            let g = self.g[k];
+            let (ra, rb) = (r[a as usize], r[b as usize]);
+            let Some(off) = (self.members.offset[k] != u64::MAX).then_some(self.members.offset[k] as usize) else {
+                let (i, j) = (ra.0 as usize, rb.0 as usize);
+                if a == b {
+                    ys[i] += g * xs[i];
+                } else {
+                    ys[i] += g * xs[j];
+                    ys[j] += g * xs[i];
+                }
+                continue;
+            };
+            let (fa, ca, fb, cb) = (ra.0 as usize, ra.1 as usize, rb.0 as usize, rb.1 as usize);
+            let (sa, sb) = (&self.share[off..off + ca], &self.share[off + ca..off + ca + cb]);
+            let xa: f64 = sa.iter().zip(&xs[fa..fa + ca]).map(|(s, v)| s * v).sum();
+            let xb: f64 = sb.iter().zip(&xs[fb..fb + cb]).map(|(s, v)| s * v).sum();
+            for (yv, s) in ys[fa..fa + ca].iter_mut().zip(sa) {
+                *yv += g * s * xb;
             }
-            let mut acc = 0.0;
-            for p in self.incidence.of(a) {
-                acc += self.g[self.incidence.block[p] as usize] * avg[self.incidence.other[p] as usize];
+            for (yv, s) in ys[fb..fb + cb].iter_mut().zip(sb) {
+                *yv += g * s * xa;
             }
-            acc / w
-        };
-        let per_weight: Vec<f64> = if k >= 4096 {
-            use rayon::prelude::*;
-            (0..k).into_par_iter().map(gather).collect()
-        } else {
-            (0..k).map(gather).collect()
-        };
-        // Downward: every element receives the per-weight gathers of its ancestors.
-        let mut down = vec![0.0; k];
-        for a in 0..k {
-            let up = if a == 0 { 0.0 } else { down[t.parent[a] as usize] };
-            down[a] = up + per_weight[a];
         }
-        for (e, yv) in y.iter_mut().enumerate() {
-            *yv = self.weight[e] * down[t.leaf[e] as usize];
-        }
-        // Rank-one blocks: each side's share-weighted sum of x, passed to the other side.
-        let sh = &self.shares;
-        if !sh.row.is_empty() {
-            let mut side = vec![0.0; 2 * self.rank_one.len()];
-            for ((&r, &c), &v) in sh.row.iter().zip(&sh.code).zip(&sh.value) {
-                side[c as usize] += v * x[r as usize];
-            }
-            for ((&r, &c), &v) in sh.row.iter().zip(&sh.code).zip(&sh.value) {
-                y[r as usize] += self.rank_one[(c / 2) as usize] * v * side[(c ^ 1) as usize];
-            }
+        let _ = t;
+        for (p, &e) in self.order.iter().enumerate() {
+            y[e as usize] = ys[p];
         }
     }
 
@@ -381,7 +420,7 @@ impl BlockOperator {
 
     /// Bytes held.
     pub fn bytes(&self) -> u64 {
-        self.incidence.bytes() + (self.g.len() * 8 + self.weight.len() * 32 + self.tree.len() * 24) as u64
+        (self.g.len() * 16 + self.share.len() * 8 + self.weight.len() * 40 + self.tree.len() * 28) as u64
     }
 }
 
@@ -431,7 +470,9 @@ mod tests {
         let blocks = vec![[2, 2], [3, 3], [5, 5], [6, 6], [2, 3], [5, 6], [1, 4]];
         let g = vec![0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 2.0];
         let w = vec![1.0, 3.0, 2.0, 2.0];
-        let op = BlockOperator::new(t, &blocks, g, w.clone(), None);
+        // The far block (1, 4) shares by weight: W_i / W_a on both sides.
+        let share = vec![0.25, 0.75, 0.5, 0.5];
+        let op = BlockOperator::new(t, blocks, g, share, w.clone()).unwrap();
         let mut dense = [[0.0f64; 4]; 4];
         dense[0][0] = 0.1;
         dense[1][1] = 0.2;

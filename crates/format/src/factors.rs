@@ -79,8 +79,8 @@ pub struct HierInfo {
     pub nodes: u64,
     /// Blocks L.
     pub blocks: u64,
-    /// Share entries E (rows' own deposits in far blocks).
-    pub shares: u64,
+    /// Far-block member entries E (`zonal_core::hierarchy::Members`).
+    pub members: u64,
     /// Per matrix, the unit of `block_sums` (m^2).
     pub unit: Vec<f64>,
     /// The `link_ratio` the blocks were built with.
@@ -106,12 +106,10 @@ pub struct HierData<'a> {
     pub values: &'a [f64],
     /// Whether `values` is `block_g` (a complete file) rather than `block_sums` (a shard).
     pub complete: bool,
-    /// u32 [E]: the row (element) of each share entry, ascending.
-    pub share_row: &'a [u32],
-    /// u32 [E]: `2 block + side` of each share entry.
-    pub share_block: &'a [u32],
-    /// f64 [E, M]: each entry's deposit (m^2) per matrix (all matrices; `hier_data` gives them all).
-    pub share_value: &'a [f64],
+    /// A complete file: `member_share` f64 [M, E], each far-block member's share of its side's
+    /// exchange. A shard: `member_sums` f64 [M, E, 2], per member its own rays' deposits in the
+    /// other side and the other side's rays' deposits on it, integers of `unit`.
+    pub members: &'a [f64],
 }
 
 /// Writes a hierarchical factors file: `info.hierarchy` and the sections `weight`, `escape`
@@ -136,8 +134,11 @@ pub fn write_hierarchical(path: &Path, writer: &str, input_hash: InputHash, band
     } else {
         w.section("block_sums", &[m, hier.blocks, 2], Data::F64(data.values));
     }
-    w.section("share_row", &[hier.shares], Data::U32(data.share_row)).section("share_block", &[hier.shares], Data::U32(data.share_block));
-    w.section("share_value", &[hier.shares, m], Data::F64(data.share_value));
+    if data.complete {
+        w.section("member_share", &[m, hier.members], Data::F64(data.members));
+    } else {
+        w.section("member_sums", &[m, hier.members, 2], Data::F64(data.members));
+    }
     w.write(path)
 }
 
@@ -180,13 +181,12 @@ impl Factors {
                 f.artifact.u32s("tree_child", Some(&[h.nodes, 2]))?;
                 f.artifact.u32s("tree_element", Some(&[h.nodes]))?;
                 f.artifact.u32s("blocks", Some(&[h.blocks, 2]))?;
-                f.artifact.u32s("share_row", Some(&[h.shares]))?;
-                f.artifact.u32s("share_block", Some(&[h.shares]))?;
-                f.artifact.f64s("share_value", Some(&[h.shares, m]))?;
                 if f.info.row_start == 0 && f.info.row_end == n {
                     f.artifact.f64s("block_g", Some(&[m, h.blocks]))?;
+                    f.artifact.f64s("member_share", Some(&[m, h.members]))?;
                 } else {
                     f.artifact.f64s("block_sums", Some(&[m, h.blocks, 2]))?;
+                    f.artifact.f64s("member_sums", Some(&[m, h.members, 2]))?;
                 }
             }
         }
@@ -222,9 +222,11 @@ impl Factors {
             blocks: self.artifact.u32s("blocks", None).ok()?,
             values: all.get(m * per..(m + 1) * per)?,
             complete,
-            share_row: self.artifact.u32s("share_row", None).ok()?,
-            share_block: self.artifact.u32s("share_block", None).ok()?,
-            share_value: self.artifact.f64s("share_value", None).ok()?,
+            members: {
+                let per = if complete { h.members as usize } else { 2 * h.members as usize };
+                let all = self.artifact.f64s(if complete { "member_share" } else { "member_sums" }, None).ok()?;
+                all.get(m * per..(m + 1) * per)?
+            },
         })
     }
     /// Matrix `m` as [rows, N] f32, row-major (empty for a hierarchical file).

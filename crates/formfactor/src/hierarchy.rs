@@ -336,24 +336,12 @@ pub struct HierRows {
     pub weight: Vec<f64>,
     /// f64 [M, rows]: what each row sends to no element (m^2).
     pub escape: Vec<f64>,
-    /// Every row's own deposits in its far blocks (how a block's exchange is shared).
-    pub shares: Shares,
+    /// f64 [M, E, 2]: per member of a far block ([`zonal_core::hierarchy::Members`]), what its
+    /// own rays deposited in the other side (0) and what the other side's rays deposited on it
+    /// (1), integer units: the two estimates of its share of the block.
+    pub members: Vec<f64>,
     /// Deposits that found no block (0 when the blocks partition the pairs).
     pub unplaced: u64,
-}
-
-/// The rows' own deposits in their far blocks, in row order: entry `e` says row `row[e]` put
-/// `value[e * M + m]` (m^2, matrix m) into block `block[e] / 2`, from its side `block[e] % 2`.
-/// A far block's exchange is shared out in these proportions on both sides (a rank-one block,
-/// `zonal_core::hierarchy::BlockOperator`), not by weight.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct Shares {
-    /// Row (element) of each entry.
-    pub row: Vec<u32>,
-    /// `2 block + side` of each entry.
-    pub block: Vec<u32>,
-    /// f64 [E, M]: the row's deposit (m^2).
-    pub value: Vec<f64>,
 }
 
 /// The units of each matrix's sums: its elements' total weight / 2^52.
@@ -383,18 +371,22 @@ pub fn estimate(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>, 
     let sums: Vec<AtomicU64> = (0..m * l * 2).map(|_| AtomicU64::new(0)).collect();
     let unplaced = AtomicU64::new(0);
     let tree = &h.tree;
+    let mem = zonal_core::hierarchy::MemberIndex::new(tree, &h.blocks);
+    let ne = mem.entries();
+    let members: Vec<AtomicU64> = (0..m * ne * 2).map(|_| AtomicU64::new(0)).collect();
+    let add = |a: &AtomicU64, amount: f64, unit: f64| {
+        let q = (amount / unit).round();
+        if q > 0.0 {
+            a.fetch_add(q as u64, Ordering::Relaxed);
+        }
+    };
     struct Work {
         s: Scratch,
         map: NodeMap<u32>,
         row: NodeMap<usize>,
         acc: Vec<(u32, f64)>,
     }
-    let far = |code: u32| {
-        let [a, b] = h.blocks[(code / 2) as usize];
-        !(tree.is_leaf(a as usize) && tree.is_leaf(b as usize))
-    };
-    #[allow(clippy::type_complexity)]
-    let per_row: Vec<(Vec<f64>, Vec<f64>, u64, u64, f64, Vec<(u32, f64)>)> = rows
+    let per_row: Vec<(Vec<f64>, Vec<f64>, u64, u64, f64)> = rows
         .clone()
         .into_par_iter()
         .map_init(
@@ -444,42 +436,40 @@ pub fn estimate(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>, 
                         wk.acc.extend((0..m).map(|_| (blk, 0.0)));
                         wk.acc.len() / m - 1
                     });
+                    // A far block: the deposit lands on member j of the other side.
+                    let landing = mem.entry(blk / 2, 1 - blk % 2, j as usize);
                     for mi in 0..m {
                         let f = s.acc[mi * n + j as usize];
                         wk.acc[slot * m + mi].1 += w[mi] * f;
                         if mi == 0 {
                             var += f * (1.0 - f);
                         }
+                        if let Some(x) = landing {
+                            add(&members[(mi * ne + x) * 2 + 1], w[mi] * f, unit[mi]);
+                        }
                     }
                 }
                 for (k, &(blk, amount)) in wk.acc.iter().enumerate() {
                     let mi = k % m;
-                    let q = (amount / unit[mi]).round();
-                    if q > 0.0 {
-                        sums[mi * 2 * l + blk as usize].fetch_add(q as u64, Ordering::Relaxed);
+                    add(&sums[mi * 2 * l + blk as usize], amount, unit[mi]);
+                    // A far block: row i's own deposit in the other side.
+                    if let Some(x) = mem.entry(blk / 2, blk % 2, i) {
+                        add(&members[(mi * ne + x) * 2], amount, unit[mi]);
                     }
                 }
                 if lost > 0 {
                     unplaced.fetch_add(lost, Ordering::Relaxed);
                 }
                 let esc: Vec<f64> = (0..m).map(|mi| w[mi] * s.esc[mi]).collect();
-                // This row's own shares of its far blocks (m^2, matrix-fastest).
-                let shares: Vec<(u32, f64)> = wk.acc.iter().copied().filter(|&(code, _)| far(code)).collect();
                 progress(1);
-                (w, esc, s.rays, s.steps, var / st.rays_per_element as f64, shares)
+                (w, esc, s.rays, s.steps, var / st.rays_per_element as f64)
             },
         )
         .collect();
     let r = rows.len();
     let (mut weight, mut escape) = (vec![0.0; m * r], vec![0.0; m * r]);
     let (mut rays, mut steps, mut var) = (0u64, 0u64, 0.0);
-    let (mut share_row, mut share_block, mut share_value) = (vec![], vec![], vec![]);
-    for (k, (w, es, ry, sp, v, sh)) in per_row.into_iter().enumerate() {
-        for c in sh.chunks_exact(m) {
-            share_row.push((rows.start + k) as u32);
-            share_block.push(c[0].0);
-            share_value.extend(c.iter().map(|x| x.1));
-        }
+    for (k, (w, es, ry, sp, v)) in per_row.into_iter().enumerate() {
         for mi in 0..m {
             weight[mi * r + k] = w[mi];
             escape[mi * r + k] = es[mi];
@@ -491,8 +481,8 @@ pub fn estimate(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>, 
     let sums: Vec<f64> = sums.into_iter().map(|a| a.into_inner() as f64).collect();
     let se = if r > 0 { Some((var / r as f64).sqrt()) } else { None };
     let stats = Stats { rays, grid_steps: steps, standard_error: se, seconds: t0.elapsed().as_secs_f64() };
-    let shares = Shares { row: share_row, block: share_block, value: share_value };
-    let out = HierRows { patches: e.patch_count(), zones: e.zone_count(), matrices: m, band_matrix, rows, sums, unit, weight, escape, shares, unplaced: unplaced.into_inner() };
+    let members: Vec<f64> = members.into_iter().map(|a| a.into_inner() as f64).collect();
+    let out = HierRows { patches: e.patch_count(), zones: e.zone_count(), matrices: m, band_matrix, rows, sums, unit, weight, escape, members, unplaced: unplaced.into_inner() };
     (out, stats)
 }
 
@@ -516,11 +506,14 @@ pub fn merge(mut shards: Vec<HierRows>) -> Result<HierRows, Error> {
         return Err(Error::Merge(format!("rows {next}..{n} are missing")));
     }
     let m = first.matrices;
-    let mut out = HierRows { rows: 0..n, sums: vec![0.0; first.sums.len()], weight: Vec::with_capacity(m * n), escape: Vec::with_capacity(m * n), shares: Shares::default(), unplaced: 0, ..first.clone() };
+    if shards.iter().any(|s| s.members.len() != first.members.len()) {
+        return Err(Error::Merge("the shards were computed from different blocks".into()));
+    }
+    let mut out = HierRows { rows: 0..n, sums: vec![0.0; first.sums.len()], members: vec![0.0; first.members.len()], weight: Vec::with_capacity(m * n), escape: Vec::with_capacity(m * n), unplaced: 0, ..first.clone() };
     for s in &shards {
-        out.shares.row.extend_from_slice(&s.shares.row);
-        out.shares.block.extend_from_slice(&s.shares.block);
-        out.shares.value.extend_from_slice(&s.shares.value);
+        for (o, v) in out.members.iter_mut().zip(&s.members) {
+            *o += v;
+        }
         for (o, v) in out.sums.iter_mut().zip(&s.sums) {
             *o += v;
         }
@@ -545,6 +538,15 @@ pub fn merge(mut shards: Vec<HierRows>) -> Result<HierRows, Error> {
 ///
 /// `G_ab = (w_b d_a D_ab + w_a d_b D_ba) / (w_b d_a + w_a d_b)`.
 pub fn block_g(h: &HierRows, tree: &Tree, blocks: &[[u32; 2]], mi: usize) -> Vec<f64> {
+    combine(h, tree, blocks, mi).0
+}
+
+/// [`block_g`] and the members' shares of the far blocks of matrix `mi` (f64 [E]): each member's
+/// exchange with the other side estimated twice, by its own rays (`o`) and by the other side's
+/// rays landing on it (`l`), combined by the same variance weights,
+/// `G_i,b = (w_b d_i o_i + w_i d_b l_i) / (w_b d_i + w_i d_b)`, and normalised over the side
+/// (by weight where both estimates are 0 over the whole side).
+pub fn combine(h: &HierRows, tree: &Tree, blocks: &[[u32; 2]], mi: usize) -> (Vec<f64>, Vec<f64>) {
     let l = blocks.len();
     let n = h.patches + h.zones;
     let w = &h.weight[mi * n..(mi + 1) * n];
@@ -562,7 +564,9 @@ pub fn block_g(h: &HierRows, tree: &Tree, blocks: &[[u32; 2]], mi: usize) -> Vec
     let node_w = tree.sums(|e| w[e]);
     let node_wd = tree.sums(|e| w[e] * d[e]);
     let count = tree.sums(|_| 1.0);
-    blocks
+    let mean_w = |a: usize| node_w[a] / count[a];
+    let mean_d = |a: usize| if node_w[a] > 0.0 { node_wd[a] / node_w[a] } else { 1.0 };
+    let g: Vec<f64> = blocks
         .iter()
         .enumerate()
         .map(|(k, &[a, b])| {
@@ -571,14 +575,43 @@ pub fn block_g(h: &HierRows, tree: &Tree, blocks: &[[u32; 2]], mi: usize) -> Vec
                 return dab;
             }
             let (a, b) = (a as usize, b as usize);
-            let (wa, wb) = (node_w[a] / count[a], node_w[b] / count[b]);
-            let (da, db) = (if node_w[a] > 0.0 { node_wd[a] / node_w[a] } else { 1.0 }, if node_w[b] > 0.0 { node_wd[b] / node_w[b] } else { 1.0 });
-            let (ca, cb) = (wb * da, wa * db);
+            let (ca, cb) = (mean_w(b) * mean_d(a), mean_w(a) * mean_d(b));
             if ca + cb > 0.0 {
                 (ca * dab + cb * dba) / (ca + cb)
             } else {
                 0.5 * (dab + dba)
             }
         })
-        .collect()
+        .collect();
+    let mem = zonal_core::hierarchy::MemberIndex::new(tree, blocks);
+    let ne = mem.entries();
+    let raw = &h.members[mi * ne * 2..(mi + 1) * ne * 2];
+    let order = tree.leaf_order();
+    let mut share = vec![0.0; ne];
+    for (k, &[a, b]) in blocks.iter().enumerate() {
+        for (side, (this, other)) in [(a, b), (b, a)].into_iter().enumerate() {
+            let Some(range) = mem.side(k, side) else { continue };
+            let (first, _) = mem.ranges[this as usize];
+            let (wo, dd) = (mean_w(other as usize), mean_d(other as usize));
+            let mut total = 0.0;
+            for (p, x) in range.clone().enumerate() {
+                let el = order[first as usize + p] as usize;
+                let (o, l) = (raw[2 * x] * unit, raw[2 * x + 1] * unit);
+                let (co, cl) = (wo * d[el], w[el] * dd);
+                let v = if co + cl > 0.0 { (co * o + cl * l) / (co + cl) } else { 0.5 * (o + l) };
+                share[x] = v;
+                total += v;
+            }
+            for (p, x) in range.enumerate() {
+                share[x] = if total > 0.0 {
+                    share[x] / total
+                } else if node_w[this as usize] > 0.0 {
+                    w[order[first as usize + p] as usize] / node_w[this as usize]
+                } else {
+                    0.0
+                };
+            }
+        }
+    }
+    (g, share)
 }

@@ -618,10 +618,10 @@ impl FormFactorSettings {
             return Err(("hemicube_resolution", format!("must be at least {MIN_HEMICUBE_RESOLUTION} (default 128)")));
         }
         if !(self.link_ratio > 0.0 && self.link_ratio <= 10.0) {
-            return Err(("link_ratio", format!("= {} must be in (0, 10] (default 0.5)", self.link_ratio)));
+            return Err(("link_ratio", format!("= {} must be in (0, 10] (default 1)", self.link_ratio)));
         }
         if !(self.link_tolerance > 0.0 && self.link_tolerance <= 1.0) {
-            return Err(("link_tolerance", format!("= {} must be in (0, 1] (default 1e-3)", self.link_tolerance)));
+            return Err(("link_tolerance", format!("= {} must be in (0, 1] (default 0.01)", self.link_tolerance)));
         }
         if !(self.cluster_cone_deg >= 0.0 && self.cluster_cone_deg < 90.0) {
             return Err(("cluster_cone_deg", format!("= {} must be in [0, 90) (default 15)", self.cluster_cone_deg)));
@@ -699,10 +699,10 @@ impl ExchangeStorage {
 }
 
 fn default_link_ratio() -> f64 {
-    0.5
+    1.0
 }
 fn default_link_tolerance() -> f64 {
-    1e-3
+    1e-2
 }
 fn default_cluster_cone() -> f64 {
     15.0

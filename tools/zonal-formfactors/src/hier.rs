@@ -142,42 +142,38 @@ fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], mu
     if !shard {
         // Blocks that received nothing (parts of one plane, pairs that see nothing) are dropped.
         let l = hier.blocks.len();
-        let g: Vec<Vec<f64>> = (0..m).map(|mi| hierarchy::block_g(&f, &hier.tree, &hier.blocks, mi)).collect();
+        let combined: Vec<(Vec<f64>, Vec<f64>)> = (0..m).map(|mi| hierarchy::combine(&f, &hier.tree, &hier.blocks, mi)).collect();
+        let g: Vec<&Vec<f64>> = combined.iter().map(|c| &c.0).collect();
         let keep: Vec<bool> = (0..l).map(|k| g.iter().any(|gm| gm[k] != 0.0)).collect();
         let kept = keep.iter().filter(|&&k| k).count();
         let mut values = Vec::with_capacity(m * kept);
         for gm in &g {
             values.extend((0..l).filter(|&k| keep[k]).map(|k| gm[k]));
         }
+        // The shares of the far blocks kept, in the new layout.
+        let old = zonal_core::hierarchy::Members::new(&hier.tree, &hier.blocks);
+        let mut shares = vec![];
+        for (_, sh) in &combined {
+            for k in (0..l).filter(|&k| keep[k]) {
+                for side in 0..2 {
+                    if let Some(r) = old.side_of(k, side, hier.blocks[k]) {
+                        shares.extend_from_slice(&sh[r]);
+                    }
+                }
+            }
+        }
         let mut it = keep.iter();
         hier.blocks.retain(|_| *it.next().unwrap_or(&false));
         f.sums = values; // from here on: G per block, [M, L]
-        // Renumber the share entries' blocks; entries of dropped blocks go (their deposits
-        // rounded to nothing).
-        let mut new_index = vec![u32::MAX; l];
-        let mut next = 0u32;
-        for k in 0..l {
-            if keep[k] {
-                new_index[k] = next;
-                next += 1;
-            }
-        }
-        let old = std::mem::take(&mut f.shares);
-        for (e, (&r, &c)) in old.row.iter().zip(&old.block).enumerate() {
-            let k = new_index[(c / 2) as usize];
-            if k != u32::MAX {
-                f.shares.row.push(r);
-                f.shares.block.push(2 * k + c % 2);
-                f.shares.value.extend_from_slice(&old.value[e * m..(e + 1) * m]);
-            }
-        }
+        f.members = shares; // and the members' shares, [M, E]
         report.left_out(format!("{} blocks that exchange nothing", l - kept), "no ray joined their clusters (parts of one plane, or hidden from each other)");
     }
     let l = hier.blocks.len();
     let n = f.patches + f.zones;
     let per_block = if shard { 8 + 16 * m } else { 8 + 8 * m };
-    let bytes = (hier.tree.len() * 12 + l * per_block + 16 * m * f.rows.len() + f.shares.row.len() * (8 + 8 * m)) as u64;
-    report.set("share_entries", f.shares.row.len());
+    let entries = f.members.len() / (m.max(1) * if shard { 2 } else { 1 });
+    let bytes = (hier.tree.len() * 12 + l * per_block + 16 * m * f.rows.len() + f.members.len() * 8) as u64;
+    report.set("member_entries", entries).set("member_entries_per_element", entries as f64 / n.max(1) as f64);
     report.set("exchange", "hierarchical").set("link_ratio", s.link_ratio).set("link_tolerance", s.link_tolerance).set("cluster_cone_deg", s.cluster_cone_deg);
     report.set("nodes", hier.tree.len()).set("depth", hier.depth).set("blocks", l).set("blocks_built", all_blocks).set("near_blocks", hier.near_blocks);
     report.set("blocks_per_element", l as f64 / n.max(1) as f64).set("factors_bytes", bytes).set("dense_bytes", dense);
@@ -190,7 +186,9 @@ fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], mu
         for mi in 0..m {
             let g = f.sums[mi * l..(mi + 1) * l].to_vec();
             let w = f.weight[mi * n..(mi + 1) * n].to_vec();
-            let op = BlockOperator::new(hier.tree.clone(), &blocks, g, w, Some(shares_of(&f.shares.row, &f.shares.block, &f.shares.value, m, mi)));
+            let ne = f.members.len() / m.max(1);
+            let share = f.members[mi * ne..(mi + 1) * ne].to_vec();
+            let op = BlockOperator::new(hier.tree.clone(), blocks.clone(), g, share, w).map_err(|w| anyhow!("{}: {w} (a bug; please report it)", out.display()))?;
             let (mut sq, mut count, mut max) = (0.0, 0usize, 0.0f64);
             for i in 0..n {
                 let wi = op.weight[i];
@@ -215,20 +213,15 @@ fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], mu
         row_end: f.rows.end as u64,
         elements_geometry_hash: geometry_hash.to_string(),
     };
-    let hi = HierInfo { nodes: hier.tree.len() as u64, blocks: l as u64, shares: f.shares.row.len() as u64, unit: f.unit.clone(), link_ratio: s.link_ratio, link_tolerance: s.link_tolerance, cluster_cone_deg: s.cluster_cone_deg };
+    let hi = HierInfo { nodes: hier.tree.len() as u64, blocks: l as u64, members: entries as u64, unit: f.unit.clone(), link_ratio: s.link_ratio, link_tolerance: s.link_tolerance, cluster_cone_deg: s.cluster_cone_deg };
     let child: Vec<u32> = hier.tree.child.iter().flatten().copied().collect();
     let blocks: Vec<u32> = hier.blocks.iter().flatten().copied().collect();
-    let data = HierData { tree_child: &child, tree_element: &hier.tree.element, blocks: &blocks, values: &f.sums, complete: !shard, share_row: &f.shares.row, share_block: &f.shares.block, share_value: &f.shares.value };
+    let data = HierData { tree_child: &child, tree_element: &hier.tree.element, blocks: &blocks, values: &f.sums, complete: !shard, members: &f.members };
     zonal_format::factors::write_hierarchical(out, &zonal_cli::writer(TOOL), hash, bands, &info, Some(&settings_json(s)), &hi, data, &f.weight, &f.escape)?;
     let seconds = t0.elapsed().as_secs_f64();
     report.write(out, seconds).with_context(|| format!("{}: cannot write the report", out.display()))?;
     log::info!("{}: hierarchical, rows {}..{} of {} patches + {} zones, {l} blocks ({:.1} per element), {} instead of {} dense, {seconds:.2} s", out.display(), f.rows.start, f.rows.end, f.patches, f.zones, l as f64 / n.max(1) as f64, human(bytes), human(dense));
     Ok(())
-}
-
-/// Matrix `mi`'s share entries for the block operator (values are `[E, M]`, matrix-fastest).
-pub fn shares_of(row: &[u32], block: &[u32], value: &[f64], m: usize, mi: usize) -> zonal_core::hierarchy::Shares {
-    zonal_core::hierarchy::Shares { row: row.to_vec(), code: block.to_vec(), value: value.iter().skip(mi).step_by(m.max(1)).copied().collect() }
 }
 
 /// The tree and blocks of an opened hierarchical file, checked.
@@ -269,7 +262,7 @@ pub fn merge(out: &Path, shards: &[PathBuf], t0: std::time::Instant) -> Result<(
             rows: info.row_start as usize..info.row_end as usize,
             sums,
             unit: hi.unit.clone(),
-            shares: fa.hier_data(0).map(|d| hierarchy::Shares { row: d.share_row.to_vec(), block: d.share_block.to_vec(), value: d.share_value.to_vec() }).unwrap_or_default(),
+            members: (0..m).flat_map(|k| fa.hier_data(k).map(|d| d.members.to_vec()).unwrap_or_default()).collect(),
             weight: (0..m).flat_map(|k| fa.weight(k).to_vec()).collect(),
             escape: (0..m).flat_map(|k| fa.escape(k).to_vec()).collect(),
             unplaced: 0,

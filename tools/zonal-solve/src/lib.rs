@@ -208,12 +208,8 @@ pub fn block_operator(path: &Path, factors: &Factors, m: usize) -> anyhow::Resul
         anyhow::bail!("{}: holds only some rows' deposits (a shard): merge the shards first with `zonal-formfactors merge`", path.display());
     }
     let g: Vec<f64> = d.values.to_vec();
-    let mm = factors.info.matrices as usize;
-    if d.share_row.iter().any(|&r| r as usize >= factors.n()) || d.share_block.iter().any(|&c| (c / 2) as usize >= blocks.len()) {
-        anyhow::bail!("{}: a share entry names an element or block outside the file; re-run zonal-formfactors", path.display());
-    }
-    let shares = zonal_core::hierarchy::Shares { row: d.share_row.to_vec(), code: d.share_block.to_vec(), value: d.share_value.iter().skip(m).step_by(mm.max(1)).copied().collect() };
-    Ok(Some(zonal_core::hierarchy::BlockOperator::new(tree, &blocks, g, factors.weight(m).to_vec(), Some(shares))))
+    let op = zonal_core::hierarchy::BlockOperator::new(tree, blocks, g, d.members.to_vec(), factors.weight(m).to_vec()).map_err(|w| anyhow::anyhow!("{}: {w}; re-run zonal-formfactors", path.display()))?;
+    Ok(Some(op))
 }
 
 fn short(h: &str) -> &str {
