@@ -72,7 +72,9 @@ impl Scratch {
     }
 }
 
-/// How many samples a pixel gets.
+/// How many samples a pixel gets: the sampling half of the scene's
+/// [`zonal_scene::RenderSettings`] (`From` takes them from there; `mode` and `png_exposure` are
+/// given separately), or set by hand in tests.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Sampling {
     /// n x n stratified camera samples per pixel.
@@ -85,6 +87,12 @@ pub struct Sampling {
     pub medium_samples: u32,
     /// Hybrid mode: the seed of the light samples.
     pub seed: u64,
+}
+
+impl From<&zonal_scene::RenderSettings> for Sampling {
+    fn from(s: &zonal_scene::RenderSettings) -> Self {
+        Sampling { samples_per_axis: s.samples_per_axis, edge_samples_per_axis: s.edge_samples_per_axis, light_samples: s.light_samples, medium_samples: s.medium_samples, seed: s.seed }
+    }
 }
 
 impl Sampling {

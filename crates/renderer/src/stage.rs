@@ -301,7 +301,7 @@ pub fn run_stage(args: &RenderArgs) -> Result<RenderSummary, RenderError> {
     }
     // Everything frame-independent, once: the BVH and the corner radiosities.
     let setup = Instant::now();
-    let sampling = Sampling { samples_per_axis: settings.samples_per_axis, edge_samples_per_axis: settings.edge_samples_per_axis, light_samples: settings.light_samples, medium_samples: settings.medium_samples, seed: settings.seed };
+    let sampling = Sampling::from(&settings);
     let renderer = if hybrid {
         let medium = FineMedium::from_scene(&scene).map_err(|e| RenderError::Input(format!("{e}")))?;
         Renderer::hybrid(&inputs.elements, &inputs.radiosity, &inputs.rest, medium, sampling)?
