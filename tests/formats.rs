@@ -61,3 +61,26 @@ fn inspect_lists_a_scenes_bands_and_files_for_make() {
     let o = crate::util::run(dir.path(), "zonal-inspect", &["--bands", "bad.json"]);
     assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+/// `schemas/reports/*.schema.json` are generated from the report types of `zonal_format::reports`;
+/// `UPDATE_EXPECT=1` rewrites them.
+#[test]
+fn checked_in_report_schemas_match_the_types() {
+    let dir = crate::util::root().join("schemas/reports");
+    let schemas = zonal_format::reports::schemas();
+    if std::env::var_os("UPDATE_EXPECT").is_some() {
+        std::fs::create_dir_all(&dir).unwrap();
+        for (file, now) in &schemas {
+            std::fs::write(dir.join(file), now).unwrap();
+        }
+    }
+    for (file, now) in &schemas {
+        let checked_in = std::fs::read_to_string(dir.join(file)).unwrap_or_default();
+        assert!(checked_in == *now, "schemas/reports/{file} drifted from the report types (crates/format/src/reports.rs): run `UPDATE_EXPECT=1 make test` and commit it");
+    }
+    let mut on_disk: Vec<String> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    on_disk.sort();
+    let mut expected: Vec<String> = schemas.iter().map(|(f, _)| f.to_string()).collect();
+    expected.sort();
+    assert_eq!(on_disk, expected, "schemas/reports/ holds a schema of no report type");
+}

@@ -208,3 +208,47 @@ fn make_runs_with_an_empty_path() {
     }
     assert!(d.join("out/images/main/0000.exr").exists());
 }
+
+/// Every report of a run reads back as its type (`zonal_format::reports`) and, written again from
+/// the type, is the same JSON: the types hold every field the stages write, with its JSON type.
+#[test]
+fn reports_read_back_as_their_types() {
+    use zonal_format::reports::*;
+    macro_rules! same {
+        ($t:ty, $p:expr) => {{
+            let p: &Path = &$p;
+            let v = read_json(p);
+            let typed: StageReport<$t> = serde_json::from_value(v.clone()).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            assert_eq!(serde_json::to_value(&typed).unwrap(), v, "{}: the type does not write it back", p.display());
+            assert!(typed.max_rss_bytes.is_some_and(|b| b > 1 << 20), "{}: max_rss_bytes {:?}", p.display(), typed.max_rss_bytes);
+            typed
+        }};
+    }
+    let tmp = crate::util::tempdir("typed-reports");
+    let d = tmp.path();
+    small_scene(d, 0.7, 1.5);
+    make(d, &[]);
+    let out = d.join("out");
+    let v = same!(VoxelizeReport, out.join("elements.zel.report.json"));
+    assert!(v.fields.grid.is_some() && !v.fields.media.is_empty());
+    let f = same!(FormFactorsReport, out.join("factors.zff.report.json"));
+    assert!(f.fields.smoothing.is_some() && f.fields.rays_per_element.is_some() && f.fields.hemicube_resolution.is_none());
+    for b in ["R", "G", "B"] {
+        assert!(same!(SolveReport, out.join(format!("solution-{b}.zsol.report.json"))).fields.converged);
+    }
+    same!(RenderReport, out.join("images/render.report.json"));
+    // Shards, their merge, and the reference.
+    let n = (v.fields.patches + v.fields.zones).to_string();
+    let (scene, el) = (d.join("scene.json"), out.join("elements.zel"));
+    let (scene, el) = (scene.to_str().unwrap(), el.to_str().unwrap());
+    for (rows, name) in [(format!("0..{}", 10), "s0.zff"), (format!("10..{n}"), "s1.zff")] {
+        crate::util::run_ok(d, "zonal-formfactors", &["--scene", scene, "--elements", el, "-o", name, "--rows", &rows, "--method", "hemicube", "--quiet"]);
+        let s = same!(FormFactorsReport, d.join(format!("{name}.report.json")));
+        assert!(s.fields.shard && s.fields.smoothing.is_none() && s.fields.hemicube_resolution.is_some());
+    }
+    crate::util::run_ok(d, "zonal-formfactors", &["merge", "-o", "merged.zff", "s0.zff", "s1.zff"]);
+    assert_eq!(same!(MergeReport, d.join("merged.zff.report.json")).fields.merged_shards, 2);
+    crate::util::run_ok(d, "zonal-reference", &["--scene", scene, "--elements", el, "--images", "ref", "--spp", "2", "--radiosity", "rad.json", "--radiosity-samples", "2", "--radiosity-elements", "0..3", "--quiet"]);
+    let r = same!(ReferenceReport, d.join("ref/reference.report.json"));
+    assert!(r.fields.radiosity.is_some() && !r.fields.frames.is_empty());
+}

@@ -9,7 +9,8 @@
 //!   reader that is given the hash it expects refuses a stale file.
 //! - Typed artifacts on top of the container: [`elements`] (zonal-voxelize), [`factors`]
 //!   (zonal-formfactors), [`solution`] (zonal-solve).
-//! - [`report`]: the JSON report written beside every artifact.
+//! - [`report`]: the JSON report written beside every artifact; [`reports`]: its typed fields, one
+//!   struct per stage, and their JSON Schemas (`schemas/reports/`).
 //! - [`atomic`]: write-to-temporary-then-rename, so no stage leaves a half-written artifact; an
 //!   artifact is committed (its time set) only after its report is written.
 //! - [`lock`]: one writer per output (`flock` on `<output>.lock`), taken before the currency check.
@@ -30,6 +31,7 @@ pub mod factors;
 pub mod hash;
 pub mod lock;
 pub mod report;
+pub mod reports;
 pub mod solution;
 #[doc(hidden)]
 pub mod testing;

@@ -12,6 +12,7 @@ use crate::render::{element_radiosities, render_frame, ElementEstimate};
 use crate::world::World;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+use zonal_format::reports::{ReferenceFrame, ReferenceMedium, ReferenceRadiosity, ReferenceReport};
 use zonal_renderer::camera::PinholeCamera;
 use zonal_renderer::image::{exr_bytes, write_file};
 use zonal_renderer::stage::frame_path;
@@ -170,22 +171,18 @@ pub fn run(a: &ReferenceArgs) -> Result<ReferenceSummary, ReferenceError> {
     let t_medium = Instant::now();
     let medium = zonal_media::FineMedium::from_scene(&scene)?;
     let medium_seconds = t_medium.elapsed().as_secs_f64();
-    let medium_json = serde_json::json!({
-        "voxels": medium.voxel_count(),
-        "cells": medium.cell_count(),
-        "bounds": medium.bounds().map(|(lo, hi)| [lo.to_array(), hi.to_array()]),
-        "kt_integral": medium.kt_integral(),
-        "seconds": medium_seconds,
-    });
+    let medium_stats = ReferenceMedium {
+        voxels: medium.voxel_count(),
+        cells: medium.cell_count(),
+        bounds: medium.bounds().map(|(lo, hi)| [lo.to_array(), hi.to_array()]),
+        kt_integral: medium.kt_integral(),
+        seconds: medium_seconds,
+    };
     let world = World::with_medium(e, medium);
     let mut report = zonal_format::report::Report::new("zonal-reference");
-    report.set("scene", &a.scene).set("elements", &a.elements).set("seed", a.seed).set("bands", &world.elements.bands);
-    report.set("medium", "scene (own resolution)").set("medium_stats", medium_json);
-    report.set("estimator", "path tracing: regular tracking through the scene's media at their own resolution (homogeneous boxes exactly, VDB voxels at their own size), collision estimator, NEE to emitting patches with MIS (balance heuristic), Russian roulette");
-    report.set("band_groups", world.groups.iter().map(|g| g.bands.clone()).collect::<Vec<_>>());
     // Images.
     let render_start = Instant::now();
-    let mut frames_json = vec![];
+    let mut frame_reports = vec![];
     let mut se_sum = vec![0.0; nb];
     let mut l_sum = vec![0.0; nb];
     let mut pixels = 0u64;
@@ -219,7 +216,7 @@ pub fn run(a: &ReferenceArgs) -> Result<ReferenceSummary, ReferenceError> {
                     l_sum[b] += ml[b] * px as f64;
                 }
                 pixels += px;
-                frames_json.push(serde_json::json!({"view": name, "frame": fi, "image": path, "stderr_image": spath, "seconds": secs, "mean_radiance": ml, "mean_standard_error": mse}));
+                frame_reports.push(ReferenceFrame { view: name.clone(), frame: fi as u64, image: path.display().to_string(), stderr_image: spath.display().to_string(), seconds: secs, mean_radiance: ml, mean_standard_error: mse });
             }
         }
         pb.finish_and_clear();
@@ -229,14 +226,24 @@ pub fn run(a: &ReferenceArgs) -> Result<ReferenceSummary, ReferenceError> {
     let render_seconds = render_start.elapsed().as_secs_f64();
     let px = pixels.max(1) as f64;
     let mse: Vec<f64> = se_sum.iter().map(|s| s / px).collect();
-    report
-        .set("samples_per_pixel", a.spp)
-        .set("frames", &frames_json)
-        .set("pixels", pixels)
-        .set("render_seconds", render_seconds)
-        .set("mean_radiance", l_sum.iter().map(|s| s / px).collect::<Vec<_>>())
-        .set("mean_standard_error", &mse)
-        .set("mean_standard_error_all", mse.iter().sum::<f64>() / nb.max(1) as f64);
+    let mut fields = ReferenceReport {
+        scene: a.scene.display().to_string(),
+        elements: a.elements.display().to_string(),
+        seed: a.seed,
+        bands: world.elements.bands.clone(),
+        medium: "scene (own resolution)".into(),
+        medium_stats,
+        estimator: "path tracing: regular tracking through the scene's media at their own resolution (homogeneous boxes exactly, VDB voxels at their own size), collision estimator, NEE to emitting patches with MIS (balance heuristic), Russian roulette".into(),
+        band_groups: world.groups.iter().map(|g| g.bands.iter().map(|&b| b as u64).collect()).collect(),
+        samples_per_pixel: a.spp as u64,
+        frames: frame_reports,
+        pixels,
+        render_seconds,
+        mean_radiance: l_sum.iter().map(|s| s / px).collect(),
+        mean_standard_error_all: mse.iter().sum::<f64>() / nb.max(1) as f64,
+        mean_standard_error: mse,
+        radiosity: None,
+    };
     // Element radiosities.
     if let Some(out) = &a.radiosity {
         let n = world.elements.element_count();
@@ -262,11 +269,12 @@ pub fn run(a: &ReferenceArgs) -> Result<ReferenceSummary, ReferenceError> {
         let mut text = serde_json::to_string_pretty(&doc).expect("plain data");
         text.push('\n');
         zonal_format::atomic::write_bytes_atomic(out, text.as_bytes()).map_err(|source| ReferenceError::Io { path: out.clone(), source })?;
-        report.set("radiosity", serde_json::json!({"file": out, "samples": a.radiosity_samples, "elements": list.len(), "seconds": secs}));
+        fields.radiosity = Some(ReferenceRadiosity { file: out.display().to_string(), samples: a.radiosity_samples as u64, elements: list.len() as u64, seconds: secs });
     } else {
         report.left_out("radiosity", "no --radiosity FILE given");
     }
     let report_path = a.report.clone().unwrap_or_else(|| a.images.join("reference.report.json"));
+    report.fields(&fields);
     let secs = start.elapsed().as_secs_f64();
     let json = report.to_json(secs);
     let mut text = serde_json::to_string_pretty(&json).expect("plain data");

@@ -19,6 +19,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use zonal_format::report::Report;
+use zonal_format::reports::{FrameNoise, FrameStats, RenderReport, ViewReport};
 use zonal_format::{Hasher, InputHash};
 use crate::{Frame, Sampling};
 use zonal_media::fine::FineMedium;
@@ -335,11 +336,11 @@ pub fn run_stage(args: &RenderArgs) -> Result<RenderSummary, RenderError> {
         let st = frame.stats();
         stats.insert(
             frame_key(&views[v].name, i),
-            serde_json::json!({
-                "min": st.iter().map(|s| s.0).collect::<Vec<_>>(),
-                "max": st.iter().map(|s| s.1).collect::<Vec<_>>(),
-                "mean": st.iter().map(|s| s.2).collect::<Vec<_>>(),
-            }),
+            FrameStats {
+                min: st.iter().map(|s| finite(s.0)).collect(),
+                max: st.iter().map(|s| finite(s.1)).collect(),
+                mean: st.iter().map(|s| finite(s.2)).collect(),
+            },
         );
         write_file(&frame_path(&args.images, &views[v].name, i, "exr"), &exr_bytes(frame, &inputs.elements.bands)?)?;
         write_file(&frame_path(&args.images, &views[v].name, i, "png"), &png_bytes(frame, mapping, settings.png_exposure)?)?;
@@ -376,41 +377,36 @@ fn write_report(ctx: &parts::Context, path: &Path, range: Option<std::ops::Range
     let mapping = PngMapping::for_bands(&inputs.elements.bands);
     let frames_here = range.as_ref().map_or(ctx.frames_total, |r| r.len());
     let mut rep = Report::new("zonal-render");
-    rep.set("input_hash", ctx.input_hash.hex())
-        .set("elements", args.elements.display().to_string())
-        .set("solutions", inputs.solution_files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>())
-        .set("images", args.images.display().to_string())
-        .set("bands", &inputs.elements.bands)
-        .set("mode", settings.mode)
-        .set("samples_per_axis", settings.samples_per_axis)
-        .set("edge_samples_per_axis", settings.edge_samples_per_axis)
-        .set("light_samples", if hybrid { Some(settings.light_samples) } else { None })
-        .set("medium_samples", if hybrid { Some(settings.medium_samples) } else { None })
-        .set("edge_pixels", t.edge_pixels)
-        .set("medium", if hybrid { "scene (own resolution)" } else { "zones" })
-        .set("noise", &t.noise)
-        .set("png_exposure", settings.png_exposure)
-        .set("png_channels", mapping.describe(&inputs.elements.bands))
-        .set(
-            "views",
-            ctx.views.iter().map(|v| serde_json::json!({"name": v.name, "frames": v.frames.len(), "folder": args.images.join(&v.name).display().to_string()})).collect::<Vec<_>>(),
-        )
-        .set("frames", ctx.frames_total)
-        .set("frames_rendered", t.frames_rendered)
-        .set("frames_skipped", frames_here - t.frames_rendered)
-        .set("pixels", t.pixels)
-        .set("rays", t.rays)
-        .set("setup_seconds", t.setup_seconds)
-        .set("render_seconds", t.render_seconds)
-        .set("mpix_per_second", if t.render_seconds > 0.0 { Some(t.pixels as f64 / t.render_seconds / 1e6) } else { None })
-        .set("frame_stats", &t.stats)
-        .set("frame_hashes", hashes);
-    if let Some(r) = &range {
-        rep.set("frames_range", [r.start, r.end]);
-    }
-    if !ctx.args.combine.is_empty() {
-        rep.set("combined_parts", ctx.args.combine.len());
-    }
+    rep.fields(&RenderReport {
+        input_hash: ctx.input_hash.hex(),
+        elements: args.elements.display().to_string(),
+        solutions: inputs.solution_files.iter().map(|p| p.display().to_string()).collect(),
+        images: args.images.display().to_string(),
+        bands: inputs.elements.bands.clone(),
+        mode: mode_name(settings.mode),
+        samples_per_axis: settings.samples_per_axis,
+        edge_samples_per_axis: settings.edge_samples_per_axis,
+        light_samples: hybrid.then_some(settings.light_samples),
+        medium_samples: hybrid.then_some(settings.medium_samples),
+        edge_pixels: t.edge_pixels,
+        medium: if hybrid { "scene (own resolution)" } else { "zones" }.to_string(),
+        noise: t.noise.clone(),
+        png_exposure: settings.png_exposure,
+        png_channels: mapping.describe(&inputs.elements.bands),
+        views: ctx.views.iter().map(|v| ViewReport { name: v.name.clone(), frames: v.frames.len() as u64, folder: args.images.join(&v.name).display().to_string() }).collect(),
+        frames: ctx.frames_total as u64,
+        frames_rendered: t.frames_rendered as u64,
+        frames_skipped: (frames_here - t.frames_rendered) as u64,
+        pixels: t.pixels,
+        rays: t.rays,
+        setup_seconds: t.setup_seconds,
+        render_seconds: t.render_seconds,
+        mpix_per_second: if t.render_seconds > 0.0 { Some(t.pixels as f64 / t.render_seconds / 1e6) } else { None },
+        frame_stats: t.stats.clone(),
+        frame_hashes: hashes,
+        frames_range: range.as_ref().map(|r| [r.start as u64, r.end as u64]),
+        combined_parts: (!ctx.args.combine.is_empty()).then_some(ctx.args.combine.len() as u64),
+    });
     zonal_stage::say_ineffective(&mut rep, &ctx.scene.path, zonal_scene::ineffective::for_render(&ctx.scene.scene));
     if inputs.elements.grid.is_none() {
         rep.left_out("volume integration", "the scene has no medium (no zone grid)");
@@ -429,7 +425,7 @@ fn write_report(ctx: &parts::Context, path: &Path, range: Option<std::ops::Range
 /// The noise of a frame's stochastic part: mean relative standard error per pixel, and the
 /// expected 8x8-block relative mean absolute error it causes (`sqrt(2/pi)` times the block mean's
 /// standard error, summed like the block error).
-fn noise_summary(frame: &Frame, se: &Frame) -> serde_json::Value {
+fn noise_summary(frame: &Frame, se: &Frame) -> FrameNoise {
     let (w, h, nb) = (frame.width as usize, frame.height as usize, frame.bands);
     let total: f64 = frame.pixels.iter().map(|&v| (v as f64).abs()).sum();
     let se_sum: f64 = se.pixels.iter().map(|&v| v as f64).sum();
@@ -452,8 +448,15 @@ fn noise_summary(frame: &Frame, se: &Frame) -> serde_json::Value {
             }
         }
     }
-    serde_json::json!({
-        "pixel_rel_stderr": if total > 0.0 { se_sum / total } else { 0.0 },
-        "expected_block_rel_mae": if block_den > 0.0 { block_num / block_den } else { 0.0 },
-    })
+    FrameNoise { pixel_rel_stderr: if total > 0.0 { se_sum / total } else { 0.0 }, expected_block_rel_mae: if block_den > 0.0 { block_num / block_den } else { 0.0 } }
+}
+
+/// A frame statistic as the report holds it: null when not finite (JSON has no infinities).
+fn finite(x: f64) -> Option<f64> {
+    x.is_finite().then_some(x)
+}
+
+/// The render mode's name in the report (its scene-file spelling: `flat`, `smooth`, `hybrid`).
+fn mode_name(mode: RenderMode) -> String {
+    serde_json::to_value(mode).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default()
 }

@@ -6,6 +6,7 @@ use anyhow::{anyhow, bail, Context, Result};
 use std::path::{Path, PathBuf};
 use zonal_format::factors::{Factors, FactorsInfo};
 use zonal_format::report::Report;
+use zonal_format::reports::{FactorsSummary, FormFactorsReport, MergeReport, SmoothingReport};
 use zonal_format::{Hasher, InputHash, Kind};
 use zonal_formfactor::{Method, RawRows, Settings};
 
@@ -135,23 +136,6 @@ pub fn run(a: &RunArgs) -> Result<()> {
     let (mut f, stats) = zonal_formfactor::compute(e, &settings, rows.clone(), &|k| pb.inc(k)).with_context(|| format!("{}", elements_path.display()))?;
     pb.finish_and_clear();
     let mut report = Report::new(TOOL);
-    report.set("method", method.name());
-    match method {
-        Method::Rays => {
-            report.set("rays_per_element", settings.rays_per_element).set("seed", settings.seed);
-        }
-        Method::Hemicube => {
-            let res = settings.hemicube_resolution;
-            report.set("hemicube_resolution", res);
-            report.set("hemicube_cells_per_patch", zonal_formfactor::hemicube::hemicube_cells(res).len());
-            report.set("cube_cells_per_zone", if e.zone_count() > 0 { 6 * (res as u64) * (res as u64) } else { 0 });
-        }
-    }
-    report.set("rays", stats.rays).set("grid_steps", stats.grid_steps);
-    report.set("rays_per_second", if stats.seconds > 0.0 { stats.rays as f64 / stats.seconds } else { 0.0 });
-    report.set("estimate_seconds", stats.seconds);
-    report.set("standard_error_estimate", stats.standard_error);
-    report.set("row_start", rows.start).set("row_end", rows.end).set("shard", shard);
     zonal_cli::say_ineffective(&mut report, &scene.path, zonal_scene::ineffective::for_formfactors(&scene.scene, method));
     if e.zone_count() == 0 {
         report.left_out("volume factors (SiVk, VkVm)", "the scene has no medium");
@@ -159,13 +143,35 @@ pub fn run(a: &RunArgs) -> Result<()> {
     if f.matrices == 1 && e.band_count() > 1 {
         report.left_out("one matrix per band", "the media are grey (or absent): one matrix serves every band");
     }
-    if shard {
+    let smoothing = if shard {
         report.left_out("smoothing", "a shard holds raw rows; `zonal-formfactors merge` smooths the joined rows");
+        None
     } else {
-        let sm = zonal_formfactor::smooth::smooth(&mut f);
-        add_smooth(&mut report, &sm);
-    }
-    finish(out, &ef.info.geometry_hash, hash, &e.bands, &f, &settings_json(&settings), shard, report, t0)
+        Some(smoothing_report(&zonal_formfactor::smooth::smooth(&mut f)))
+    };
+    let rays = matches!(method, Method::Rays);
+    let res = settings.hemicube_resolution;
+    let fields = |report: &mut Report, factors| {
+        report.fields(&FormFactorsReport {
+            method: method.name().to_string(),
+            rays_per_element: rays.then_some(settings.rays_per_element as u64),
+            seed: rays.then_some(settings.seed),
+            hemicube_resolution: (!rays).then_some(res as u64),
+            hemicube_cells_per_patch: (!rays).then(|| zonal_formfactor::hemicube::hemicube_cells(res).len() as u64),
+            cube_cells_per_zone: (!rays).then_some(if e.zone_count() > 0 { 6 * (res as u64) * (res as u64) } else { 0 }),
+            rays: stats.rays,
+            grid_steps: stats.grid_steps,
+            rays_per_second: if stats.seconds > 0.0 { stats.rays as f64 / stats.seconds } else { 0.0 },
+            estimate_seconds: stats.seconds,
+            standard_error_estimate: stats.standard_error,
+            row_start: rows.start as u64,
+            row_end: rows.end as u64,
+            shard,
+            smoothing,
+            factors,
+        });
+    };
+    finish(out, &ef.info.geometry_hash, hash, &e.bands, &f, &settings_json(&settings), shard, report, fields, t0)
 }
 
 /// Refuses, before any allocation, rows whose factors do not fit the memory budget: one line with
@@ -208,18 +214,21 @@ fn round_up_2(x: f64) -> f64 {
     format!("{r:.decimals$}").parse().unwrap_or(r)
 }
 
-fn add_smooth(report: &mut Report, sm: &zonal_formfactor::smooth::SmoothStats) {
-    report.set("reciprocity_defect_max_before", sm.reciprocity_defect_max_before);
-    report.set("reciprocity_defect_max_after", sm.reciprocity_defect_max_after);
-    report.set("smoothing_adjustment_max", sm.adjustment_max).set("smoothing_iterations", sm.iterations).set("smoothing_clamped", sm.clamped);
+fn smoothing_report(sm: &zonal_formfactor::smooth::SmoothStats) -> SmoothingReport {
+    SmoothingReport {
+        reciprocity_defect_max_before: sm.reciprocity_defect_max_before,
+        reciprocity_defect_max_after: sm.reciprocity_defect_max_after,
+        smoothing_adjustment_max: sm.adjustment_max,
+        smoothing_iterations: sm.iterations as u64,
+        smoothing_clamped: sm.clamped as u64,
+    }
 }
 
 #[allow(clippy::too_many_arguments)]
-fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], f: &RawRows, settings: &serde_json::Value, shard: bool, mut report: Report, t0: std::time::Instant) -> Result<()> {
+fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], f: &RawRows, settings: &serde_json::Value, shard: bool, mut report: Report, fields: impl FnOnce(&mut Report, FactorsSummary), t0: std::time::Instant) -> Result<()> {
     let method = settings["method"].as_str().unwrap_or("?");
     let (dmax, dmean) = f.row_sum_defects();
-    report.set("row_sum_defect_max", dmax).set("row_sum_defect_mean", dmean);
-    report.set("matrices", f.matrices).set("patches", f.patches).set("zones", f.zones);
+    fields(&mut report, FactorsSummary { row_sum_defect_max: dmax, row_sum_defect_mean: dmean, matrices: f.matrices as u64, patches: f.patches as u64, zones: f.zones as u64 });
     let info = FactorsInfo {
         method: if shard { format!("{method}{SHARD_SUFFIX}") } else { method.to_string() },
         patches: f.patches as u64,
@@ -293,15 +302,17 @@ pub fn merge(out: &Path, shards: &[PathBuf], _quiet: bool) -> Result<()> {
     let (info0, bands, method, settings) = first.ok_or_else(|| anyhow!("merge: give at least one shard"))?;
     let mut f = zonal_formfactor::merge(parts)?;
     let sm = zonal_formfactor::smooth::smooth(&mut f);
-    let mut report = Report::new(TOOL);
-    report.set("method", method.as_str()).set("merged_shards", shards.len());
-    add_smooth(&mut report, &sm);
+    let report = Report::new(TOOL);
+    let merged_shards = shards.len() as u64;
+    let fields = |report: &mut Report, factors| {
+        report.fields(&MergeReport { method: method.clone(), merged_shards, smoothing: smoothing_report(&sm), factors });
+    };
     // The merged file stands for the unsharded run: the same factors (bit for bit) and, rebuilt
     // from the settings every shard records, the same input hash, so that the unsharded command
     // finds it up to date.
     let s = settings.as_ref().and_then(settings_from_json).ok_or_else(|| anyhow!("{}: the shard records no estimator settings it wrote itself (info.settings {}); recompute the shards with this zonal-formfactors", shards[0].display(), settings.as_ref().map_or("missing".into(), |v| v.to_string())))?;
     let (hash, settings) = (input_hash(&info0.elements_geometry_hash, &s, 0..f.n()), settings_json(&s));
-    finish(out, &info0.elements_geometry_hash, hash, &bands, &f, &settings, false, report, t0)
+    finish(out, &info0.elements_geometry_hash, hash, &bands, &f, &settings, false, report, fields, t0)
 }
 
 #[cfg(test)]

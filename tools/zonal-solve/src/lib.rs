@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 use zonal_format::factors::Factors;
 use zonal_format::report::Report;
+use zonal_format::reports::SolveReport;
 use zonal_format::{Hasher, InputHash, Kind};
 use zonal_solver::{BandInput, Eliminated, Limits, Method, Settings};
 
@@ -121,37 +122,39 @@ pub fn run(req: &Request) -> anyhow::Result<()> {
     let mut rep = Report::new(TOOL);
     let en = &o.energy;
     let elim: usize = o.eliminated.iter().sum();
-    rep.set("band", &req.band)
-        .set("band_index", b)
-        .set("method", o.method.name())
-        .set("method_requested", method.name())
-        .set("converged", o.converged)
-        .set("iterations", o.iterations)
-        .set("relative_residual", o.relative_residual)
-        .set("tolerance", settings.limits.tolerance)
-        .set("max_iterations", settings.limits.max_iterations)
-        .set("solve_seconds", solve_seconds)
-        .set("elements", el.element_count())
-        .set("patches", el.patch_count())
-        .set("zones", el.zone_count())
-        .set("solved", el.element_count() - elim)
-        .set("eliminated", elim)
-        .set("eliminated_black_patches", o.eliminated[Eliminated::BlackPatch as usize])
-        .set("eliminated_absorbing_zones", o.eliminated[Eliminated::AbsorbingZone as usize])
-        .set("eliminated_zero_weight", o.eliminated[Eliminated::ZeroWeight as usize])
-        .set("emitted_power", en.emitted_power)
-        .set("absorbed_power", en.absorbed_power)
-        .set("absorbed_by_surfaces", en.absorbed_by_surfaces)
-        .set("absorbed_by_zones", en.absorbed_by_zones)
-        .set("escaped_power", en.escaped_power)
-        .set("energy_balance_error", en.energy_balance_error)
-        .set("summation_defect", o.summation_defect)
-        .set("summation_restored", o.restored)
-        .set("restore_tolerance", zonal_solver::system::RESTORE_TOLERANCE)
-        .set("reciprocity_defect", o.reciprocity_defect)
-        .set("negative_entries", o.negative_entries)
-        .set("factors_matrix", m)
-        .set("residuals", cp.file_name().map(|f| f.to_string_lossy().into_owned()));
+    rep.fields(&SolveReport {
+        band: req.band.clone(),
+        band_index: b as u64,
+        method: o.method.name().to_string(),
+        method_requested: method.name().to_string(),
+        converged: o.converged,
+        iterations: o.iterations as u64,
+        relative_residual: o.relative_residual,
+        tolerance: settings.limits.tolerance,
+        max_iterations: settings.limits.max_iterations as u64,
+        solve_seconds,
+        elements: el.element_count() as u64,
+        patches: el.patch_count() as u64,
+        zones: el.zone_count() as u64,
+        solved: (el.element_count() - elim) as u64,
+        eliminated: elim as u64,
+        eliminated_black_patches: o.eliminated[Eliminated::BlackPatch as usize] as u64,
+        eliminated_absorbing_zones: o.eliminated[Eliminated::AbsorbingZone as usize] as u64,
+        eliminated_zero_weight: o.eliminated[Eliminated::ZeroWeight as usize] as u64,
+        emitted_power: en.emitted_power,
+        absorbed_power: en.absorbed_power,
+        absorbed_by_surfaces: en.absorbed_by_surfaces,
+        absorbed_by_zones: en.absorbed_by_zones,
+        escaped_power: en.escaped_power,
+        energy_balance_error: en.energy_balance_error,
+        summation_defect: o.summation_defect,
+        summation_restored: o.restored,
+        restore_tolerance: zonal_solver::system::RESTORE_TOLERANCE,
+        reciprocity_defect: o.reciprocity_defect,
+        negative_entries: o.negative_entries as u64,
+        factors_matrix: m as u64,
+        residuals: cp.file_name().map(|f| f.to_string_lossy().into_owned()),
+    });
     let names = [("patches with reflectance 0", "B = E: black patches reflect nothing, no row to solve"), ("zones with albedo 0", "B = E: purely absorbing zones scatter nothing, no row to solve"), ("elements of weight 0", "B = e: they exchange nothing (zero area, or Kt = 0 in this band)")];
     for (k, (what, why)) in names.iter().enumerate() {
         if o.eliminated[k] > 0 {

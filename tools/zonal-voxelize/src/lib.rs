@@ -12,6 +12,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 use zonal_core::Elements;
 use zonal_format::report::Report;
+use zonal_format::reports::{GridReport, MediumReport, SurfaceReport, VoxelizeReport};
 use zonal_format::Kind;
 use zonal_scene::LoadedScene;
 
@@ -51,49 +52,44 @@ pub fn build(scene: &LoadedScene) -> anyhow::Result<(Elements, Report)> {
     e.check_shapes().map_err(|d| anyhow::anyhow!("internal error: inconsistent elements: {d}"))?;
     let mut r = Report::new(TOOL);
     let patch_area: f64 = e.patch_area.iter().sum();
-    r.set("bands", &e.bands)
-        .set("patches", e.patch_count())
-        .set("vertices", e.vertices.len())
-        .set("zones", e.zone_count())
-        .set("empty_zones_left_out", zs.empty_zones_left_out)
-        .set("dropped_triangles", ms.dropped_triangles)
-        .set("surface_area", ms.surface_area)
-        .set("patch_area", patch_area)
-        .set("max_quad_aspect", ms.max_quad_aspect)
-        .set("kt_integral_input", &zs.kt_integral_input)
-        .set("kt_integral_zones", &zs.kt_integral_zones)
-        .set("kt_integral_left_out", &zs.kt_integral_left_out)
-        .set(
-            "kt_integral_defect",
-            zs.kt_integral_input
-                .iter()
-                .zip(&zs.kt_integral_zones)
-                .zip(&zs.kt_integral_left_out)
-                .map(|((i, z), l)| if *i > 0.0 { (z + l - i).abs() / i } else { 0.0 })
-                .collect::<Vec<f64>>(),
-        )
-        .set("grid", zs.grid.map(|g| serde_json::json!({"origin": g.origin, "cell": g.cell, "dims": g.dims, "cells": g.cell_count()})))
-        .set(
-            "surfaces",
-            ms.surfaces
-                .iter()
-                .map(|s| serde_json::json!({"name": s.name, "patches": s.patches, "area": s.area, "dropped_triangles": s.dropped_triangles}))
-                .collect::<Vec<_>>(),
-        )
-        .set(
-            "media",
-            zs.media
-                .iter()
-                .map(|m| {
-                    serde_json::json!({
-                        "name": m.name, "kind": m.kind, "file": m.file,
-                        "voxels_read": m.voxels_read.iter().map(|(g, n)| (g.clone(), serde_json::json!(n))).collect::<serde_json::Map<_, _>>(),
-                        "voxels_kept": m.voxels_kept, "voxels_vacuum": m.voxels_vacuum,
-                        "kt_integral": m.kt_integral, "bounds": m.bounds, "voxel_size": m.voxel,
-                    })
-                })
-                .collect::<Vec<_>>(),
-        );
+    r.fields(&VoxelizeReport {
+        bands: e.bands.clone(),
+        patches: e.patch_count() as u64,
+        vertices: e.vertices.len() as u64,
+        zones: e.zone_count() as u64,
+        empty_zones_left_out: zs.empty_zones_left_out as u64,
+        dropped_triangles: ms.dropped_triangles,
+        surface_area: ms.surface_area,
+        patch_area,
+        max_quad_aspect: ms.max_quad_aspect,
+        kt_integral_input: zs.kt_integral_input.clone(),
+        kt_integral_zones: zs.kt_integral_zones.clone(),
+        kt_integral_left_out: zs.kt_integral_left_out.clone(),
+        kt_integral_defect: zs
+            .kt_integral_input
+            .iter()
+            .zip(&zs.kt_integral_zones)
+            .zip(&zs.kt_integral_left_out)
+            .map(|((i, z), l)| if *i > 0.0 { (z + l - i).abs() / i } else { 0.0 })
+            .collect(),
+        grid: zs.grid.map(|g| GridReport { origin: g.origin, cell: g.cell, dims: g.dims, cells: g.cell_count() as u64 }),
+        surfaces: ms.surfaces.iter().map(|s| SurfaceReport { name: s.name.clone(), patches: s.patches, area: s.area, dropped_triangles: s.dropped_triangles }).collect(),
+        media: zs
+            .media
+            .iter()
+            .map(|m| MediumReport {
+                name: m.name.clone(),
+                kind: m.kind.to_string(),
+                file: m.file.as_ref().map(|f| f.display().to_string()),
+                voxels_read: m.voxels_read.iter().cloned().collect(),
+                voxels_kept: m.voxels_kept,
+                voxels_vacuum: m.voxels_vacuum,
+                kt_integral: m.kt_integral.clone(),
+                bounds: m.bounds,
+                voxel_size: m.voxel,
+            })
+            .collect(),
+    });
     zonal_cli::say_ineffective(&mut r, &scene.path, zonal_scene::ineffective::for_voxelize(&scene.scene));
     if let Some(why) = &zs.no_zones_because {
         r.left_out("zones", why.clone());

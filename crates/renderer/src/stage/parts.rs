@@ -16,6 +16,7 @@ use std::collections::BTreeMap;
 use std::ops::Range;
 use std::path::Path;
 use std::time::Instant;
+use zonal_format::reports::{FrameNoise, FrameStats, RenderReport, StageReport};
 use zonal_format::InputHash;
 use zonal_scene::RenderSettings;
 
@@ -39,8 +40,8 @@ pub(super) struct Tally {
     pub edge_pixels: u64,
     pub setup_seconds: f64,
     pub render_seconds: f64,
-    pub stats: BTreeMap<String, serde_json::Value>,
-    pub noise: BTreeMap<String, serde_json::Value>,
+    pub stats: BTreeMap<String, FrameStats>,
+    pub noise: BTreeMap<String, FrameNoise>,
     /// `(what, why)` the scene did not need (besides `volume integration` and current frames).
     pub left_out: Vec<(String, String)>,
 }
@@ -72,7 +73,7 @@ pub(super) fn range(args: &RenderArgs, total: usize) -> Result<Range<usize>, Ren
 /// A part report as written by a `--frames` run.
 struct Part {
     range: Range<usize>,
-    value: serde_json::Value,
+    report: StageReport<RenderReport>,
 }
 
 fn read_part(path: &Path, run_hash: &str) -> Result<Part, RenderError> {
@@ -82,15 +83,12 @@ fn read_part(path: &Path, run_hash: &str) -> Result<Part, RenderError> {
     if value.get("stage").and_then(|s| s.as_str()) != Some("zonal-render") {
         return Err(bad("not a zonal-render report".into()));
     }
-    let range = value
-        .get("frames_range")
-        .and_then(|r| r.as_array())
-        .and_then(|r| Some(r.first()?.as_u64()? as usize..r.get(1)?.as_u64()? as usize))
-        .ok_or_else(|| bad("no frames_range: it is a whole run's report, not a --frames part".into()))?;
-    if value.get("input_hash").and_then(|h| h.as_str()) != Some(run_hash) {
+    let report: StageReport<RenderReport> = serde_json::from_value(value).map_err(|e| bad(format!("not a zonal-render part report ({e})")))?;
+    let range = report.fields.frames_range.map(|[a, b]| a as usize..b as usize).ok_or_else(|| bad("no frames_range: it is a whole run's report, not a --frames part".into()))?;
+    if report.fields.input_hash != run_hash {
         return Err(bad("it was rendered from other inputs (its input_hash is not this run's)".into()));
     }
-    Ok(Part { range, value })
+    Ok(Part { range, report })
 }
 
 /// `--combine PART...`: checks the parts against the run and writes the run's report.
@@ -119,7 +117,7 @@ pub(super) fn combine(ctx: &Context, jobs: &[(usize, usize, InputHash)], present
     // The report states the scene's ineffective settings itself: not copied from the parts.
     let ineffective: Vec<(String, String)> = zonal_scene::ineffective::for_render(&ctx.scene.scene).into_iter().map(|n| (n.field.to_string(), format!("does nothing: {}", n.why))).collect();
     for (p, part) in &parts {
-        let v = &part.value;
+        let v = &part.report;
         let (_, part_hashes) = previous_report(p).unwrap_or_default();
         for &(view, i, h) in &jobs[part.range.clone()] {
             let key = frame_key(&ctx.views[view].name, i);
@@ -131,23 +129,18 @@ pub(super) fn combine(ctx: &Context, jobs: &[(usize, usize, InputHash)], present
             }
             hashes.insert(key, h.hex());
         }
-        let int = |k: &str| v.get(k).and_then(|x| x.as_u64()).unwrap_or(0);
-        let num = |k: &str| v.get(k).and_then(|x| x.as_f64()).unwrap_or(0.0);
-        tally.frames_rendered += int("frames_rendered") as usize;
-        tally.pixels += int("pixels");
-        tally.rays += int("rays");
-        tally.edge_pixels += int("edge_pixels");
-        tally.setup_seconds += num("setup_seconds");
-        tally.render_seconds += num("render_seconds");
-        for (field, into) in [("frame_stats", &mut tally.stats), ("noise", &mut tally.noise)] {
-            if let Some(m) = v.get(field).and_then(|m| m.as_object()) {
-                into.extend(m.iter().map(|(k, x)| (k.clone(), x.clone())));
-            }
-        }
-        for lo in v.get("left_out").and_then(|l| l.as_array()).into_iter().flatten() {
-            let (Some(what), Some(why)) = (lo.get("what").and_then(|x| x.as_str()), lo.get("why").and_then(|x| x.as_str())) else { continue };
-            let entry = (what.to_string(), why.to_string());
-            if why != FRAMES_CURRENT && what != "volume integration" && !ineffective.contains(&entry) && !tally.left_out.contains(&entry) {
+        let f = &v.fields;
+        tally.frames_rendered += f.frames_rendered as usize;
+        tally.pixels += f.pixels;
+        tally.rays += f.rays;
+        tally.edge_pixels += f.edge_pixels;
+        tally.setup_seconds += f.setup_seconds;
+        tally.render_seconds += f.render_seconds;
+        tally.stats.extend(f.frame_stats.iter().map(|(k, x)| (k.clone(), x.clone())));
+        tally.noise.extend(f.noise.iter().map(|(k, x)| (k.clone(), x.clone())));
+        for lo in &v.left_out {
+            let entry = (lo.what.clone(), lo.why.clone());
+            if lo.why != FRAMES_CURRENT && lo.what != "volume integration" && !ineffective.contains(&entry) && !tally.left_out.contains(&entry) {
                 tally.left_out.push(entry);
             }
         }
