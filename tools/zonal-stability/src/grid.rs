@@ -4,6 +4,7 @@ use anyhow::{bail, Context};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use zonal_format::reports::{SolveReport, StageReport};
 
 /// Wall reflectances of the grid.
 pub const REFLECTANCE: [f64; 4] = [0.0, 0.5, 0.99, 0.999999];
@@ -98,9 +99,10 @@ pub fn run_case(cfg: &Config, dir: &Path, rho: f64, om: f64, kt_l: f64) -> anyho
     require("zonal-formfactors", &stage(cfg, "zonal-formfactors", dir, &["--scene", &scene_file, "--elements", &elements, "-o", "factors.zff"])?)?;
     let o = stage(cfg, "zonal-solve", dir, &["--scene", &scene_file, "--elements", &elements, "--factors", "factors.zff", "--band", "L", "-o", &solution])?;
     let report = zonal_format::report::report_path(&dir.join(&solution));
-    let r: serde_json::Value = match std::fs::read_to_string(&report) {
-        Ok(t) => serde_json::from_str(&t).with_context(|| report.display().to_string())?,
-        Err(_) => serde_json::Value::Null,
+    // No report: the solve failed before it wrote one (an input error).
+    let r: Option<SolveReport> = match std::fs::read_to_string(&report) {
+        Ok(t) => Some(serde_json::from_str::<StageReport<SolveReport>>(&t).with_context(|| report.display().to_string())?.fields),
+        Err(_) => None,
     };
     let solved = o.status.success();
     let max_rel_error = if solved {
@@ -110,18 +112,18 @@ pub fn run_case(cfg: &Config, dir: &Path, rho: f64, om: f64, kt_l: f64) -> anyho
         log::warn!("{name}: zonal-solve: {}", String::from_utf8_lossy(&o.stderr).trim());
         f64::INFINITY
     };
-    let num = |k: &str| r.get(k).and_then(|v| v.as_f64()).unwrap_or(f64::NAN);
+    let num = |f: fn(&SolveReport) -> f64| r.as_ref().map_or(f64::NAN, f);
     Ok(Row {
         case: name,
         reflectance: rho,
         albedo: om,
         kt_l,
-        method: r.get("method").and_then(|v| v.as_str()).unwrap_or("failed").to_string(),
-        iterations: r.get("iterations").and_then(|v| v.as_u64()).unwrap_or(0),
-        relative_residual: num("relative_residual"),
+        method: r.as_ref().map_or("failed", |r| &r.method).to_string(),
+        iterations: r.as_ref().map_or(0, |r| r.iterations),
+        relative_residual: num(|r| r.relative_residual),
         max_rel_error,
-        energy_balance_error: num("energy_balance_error"),
-        summation_defect: num("summation_defect"),
+        energy_balance_error: num(|r| r.energy_balance_error),
+        summation_defect: num(|r| r.summation_defect),
         passed: solved && max_rel_error <= cfg.tolerance,
     })
 }
