@@ -172,6 +172,51 @@ pub struct FormFactorsReport {
     /// The rows written.
     #[serde(flatten)]
     pub factors: FactorsSummary,
+    /// Hierarchical factors only (docs/model.md section 8).
+    #[serde(flatten)]
+    pub hierarchy: Option<HierarchyReport>,
+}
+
+/// The hierarchy of a hierarchical factors file (`exchange` = `hierarchical`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct HierarchyReport {
+    /// Always `hierarchical` (dense reports have no such key).
+    pub exchange: String,
+    /// The `link_ratio` setting.
+    pub link_ratio: f64,
+    /// The `link_tolerance` setting.
+    pub link_tolerance: f64,
+    /// The `cluster_cone_deg` setting.
+    pub cluster_cone_deg: f64,
+    /// Tree nodes (2 N - 1).
+    pub nodes: u64,
+    /// Deepest leaf (0 in a merge, which reads the tree but does not build it).
+    pub depth: u64,
+    /// Blocks stored.
+    pub blocks: u64,
+    /// Blocks built (before the empty ones were dropped).
+    pub blocks_built: u64,
+    /// Blocks between two leaves (the near field; 0 in a merge).
+    pub near_blocks: u64,
+    /// `blocks / N`.
+    pub blocks_per_element: f64,
+    /// Far-block member entries (one share per element and far block it is in).
+    pub member_entries: u64,
+    /// `member_entries / N`.
+    pub member_entries_per_element: f64,
+    /// Bytes of the factors file's arrays.
+    pub factors_bytes: u64,
+    /// Bytes dense factors of these elements would take.
+    pub dense_bytes: u64,
+    /// Time to build the tree and the blocks (s; 0 in a merge).
+    pub hierarchy_build_seconds: f64,
+    /// Over rows with weight > 0 (complete files): the rms of `(sum_j G_ij + escape_i) /
+    /// weight_i - 1`, the estimated error of sharing the blocks (the solve restores the rule).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub row_sum_defect_rms: Option<f64>,
+    /// Shards joined (a merge only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub merged_shards: Option<u64>,
 }
 
 /// `factors.zff.report.json` of `zonal-formfactors merge`.

@@ -7,6 +7,7 @@ use zonal_core::hierarchy::{BlockOperator, Tree};
 use zonal_core::memory::{human, Budget};
 use zonal_format::factors::{Factors, FactorsInfo, HierData, HierInfo};
 use zonal_format::report::Report;
+use zonal_format::reports::{FactorsSummary, FormFactorsReport, HierarchyReport};
 use zonal_format::{Hasher, InputHash, Kind};
 use zonal_formfactor::hierarchy::{self, HierRows, Hierarchy};
 use zonal_formfactor::{Method, Settings};
@@ -117,12 +118,7 @@ pub fn run(a: &RunArgs, scene: &zonal_scene::LoadedScene, ef: &zonal_format::ele
         bail!("{}: {} deposits found no block: the hierarchy is not a partition of the pairs (a bug; please report it with the scene)", scene.path.display(), f.unplaced);
     }
     let mut report = Report::new(TOOL);
-    report.set("method", "rays").set("rays_per_element", s.rays_per_element).set("seed", s.seed);
-    report.set("rays", stats.rays).set("grid_steps", stats.grid_steps);
-    report.set("rays_per_second", if stats.seconds > 0.0 { stats.rays as f64 / stats.seconds } else { 0.0 });
-    report.set("estimate_seconds", stats.seconds).set("standard_error_estimate", stats.standard_error);
-    report.set("row_start", rows.start).set("row_end", rows.end).set("shard", shard);
-    report.set("hierarchy_build_seconds", build_seconds);
+    let est = Estimate { stats, rows: rows.clone(), build_seconds, merged_shards: None };
     zonal_cli::say_ineffective(&mut report, &scene.path, zonal_scene::ineffective::for_formfactors(&scene.scene, Method::Rays));
     if e.zone_count() == 0 {
         report.left_out("volume factors (SiVk, VkVm)", "the scene has no medium");
@@ -131,12 +127,20 @@ pub fn run(a: &RunArgs, scene: &zonal_scene::LoadedScene, ef: &zonal_format::ele
         report.left_out("one matrix per band", "the media are grey (or absent): one matrix serves every band");
     }
     report.left_out(format!("dense N x N factors ({})", human(dense)), format!("{why}: {n} elements are stored as blocks of clusters (docs/model.md section 8)"));
-    finish(out, &ef.info.geometry_hash, h, &e.bands, hier, f, s, shard, dense, report, t0)
+    finish(out, &ef.info.geometry_hash, h, &e.bands, hier, f, s, shard, dense, report, est, t0)
+}
+
+/// What the report says of the estimate (or the merge).
+struct Estimate {
+    stats: zonal_formfactor::Stats,
+    rows: std::ops::Range<usize>,
+    build_seconds: f64,
+    merged_shards: Option<u64>,
 }
 
 /// Writes the file (a complete one without its empty blocks) and the report.
 #[allow(clippy::too_many_arguments)] // one argument per piece of the file and its report
-fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], mut hier: Hierarchy, mut f: HierRows, s: &Settings, shard: bool, dense: u64, mut report: Report, t0: std::time::Instant) -> Result<()> {
+fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], mut hier: Hierarchy, mut f: HierRows, s: &Settings, shard: bool, dense: u64, mut report: Report, est: Estimate, t0: std::time::Instant) -> Result<()> {
     let m = f.matrices;
     let all_blocks = hier.blocks.len();
     if !shard {
@@ -173,36 +177,68 @@ fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], mu
     let per_block = if shard { 8 + 16 * m } else { 8 + 8 * m };
     let entries = f.members.len() / (m.max(1) * if shard { 2 } else { 1 });
     let bytes = (hier.tree.len() * 12 + l * per_block + 16 * m * f.rows.len() + f.members.len() * 8) as u64;
-    report.set("member_entries", entries).set("member_entries_per_element", entries as f64 / n.max(1) as f64);
-    report.set("exchange", "hierarchical").set("link_ratio", s.link_ratio).set("link_tolerance", s.link_tolerance).set("cluster_cone_deg", s.cluster_cone_deg);
-    report.set("nodes", hier.tree.len()).set("depth", hier.depth).set("blocks", l).set("blocks_built", all_blocks).set("near_blocks", hier.near_blocks);
-    report.set("blocks_per_element", l as f64 / n.max(1) as f64).set("factors_bytes", bytes).set("dense_bytes", dense);
-    report.set("matrices", m).set("patches", f.patches).set("zones", f.zones);
+    let (mut sq, mut sum, mut count, mut max) = (0.0, 0.0, 0usize, 0.0f64);
     if !shard {
         // The estimated error: how unevenly each element's rows come out when the blocks share
         // their exchange by weight (0 for dense rows of the same rays).
         let blocks: Vec<[u32; 2]> = hier.blocks.clone();
-        let mut defects = vec![];
         for mi in 0..m {
             let g = f.sums[mi * l..(mi + 1) * l].to_vec();
             let w = f.weight[mi * n..(mi + 1) * n].to_vec();
             let ne = f.members.len() / m.max(1);
             let share = f.members[mi * ne..(mi + 1) * ne].to_vec();
             let op = BlockOperator::new(hier.tree.clone(), blocks.clone(), g, share, w).map_err(|w| anyhow!("{}: {w} (a bug; please report it)", out.display()))?;
-            let (mut sq, mut count, mut max) = (0.0, 0usize, 0.0f64);
             for i in 0..n {
                 let wi = op.weight[i];
                 if wi > 0.0 {
                     let d = (op.row_sum[i] + f.escape[mi * n + i] - wi) / wi;
                     sq += d * d;
+                    sum += d.abs();
                     count += 1;
                     max = max.max(d.abs());
                 }
             }
-            defects.push(serde_json::json!({"matrix": mi, "rms": if count > 0 { (sq / count as f64).sqrt() } else { 0.0 }, "max": max}));
         }
-        report.set("row_sum_defect", defects);
     }
+    let mean = |x: f64| if count > 0 { x / count as f64 } else { 0.0 };
+    let st = &est.stats;
+    report.fields(&FormFactorsReport {
+        method: "rays".into(),
+        rays_per_element: Some(s.rays_per_element as u64),
+        seed: Some(s.seed),
+        hemicube_resolution: None,
+        hemicube_cells_per_patch: None,
+        cube_cells_per_zone: None,
+        rays: st.rays,
+        grid_steps: st.grid_steps,
+        rays_per_second: if st.seconds > 0.0 { st.rays as f64 / st.seconds } else { 0.0 },
+        estimate_seconds: st.seconds,
+        standard_error_estimate: st.standard_error,
+        row_start: est.rows.start as u64,
+        row_end: est.rows.end as u64,
+        shard,
+        smoothing: None,
+        factors: FactorsSummary { row_sum_defect_max: max, row_sum_defect_mean: mean(sum), matrices: m as u64, patches: f.patches as u64, zones: f.zones as u64 },
+        hierarchy: Some(HierarchyReport {
+            exchange: "hierarchical".into(),
+            link_ratio: s.link_ratio,
+            link_tolerance: s.link_tolerance,
+            cluster_cone_deg: s.cluster_cone_deg,
+            nodes: hier.tree.len() as u64,
+            depth: hier.depth as u64,
+            blocks: l as u64,
+            blocks_built: all_blocks as u64,
+            near_blocks: hier.near_blocks as u64,
+            blocks_per_element: l as f64 / n.max(1) as f64,
+            member_entries: entries as u64,
+            member_entries_per_element: entries as f64 / n.max(1) as f64,
+            factors_bytes: bytes,
+            dense_bytes: dense,
+            hierarchy_build_seconds: est.build_seconds,
+            row_sum_defect_rms: (!shard).then(|| mean(sq).sqrt()),
+            merged_shards: est.merged_shards,
+        }),
+    });
     let info = FactorsInfo {
         method: if shard { format!("rays{SHARD_SUFFIX}") } else { "rays".into() },
         patches: f.patches as u64,
@@ -274,12 +310,11 @@ pub fn merge(out: &Path, shards: &[PathBuf], t0: std::time::Instant) -> Result<(
     let (info0, bands, settings, hier) = first.ok_or_else(|| anyhow!("merge: give at least one shard"))?;
     let f = hierarchy::merge(parts)?;
     let s = settings_from_json(&settings).ok_or_else(|| anyhow!("{}: the shard records no hierarchical settings this zonal-formfactors wrote (info.settings {settings})", shards[0].display()))?;
-    let mut report = Report::new(TOOL);
-    report.set("merged_shards", shards.len());
-    report.set("method", "rays").set("rays_per_element", s.rays_per_element).set("seed", s.seed).set("row_start", 0).set("row_end", f.rows.end).set("shard", false);
+    let report = Report::new(TOOL);
     let n = f.rows.end;
+    let est = Estimate { stats: zonal_formfactor::Stats::default(), rows: 0..n, build_seconds: 0.0, merged_shards: Some(shards.len() as u64) };
     let h = hash(&info0.elements_geometry_hash, &s, 0..n);
     // The dense size for the report, from the counts alone.
     let dense = zonal_core::memory::product(&[f.matrices as u64, n as u64, n as u64, 4]);
-    finish(out, &info0.elements_geometry_hash, h, &bands, hier, f, &s, false, dense, report, t0)
+    finish(out, &info0.elements_geometry_hash, h, &bands, hier, f, &s, false, dense, report, est, t0)
 }

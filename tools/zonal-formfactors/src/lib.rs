@@ -182,6 +182,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
             shard,
             smoothing,
             factors,
+            hierarchy: None,
         });
     };
     finish(out, &ef.info.geometry_hash, hash, &e.bands, &f, &settings_json(&settings), shard, report, fields, t0)
