@@ -126,14 +126,15 @@ fn blender_smoke_128_dense_factors_are_refused_with_the_ways_out() {
     let n = patches + zones;
     let zff = d.join("f.zff");
     let scene = root().join(SCENE);
-    let o = tool("zonal-formfactors", &["--scene", scene.to_str().unwrap(), "--elements", d.join("e.zel").to_str().unwrap(), "-o", zff.to_str().unwrap()], "8G");
+    // Dense asked for (auto would store them hierarchically: tests/accuracy.rs runs that).
+    let o = tool("zonal-formfactors", &["--scene", scene.to_str().unwrap(), "--elements", d.join("e.zel").to_str().unwrap(), "-o", zff.to_str().unwrap(), "--exchange", "dense"], "8G");
     let err = String::from_utf8_lossy(&o.stderr).into_owned();
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert_eq!(err.trim_end().lines().count(), 1, "{err}");
     assert!(!err.contains("panicked") && !err.contains("backtrace") && !err.contains("memory allocation"), "{err}");
     // The dense factors: n^2 f32 (one matrix: the medium is grey).
     let gb = format!("need {:.1} GB", (n * n * 4) as f64 / 1e9);
-    for w in [SCENE, &format!("{patches} patches and {zones} zones"), &gb, "ZONAL_MEMORY_LIMIT=8G", "discretisation.zone_size larger", "--rows", "zonal-formfactors merge"] {
+    for w in [SCENE, &format!("{patches} patches and {zones} zones"), &gb, "ZONAL_MEMORY_LIMIT=8G", "discretisation.zone_size larger", "--rows", "zonal-formfactors merge", "exchange \"hierarchical\""] {
         assert!(err.contains(w), "{w:?} missing in:\n{err}");
     }
     assert!(!zff.exists());

@@ -13,6 +13,7 @@ mod scenes;
 mod smoke;
 mod slab;
 mod formfactors;
+mod hierarchy;
 mod fuzz;
 mod pipeline;
 mod reliability;

@@ -1,4 +1,4 @@
-//! The hierarchical exchange representation (docs/model.md section 8): a binary cluster tree over
+//! The hierarchical exchange representation (docs/model.md section 9): a binary cluster tree over
 //! all elements and a set of **blocks** `(a, b)` of tree nodes that partitions the element pairs,
 //! so that every pair `(i, j)` lies in exactly one block (either orientation). A block between two
 //! far clusters stands for all `|a| x |b|` pairs with one exchange area `G_ab = sum G_ij`,
@@ -311,6 +311,34 @@ impl std::ops::Deref for MemberIndex<'_> {
     }
 }
 
+/// `(G 1)_i` of blocks with exchange areas `g` and far-block shares `share` (f64 [E]): near
+/// blocks add `G_ab` to both sides (once to a self pair), a far block `G_ab s_i` to each member.
+pub fn row_sums(tree: &Tree, blocks: &[[u32; 2]], g: &[f64], share: &[f64]) -> Vec<f64> {
+    let mem = Members::new(tree, blocks);
+    let order = tree.leaf_order();
+    let mut rs = vec![0.0; tree.leaf.len()];
+    for (k, &[a, b]) in blocks.iter().enumerate() {
+        let (ra, rb) = (mem.ranges[a as usize], mem.ranges[b as usize]);
+        match mem.side_of(k, 0, [a, b]).zip(mem.side_of(k, 1, [a, b])) {
+            None => {
+                rs[order[ra.0 as usize] as usize] += g[k];
+                if a != b {
+                    rs[order[rb.0 as usize] as usize] += g[k];
+                }
+            }
+            Some((sa, sb)) => {
+                for (p, x) in sa.enumerate() {
+                    rs[order[ra.0 as usize + p] as usize] += g[k] * share[x];
+                }
+                for (p, x) in sb.enumerate() {
+                    rs[order[rb.0 as usize + p] as usize] += g[k] * share[x];
+                }
+            }
+        }
+    }
+    rs
+}
+
 /// The operator `x -> G x` of one matrix's blocks.
 ///
 /// A near block (two leaves) is one pair: `G_ij = G_ab`. A far block is **rank one**: `G_ij =
@@ -502,6 +530,10 @@ mod tests {
             assert!((op.row_sum[i] - rs).abs() < 1e-14);
         }
         assert_eq!(op.self_term, vec![0.1, 0.2, 0.3, 0.4]);
+        let rs = row_sums(&op.tree, &op.blocks, &op.g, &op.share);
+        for i in 0..4 {
+            assert!((rs[i] - op.row_sum[i]).abs() < 1e-14);
+        }
         // A uniform x gives an exactly zero difference form.
         op.apply_diff(&[7.25; 4], &mut yd);
         assert!(yd.iter().all(|&v| v == 0.0));

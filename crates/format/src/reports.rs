@@ -172,7 +172,7 @@ pub struct FormFactorsReport {
     /// The rows written.
     #[serde(flatten)]
     pub factors: FactorsSummary,
-    /// Hierarchical factors only (docs/model.md section 8).
+    /// Hierarchical factors only (docs/model.md section 9).
     #[serde(flatten)]
     pub hierarchy: Option<HierarchyReport>,
 }

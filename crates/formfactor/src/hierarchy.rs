@@ -1,4 +1,4 @@
-//! The hierarchical exchange (docs/model.md section 8): the cluster tree over patches and zones,
+//! The hierarchical exchange (docs/model.md section 9): the cluster tree over patches and zones,
 //! the blocks that partition the element pairs, and the estimate of every block's exchange area
 //! with the `rays` estimator's own rays.
 //!
@@ -529,6 +529,41 @@ pub fn merge(mut shards: Vec<HierRows>) -> Result<HierRows, Error> {
     Ok(out)
 }
 
+/// What [`block_g`] and [`member_shares`] weigh the two directions by: per element its weight and
+/// `d` (1 for a patch, the self-absorbed fraction `G_jj / w_j` of a zone), per node the mean
+/// weight and the weighted mean of `d`.
+struct Weights<'a> {
+    w: &'a [f64],
+    d: Vec<f64>,
+    node_w: Vec<f64>,
+    mean_w: Vec<f64>,
+    mean_d: Vec<f64>,
+}
+
+impl<'a> Weights<'a> {
+    fn new(h: &'a HierRows, tree: &Tree, blocks: &[[u32; 2]], mi: usize) -> Self {
+        let l = blocks.len();
+        let n = h.patches + h.zones;
+        let w = &h.weight[mi * n..(mi + 1) * n];
+        let sums = &h.sums[mi * 2 * l..(mi + 1) * 2 * l];
+        let mut d = vec![1.0; n];
+        for (k, &[a, b]) in blocks.iter().enumerate() {
+            if a == b {
+                let e = tree.element[a as usize] as usize;
+                if e >= h.patches && w[e] > 0.0 {
+                    d[e] = (sums[2 * k] * h.unit[mi] / w[e]).clamp(1e-6, 1.0);
+                }
+            }
+        }
+        let node_w = tree.sums(|e| w[e]);
+        let node_wd = tree.sums(|e| w[e] * d[e]);
+        let count = tree.sums(|_| 1.0);
+        let mean_w = (0..tree.len()).map(|a| node_w[a] / count[a]).collect();
+        let mean_d = (0..tree.len()).map(|a| if node_w[a] > 0.0 { node_wd[a] / node_w[a] } else { 1.0 }).collect();
+        Weights { w, d, node_w, mean_w, mean_d }
+    }
+}
+
 /// Exchange areas of the blocks of matrix `mi` (m^2) from a full set of rows: the self pair's one
 /// direction; otherwise the two directions' variance-weighted mean, the block form of the dense
 /// smoothing's (`smooth.rs`): row i estimates `G_ij` with a variance of about `w_i d_j G_ij / n`
@@ -538,35 +573,11 @@ pub fn merge(mut shards: Vec<HierRows>) -> Result<HierRows, Error> {
 ///
 /// `G_ab = (w_b d_a D_ab + w_a d_b D_ba) / (w_b d_a + w_a d_b)`.
 pub fn block_g(h: &HierRows, tree: &Tree, blocks: &[[u32; 2]], mi: usize) -> Vec<f64> {
-    combine(h, tree, blocks, mi).0
-}
-
-/// [`block_g`] and the members' shares of the far blocks of matrix `mi` (f64 [E]): each member's
-/// exchange with the other side estimated twice, by its own rays (`o`) and by the other side's
-/// rays landing on it (`l`), combined by the same variance weights,
-/// `G_i,b = (w_b d_i o_i + w_i d_b l_i) / (w_b d_i + w_i d_b)`, and normalised over the side
-/// (by weight where both estimates are 0 over the whole side).
-pub fn combine(h: &HierRows, tree: &Tree, blocks: &[[u32; 2]], mi: usize) -> (Vec<f64>, Vec<f64>) {
     let l = blocks.len();
-    let n = h.patches + h.zones;
-    let w = &h.weight[mi * n..(mi + 1) * n];
     let sums = &h.sums[mi * 2 * l..(mi + 1) * 2 * l];
     let unit = h.unit[mi];
-    let mut d = vec![1.0; n];
-    for (k, &[a, b]) in blocks.iter().enumerate() {
-        if a == b {
-            let e = tree.element[a as usize] as usize;
-            if e >= h.patches && w[e] > 0.0 {
-                d[e] = (sums[2 * k] * unit / w[e]).clamp(1e-6, 1.0);
-            }
-        }
-    }
-    let node_w = tree.sums(|e| w[e]);
-    let node_wd = tree.sums(|e| w[e] * d[e]);
-    let count = tree.sums(|_| 1.0);
-    let mean_w = |a: usize| node_w[a] / count[a];
-    let mean_d = |a: usize| if node_w[a] > 0.0 { node_wd[a] / node_w[a] } else { 1.0 };
-    let g: Vec<f64> = blocks
+    let wt = Weights::new(h, tree, blocks, mi);
+    blocks
         .iter()
         .enumerate()
         .map(|(k, &[a, b])| {
@@ -575,43 +586,66 @@ pub fn combine(h: &HierRows, tree: &Tree, blocks: &[[u32; 2]], mi: usize) -> (Ve
                 return dab;
             }
             let (a, b) = (a as usize, b as usize);
-            let (ca, cb) = (mean_w(b) * mean_d(a), mean_w(a) * mean_d(b));
+            let (ca, cb) = (wt.mean_w[b] * wt.mean_d[a], wt.mean_w[a] * wt.mean_d[b]);
             if ca + cb > 0.0 {
                 (ca * dab + cb * dba) / (ca + cb)
             } else {
                 0.5 * (dab + dba)
             }
         })
-        .collect();
+        .collect()
+}
+
+/// The members' shares of the far blocks (f64 [E] per matrix): each member's exchange with
+/// the other side estimated twice, by its own rays (`o`) and by the other side's rays landing on
+/// it (`l`), combined by the same variance weights,
+/// `G_i,b = (w_b d_i o_i + w_i d_b l_i) / (w_b d_i + w_i d_b)`, and normalised over the side
+/// (by weight where both estimates are 0 over the whole side).
+///
+/// The members' shares of every matrix, written over `h.members` (f64 [M, E, 2] of sums becomes
+/// f64 [M, E] of shares) without another array of that size: entry x is written after entries
+/// 2x and 2x + 1 were read, in increasing x.
+pub fn shares_in_place(h: &mut HierRows, tree: &Tree, blocks: &[[u32; 2]]) {
     let mem = zonal_core::hierarchy::MemberIndex::new(tree, blocks);
     let ne = mem.entries();
-    let raw = &h.members[mi * ne * 2..(mi + 1) * ne * 2];
     let order = tree.leaf_order();
-    let mut share = vec![0.0; ne];
-    for (k, &[a, b]) in blocks.iter().enumerate() {
-        for (side, (this, other)) in [(a, b), (b, a)].into_iter().enumerate() {
-            let Some(range) = mem.side(k, side) else { continue };
-            let (first, _) = mem.ranges[this as usize];
-            let (wo, dd) = (mean_w(other as usize), mean_d(other as usize));
-            let mut total = 0.0;
-            for (p, x) in range.clone().enumerate() {
-                let el = order[first as usize + p] as usize;
-                let (o, l) = (raw[2 * x] * unit, raw[2 * x + 1] * unit);
-                let (co, cl) = (wo * d[el], w[el] * dd);
-                let v = if co + cl > 0.0 { (co * o + cl * l) / (co + cl) } else { 0.5 * (o + l) };
-                share[x] = v;
-                total += v;
-            }
-            for (p, x) in range.enumerate() {
-                share[x] = if total > 0.0 {
-                    share[x] / total
-                } else if node_w[this as usize] > 0.0 {
-                    w[order[first as usize + p] as usize] / node_w[this as usize]
-                } else {
-                    0.0
-                };
+    for mi in 0..h.matrices {
+        let unit = h.unit[mi];
+        let mut members = std::mem::take(&mut h.members);
+        {
+            let wt = Weights::new(h, tree, blocks, mi);
+            let (w, d) = (wt.w, &wt.d);
+            let raw = &mut members[mi * ne * 2..(mi + 1) * ne * 2];
+            for (k, &[a, b]) in blocks.iter().enumerate() {
+                for (side, (this, other)) in [(a, b), (b, a)].into_iter().enumerate() {
+                    let Some(range) = mem.side(k, side) else { continue };
+                    let (first, _) = mem.ranges[this as usize];
+                    let (wo, dd) = (wt.mean_w[other as usize], wt.mean_d[other as usize]);
+                    let mut total = 0.0;
+                    for (p, x) in range.clone().enumerate() {
+                        let el = order[first as usize + p] as usize;
+                        let (o, l) = (raw[2 * x] * unit, raw[2 * x + 1] * unit);
+                        let (co, cl) = (wo * d[el], w[el] * dd);
+                        let v = if co + cl > 0.0 { (co * o + cl * l) / (co + cl) } else { 0.5 * (o + l) };
+                        raw[x] = v;
+                        total += v;
+                    }
+                    for (p, x) in range.enumerate() {
+                        raw[x] = if total > 0.0 {
+                            raw[x] / total
+                        } else if wt.node_w[this as usize] > 0.0 {
+                            w[order[first as usize + p] as usize] / wt.node_w[this as usize]
+                        } else {
+                            0.0
+                        };
+                    }
+                }
             }
         }
+        // Matrix mi's shares to their place in [M, E].
+        members.copy_within(mi * ne * 2..mi * ne * 2 + ne, mi * ne);
+        h.members = members;
     }
-    (g, share)
+    h.members.truncate(h.matrices * ne);
+    h.members.shrink_to_fit();
 }

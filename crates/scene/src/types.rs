@@ -621,7 +621,7 @@ impl FormFactorSettings {
             return Err(("link_ratio", format!("= {} must be in (0, 10] (default 1)", self.link_ratio)));
         }
         if !(self.link_tolerance > 0.0 && self.link_tolerance <= 1.0) {
-            return Err(("link_tolerance", format!("= {} must be in (0, 1] (default 0.01)", self.link_tolerance)));
+            return Err(("link_tolerance", format!("= {} must be in (0, 1] (default 0.003)", self.link_tolerance)));
         }
         if !(self.cluster_cone_deg >= 0.0 && self.cluster_cone_deg < 90.0) {
             return Err(("cluster_cone_deg", format!("= {} must be in [0, 90) (default 15)", self.cluster_cone_deg)));
@@ -655,7 +655,7 @@ pub struct FormFactorSettings {
     #[serde(default = "default_hemicube")]
     pub hemicube_resolution: u32,
     /// How the exchange areas are stored: every pair (`dense`), blocks of clusters
-    /// (`hierarchical`, docs/model.md section 8), or `auto` (dense where it fits, default).
+    /// (`hierarchical`, docs/model.md section 9), or `auto` (dense where it fits, default).
     #[serde(default)]
     pub exchange: ExchangeStorage,
     /// `hierarchical`: two clusters share one block when the larger one's diameter is at most
@@ -663,7 +663,7 @@ pub struct FormFactorSettings {
     #[serde(default = "default_link_ratio")]
     pub link_ratio: f64,
     /// `hierarchical`: the largest estimated error of one block, as a fraction of the smaller
-    /// side's weight (docs/model.md section 8; smaller: more blocks, closer to dense).
+    /// side's weight (docs/model.md section 9; smaller: more blocks, closer to dense).
     #[serde(default = "default_link_tolerance")]
     pub link_tolerance: f64,
     /// `hierarchical`: patches whose normals spread by more than this angle (degrees) are not
@@ -683,7 +683,7 @@ pub enum ExchangeStorage {
     Auto,
     /// Every pair of elements (f32 [M, N, N]).
     Dense,
-    /// Blocks of clusters, O(N log N) (docs/model.md section 8).
+    /// Blocks of clusters, O(N log N) (docs/model.md section 9).
     Hierarchical,
 }
 
@@ -702,7 +702,7 @@ fn default_link_ratio() -> f64 {
     1.0
 }
 fn default_link_tolerance() -> f64 {
-    1e-2
+    3e-3
 }
 fn default_cluster_cone() -> f64 {
     15.0

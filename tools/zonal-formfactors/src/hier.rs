@@ -1,9 +1,9 @@
-//! Hierarchical factors (`discretisation.formfactors.exchange`, docs/model.md section 8): the
+//! Hierarchical factors (`discretisation.formfactors.exchange`, docs/model.md section 9): the
 //! choice of `auto`, the run, the merge of hierarchical shards, and their report fields.
 
 use anyhow::{anyhow, bail, Context, Result};
 use std::path::{Path, PathBuf};
-use zonal_core::hierarchy::{BlockOperator, Tree};
+use zonal_core::hierarchy::Tree;
 use zonal_core::memory::{human, Budget};
 use zonal_format::factors::{Factors, FactorsInfo, HierData, HierInfo};
 use zonal_format::report::Report;
@@ -109,6 +109,14 @@ pub fn run(a: &RunArgs, scene: &zonal_scene::LoadedScene, ef: &zonal_format::ele
     let tb = std::time::Instant::now();
     let hier = build(&scene.path, e, s, budget)?;
     let build_seconds = tb.elapsed().as_secs_f64();
+    // Before the sums are allocated: blocks (pairs, incidence, two sums per matrix) and the
+    // far blocks' members (two sums per matrix while estimating, then one share).
+    let m = zonal_formfactor::band_matrices(e).1.len() as u64;
+    let entries = zonal_core::hierarchy::Members::new(&hier.tree, &hier.blocks).entries() as u64;
+    let need = zonal_core::memory::product(&[hier.blocks.len() as u64, bytes_per_block(m as usize)]).saturating_add(zonal_core::memory::product(&[entries, 24, m]));
+    if let Err(over) = budget.check(need, format!("the hierarchy's {} blocks and {entries} far-block members", hier.blocks.len())) {
+        bail!("{}: {n} elements: {over}: raise discretisation.formfactors.link_ratio (now {}) or link_tolerance (now {}) for fewer, larger blocks, make zone_size or patch_size larger, or raise {}", scene.path.display(), s.link_ratio, s.link_tolerance, zonal_cli::MEMORY_LIMIT_VAR);
+    }
     let dense = zonal_formfactor::predicted_bytes(e, &(0..n));
     log::info!("{}: {n} elements, {} blocks ({} near), depth {}, built in {build_seconds:.2} s ({why})", scene.path.display(), hier.blocks.len(), hier.near_blocks, hier.depth);
     let pb = zonal_cli::progress(rows.len() as u64, "factors", a.quiet);
@@ -126,7 +134,7 @@ pub fn run(a: &RunArgs, scene: &zonal_scene::LoadedScene, ef: &zonal_format::ele
     if f.matrices == 1 && e.band_count() > 1 {
         report.left_out("one matrix per band", "the media are grey (or absent): one matrix serves every band");
     }
-    report.left_out(format!("dense N x N factors ({})", human(dense)), format!("{why}: {n} elements are stored as blocks of clusters (docs/model.md section 8)"));
+    report.left_out(format!("dense N x N factors ({})", human(dense)), format!("{why}: {n} elements are stored as blocks of clusters (docs/model.md section 9)"));
     finish(out, &ef.info.geometry_hash, h, &e.bands, hier, f, s, shard, dense, report, est, t0)
 }
 
@@ -146,26 +154,34 @@ fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], mu
     if !shard {
         // Blocks that received nothing (parts of one plane, pairs that see nothing) are dropped.
         let l = hier.blocks.len();
-        let combined: Vec<(Vec<f64>, Vec<f64>)> = (0..m).map(|mi| hierarchy::combine(&f, &hier.tree, &hier.blocks, mi)).collect();
-        let g: Vec<&Vec<f64>> = combined.iter().map(|c| &c.0).collect();
+        let g: Vec<Vec<f64>> = (0..m).map(|mi| hierarchy::block_g(&f, &hier.tree, &hier.blocks, mi)).collect();
         let keep: Vec<bool> = (0..l).map(|k| g.iter().any(|gm| gm[k] != 0.0)).collect();
         let kept = keep.iter().filter(|&&k| k).count();
         let mut values = Vec::with_capacity(m * kept);
         for gm in &g {
             values.extend((0..l).filter(|&k| keep[k]).map(|k| gm[k]));
         }
-        // The shares of the far blocks kept, in the new layout.
+        // The shares of the far blocks, in place of their sums; then those of the blocks kept.
+        hierarchy::shares_in_place(&mut f, &hier.tree, &hier.blocks);
         let old = zonal_core::hierarchy::Members::new(&hier.tree, &hier.blocks);
-        let mut shares = vec![];
-        for (_, sh) in &combined {
-            for k in (0..l).filter(|&k| keep[k]) {
-                for side in 0..2 {
-                    if let Some(r) = old.side_of(k, side, hier.blocks[k]) {
-                        shares.extend_from_slice(&sh[r]);
+        let all_far_kept = (0..l).all(|k| keep[k] || old.offset[k] == u64::MAX);
+        let shares = if all_far_kept {
+            std::mem::take(&mut f.members)
+        } else {
+            let ne = old.entries();
+            let mut kept_shares = vec![];
+            for mi in 0..m {
+                for k in (0..l).filter(|&k| keep[k]) {
+                    for side in 0..2 {
+                        if let Some(r) = old.side_of(k, side, hier.blocks[k]) {
+                            kept_shares.extend_from_slice(&f.members[mi * ne + r.start..mi * ne + r.end]);
+                        }
                     }
                 }
             }
-        }
+            kept_shares
+        };
+        drop(old);
         let mut it = keep.iter();
         hier.blocks.retain(|_| *it.next().unwrap_or(&false));
         f.sums = values; // from here on: G per block, [M, L]
@@ -186,12 +202,11 @@ fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], mu
             let g = f.sums[mi * l..(mi + 1) * l].to_vec();
             let w = f.weight[mi * n..(mi + 1) * n].to_vec();
             let ne = f.members.len() / m.max(1);
-            let share = f.members[mi * ne..(mi + 1) * ne].to_vec();
-            let op = BlockOperator::new(hier.tree.clone(), blocks.clone(), g, share, w).map_err(|w| anyhow!("{}: {w} (a bug; please report it)", out.display()))?;
+            let rs = zonal_core::hierarchy::row_sums(&hier.tree, &blocks, &g, &f.members[mi * ne..(mi + 1) * ne]);
             for i in 0..n {
-                let wi = op.weight[i];
+                let wi = w[i];
                 if wi > 0.0 {
-                    let d = (op.row_sum[i] + f.escape[mi * n + i] - wi) / wi;
+                    let d = (rs[i] + f.escape[mi * n + i] - wi) / wi;
                     sq += d * d;
                     sum += d.abs();
                     count += 1;
@@ -250,9 +265,7 @@ fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], mu
         elements_geometry_hash: geometry_hash.to_string(),
     };
     let hi = HierInfo { nodes: hier.tree.len() as u64, blocks: l as u64, members: entries as u64, unit: f.unit.clone(), link_ratio: s.link_ratio, link_tolerance: s.link_tolerance, cluster_cone_deg: s.cluster_cone_deg };
-    let child: Vec<u32> = hier.tree.child.iter().flatten().copied().collect();
-    let blocks: Vec<u32> = hier.blocks.iter().flatten().copied().collect();
-    let data = HierData { tree_child: &child, tree_element: &hier.tree.element, blocks: &blocks, values: &f.sums, complete: !shard, members: &f.members };
+    let data = HierData { tree_child: hier.tree.child.as_flattened(), tree_element: &hier.tree.element, blocks: hier.blocks.as_flattened(), values: &f.sums, complete: !shard, members: &f.members };
     zonal_format::factors::write_hierarchical(out, &zonal_cli::writer(TOOL), hash, bands, &info, Some(&settings_json(s)), &hi, data, &f.weight, &f.escape)?;
     let seconds = t0.elapsed().as_secs_f64();
     report.write(out, seconds).with_context(|| format!("{}: cannot write the report", out.display()))?;

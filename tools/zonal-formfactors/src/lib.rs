@@ -213,7 +213,8 @@ fn check_memory(scene: &zonal_scene::LoadedScene, e: &zonal_core::Elements, rows
     } else {
         String::new()
     };
-    bail!("{}: {np} patches and {nz} zones: {over}: {coarser}{shards}, or raise {} if more memory is free", scene.path.display(), zonal_cli::MEMORY_LIMIT_VAR)
+    let hier = if matches!(scene.scene.discretisation.formfactors.method, Method::Rays) { ", or store them hierarchically (discretisation.formfactors.exchange \"hierarchical\" or \"auto\", or --exchange hierarchical; docs/model.md section 9)" } else { "" };
+    bail!("{}: {np} patches and {nz} zones: {over}: {coarser}{shards}{hier}, or raise {} if more memory is free", scene.path.display(), zonal_cli::MEMORY_LIMIT_VAR)
 }
 
 /// `x` rounded up to two significant digits (0.00842 -> 0.0085).

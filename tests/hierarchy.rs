@@ -1,0 +1,202 @@
+//! The hierarchical exchange (docs/model.md section 9) against the dense factors of the same rays:
+//! radiosities and rendered images on cornell-fog and blender-fire, shards and merge, `auto`, and
+//! the refusals.
+
+use crate::util::{read_json, root, run, run_ok, tempdir};
+use std::path::Path;
+use zonal_format::factors::Factors;
+
+/// `scenes/<name>.json` with `edit` applied, its data files made absolute, written into `dir`.
+fn scene_variant(dir: &Path, name: &str, edit: impl Fn(&mut serde_json::Value)) -> String {
+    let src = root().join(format!("scenes/{name}.json"));
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&src).unwrap()).unwrap();
+    if let Some(media) = v["media"].as_array_mut() {
+        for m in media {
+            if let Some(f) = m["file"].as_str() {
+                m["file"] = root().join("scenes").join(f).to_str().unwrap().into();
+            }
+        }
+    }
+    edit(&mut v);
+    let p = dir.join(format!("{name}.json"));
+    std::fs::write(&p, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+    p.to_str().unwrap().to_string()
+}
+
+/// Relative RMS difference of `a` from `b` over `range`.
+fn rel_rms(a: &[f64], b: &[f64], range: std::ops::Range<usize>) -> f64 {
+    let (mut d, mut s) = (0.0, 0.0);
+    for i in range {
+        d += (a[i] - b[i]).powi(2);
+        s += b[i].powi(2);
+    }
+    (d / s.max(f64::MIN_POSITIVE)).sqrt()
+}
+
+/// Factors (`exchange`), the solve of every band and the main camera's image, in `dir/<exchange>`.
+fn pipeline(dir: &Path, scene: &str, exchange: &str) -> (Vec<Vec<f64>>, usize) {
+    let d = dir.join(exchange);
+    std::fs::create_dir_all(&d).unwrap();
+    run_ok(&d, "zonal-voxelize", &["--scene", scene, "-o", "e.zel", "--quiet"]);
+    run_ok(&d, "zonal-formfactors", &["--scene", scene, "--elements", "e.zel", "-o", "f.zff", "--exchange", exchange, "--quiet"]);
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(scene).unwrap()).unwrap();
+    let mut b = vec![];
+    let mut patches = 0;
+    for band in v["bands"].as_array().unwrap().iter().map(|b| b["name"].as_str().unwrap()) {
+        let out = format!("solution-{band}.zsol");
+        run_ok(&d, "zonal-solve", &["--scene", scene, "--elements", "e.zel", "--factors", "f.zff", "--band", band, "-o", &out, "--quiet"]);
+        let s = zonal_format::solution::read(&d.join(&out), None).unwrap();
+        patches = s.info.patches as usize;
+        b.push(s.radiosity.clone());
+    }
+    let cams = serde_json::json!({"name": "main", "frames": [v["cameras"][0].clone()]});
+    std::fs::write(d.join("main.json"), cams.to_string()).unwrap();
+    run_ok(&d, "zonal-render", &["--scene", scene, "--elements", "e.zel", "--solutions", ".", "--images", "images", "--report", "images/r.json", "--cameras", "main.json", "--quiet"]);
+    (b, patches)
+}
+
+/// Hierarchical against dense: every band's patch and zone radiosities within `limit` relative
+/// RMS, the image within 0.5 % block relMAE; returns the worst radiosity difference.
+fn matches_dense(dir: &Path, scene: &str, limit: f64) -> f64 {
+    let (dense, p) = pipeline(dir, scene, "dense");
+    let (hier, _) = pipeline(dir, scene, "hierarchical");
+    let fr = read_json(&dir.join("hierarchical/f.zff.report.json"));
+    assert_eq!(fr["exchange"], "hierarchical", "{fr}");
+    assert!(fr["factors_bytes"].as_u64().unwrap() < fr["dense_bytes"].as_u64().unwrap(), "{fr}");
+    assert!(Factors::open(&dir.join("dense/f.zff"), None).unwrap().hierarchy.is_none());
+    let n = dense[0].len();
+    let mut worst = 0.0f64;
+    for (k, (h, d)) in hier.iter().zip(&dense).enumerate() {
+        let (rp, rz) = (rel_rms(h, d, 0..p), if n > p { rel_rms(h, d, p..n) } else { 0.0 });
+        eprintln!("{scene} band {k}: patches {:.3} %, zones {:.3} % relative RMS from dense", 100.0 * rp, 100.0 * rz);
+        assert!(rp <= limit && rz <= limit, "band {k}: patches {rp:.4}, zones {rz:.4} (limit {limit})");
+        worst = worst.max(rp).max(rz);
+    }
+    run_ok(dir, "zonal-compare", &["hierarchical/images/main/0000.exr", "dense/images/main/0000.exr", "--json", "c.json", "--quiet"]);
+    let c = read_json(&dir.join("c.json"));
+    let block = c["block_rel_mae"].as_f64().unwrap();
+    eprintln!("{scene}: image {:.3} % block relMAE from dense", 100.0 * block);
+    assert!(block <= 0.005, "image {block:.4} block relMAE from the dense one: {c}");
+    worst
+}
+
+/// cornell-fog at its own settings (0.05 m, 512 rays, 10,016 elements). Measured: patches
+/// 0.22 %, zones 0.59 % (band R; dense itself is 0.37 % / 2.6 % from dense at 4096 rays);
+/// image 0.1 % block relMAE.
+#[test]
+fn hierarchical_matches_dense_on_cornell_fog() {
+    let t = tempdir("hier-fog");
+    let s = scene_variant(t.path(), "cornell-fog", |_| {});
+    matches_dense(t.path(), &s, 0.01);
+}
+
+/// blender-fire at 0.1 m zones (the size dense was limited to before), 512 rays.
+#[test]
+fn hierarchical_matches_dense_on_blender_fire_at_0_1_m() {
+    let t = tempdir("hier-fire");
+    let s = scene_variant(t.path(), "blender-fire", |v| v["discretisation"]["zone_size"] = 0.1.into());
+    matches_dense(t.path(), &s, 0.01);
+}
+
+/// A small fog box for the file-level tests: cornell-fog at 0.1 m with 64 rays.
+fn small(dir: &Path) -> String {
+    scene_variant(dir, "cornell-fog", |v| {
+        v["discretisation"]["patch_size"] = 0.1.into();
+        v["discretisation"]["zone_size"] = 0.1.into();
+        v["discretisation"]["formfactors"]["rays_per_element"] = 64.into();
+        v["discretisation"]["formfactors"]["exchange"] = "hierarchical".into();
+    })
+}
+
+#[test]
+fn hierarchical_shards_merge_to_the_unsharded_file() {
+    let t = tempdir("hier-shards");
+    let d = t.path();
+    let s = small(d);
+    run_ok(d, "zonal-voxelize", &["--scene", &s, "-o", "e.zel", "--quiet"]);
+    let ff = |out: &str, rows: Option<&str>| {
+        let mut a = vec!["--scene", s.as_str(), "--elements", "e.zel", "-o", out, "--quiet"];
+        if let Some(r) = rows {
+            a.extend(["--rows", r]);
+        }
+        run_ok(d, "zonal-formfactors", &a);
+    };
+    ff("whole.zff", None);
+    let n = Factors::open(&d.join("whole.zff"), None).unwrap().n();
+    let cut = format!("0..{}", n / 3);
+    let rest = format!("{}..{n}", n / 3);
+    ff("a.zff", Some(&cut));
+    ff("b.zff", Some(&rest));
+    // A shard is not a file to solve.
+    let o = run(d, "zonal-solve", &["--scene", &s, "--elements", "e.zel", "--factors", "a.zff", "--band", "R", "-o", "x.zsol"]);
+    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("merge"), "{}", String::from_utf8_lossy(&o.stderr));
+    run_ok(d, "zonal-formfactors", &["merge", "-o", "merged.zff", "b.zff", "a.zff", "--quiet"]);
+    let (w, m) = (Factors::open(&d.join("whole.zff"), None).unwrap(), Factors::open(&d.join("merged.zff"), None).unwrap());
+    assert!(w.is_hierarchical() && m.is_hierarchical());
+    assert_eq!(w.hierarchy, m.hierarchy);
+    let (hw, hm) = (w.hier_data(0).unwrap(), m.hier_data(0).unwrap());
+    assert!(hw.complete && hm.complete);
+    assert_eq!((hw.tree_child, hw.tree_element, hw.blocks), (hm.tree_child, hm.tree_element, hm.blocks));
+    // Bit for bit: integer sums added in any order.
+    assert_eq!(hw.values, hm.values);
+    assert_eq!(hw.members, hm.members);
+    assert_eq!((w.weight(0), w.escape(0)), (m.weight(0), m.escape(0)));
+    assert_eq!(w.artifact.meta().input_hash, m.artifact.meta().input_hash);
+    // The unsharded command finds the merged file current.
+    std::fs::rename(d.join("merged.zff"), d.join("whole.zff")).unwrap();
+    std::fs::rename(d.join("merged.zff.report.json"), d.join("whole.zff.report.json")).unwrap();
+    let o = run_ok(d, "zonal-formfactors", &["--scene", &s, "--elements", "e.zel", "-o", "whole.zff"]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("up to date"), "{}", String::from_utf8_lossy(&o.stderr));
+    let r = read_json(&d.join("whole.zff.report.json"));
+    assert_eq!(r["merged_shards"], 2, "{r}");
+}
+
+#[test]
+fn gauss_seidel_is_refused_on_hierarchical_factors_and_cg_solves_them() {
+    let t = tempdir("hier-gs");
+    let d = t.path();
+    let s = small(d);
+    run_ok(d, "zonal-voxelize", &["--scene", &s, "-o", "e.zel", "--quiet"]);
+    run_ok(d, "zonal-formfactors", &["--scene", &s, "--elements", "e.zel", "-o", "f.zff", "--quiet"]);
+    let o = run(d, "zonal-solve", &["--scene", &s, "--elements", "e.zel", "--factors", "f.zff", "--band", "R", "-o", "s.zsol", "--method", "gauss-seidel"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("hierarchical") && err.contains("--method cg"), "{err}");
+    assert!(!d.join("s.zsol").exists());
+    for method in ["cg", "jacobi"] {
+        let out = format!("s-{method}.zsol");
+        run_ok(d, "zonal-solve", &["--scene", &s, "--elements", "e.zel", "--factors", "f.zff", "--band", "R", "-o", &out, "--method", method, "--quiet"]);
+        let r = read_json(&d.join(format!("{out}.report.json")));
+        assert!(r["energy_balance_error"].as_f64().unwrap() < 1e-6, "{r}");
+    }
+    let (a, b) = (zonal_format::solution::read(&d.join("s-cg.zsol"), None).unwrap(), zonal_format::solution::read(&d.join("s-jacobi.zsol"), None).unwrap());
+    assert!(rel_rms(&a.radiosity, &b.radiosity, 0..a.radiosity.len()) < 1e-6);
+}
+
+#[test]
+fn auto_stores_hierarchically_when_dense_does_not_fit() {
+    let t = tempdir("hier-auto");
+    let d = t.path();
+    // cornell-fog (10,016 elements) at 64 rays: dense takes 401 MB (auto keeps up to 1 GiB dense).
+    let s = scene_variant(d, "cornell-fog", |v| v["discretisation"]["formfactors"]["rays_per_element"] = 64.into());
+    run_ok(d, "zonal-voxelize", &["--scene", &s, "-o", "e.zel", "--quiet"]);
+    run_ok(d, "zonal-formfactors", &["--scene", &s, "--elements", "e.zel", "-o", "dense.zff", "--quiet"]);
+    let f = Factors::open(&d.join("dense.zff"), None).unwrap();
+    assert!(!f.is_hierarchical());
+    let n = f.n() as u64;
+    // A budget of 1.5 times the dense matrix: dense would take more than half of it, the
+    // hierarchy (about 400 MB while estimating) fits.
+    let limit = (3 * n * n * 4 / 2).to_string();
+    let o = std::process::Command::new(crate::util::bin("zonal-formfactors"))
+        .current_dir(d)
+        .args(["--scene", &s, "--elements", "e.zel", "-o", "auto.zff", "--quiet"])
+        .env("ZONAL_MEMORY_LIMIT", &limit)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(Factors::open(&d.join("auto.zff"), None).unwrap().is_hierarchical());
+    let r = read_json(&d.join("auto.zff.report.json"));
+    let left: Vec<String> = r["left_out"].as_array().unwrap().iter().map(|x| format!("{} {}", x["what"], x["why"])).collect();
+    assert!(left.iter().any(|l| l.contains("dense N x N factors") && l.contains("exchange auto")), "{left:?}");
+}
