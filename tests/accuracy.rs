@@ -103,3 +103,24 @@ fn blender_fire_matches_the_path_tracer() {
     assert!(measure(&c, "block_rel_mae") <= 0.02, "{c}");
     assert!(measure(&c, "pixel_rel_mae") <= ref_pixel_noise + 0.02, "{c}");
 }
+
+/// blender-smoke-128 at the cache's own resolution (100,185 zones, 736 patches): `exchange` `auto`
+/// stores the factors hierarchically (dense would take 40.7 GB). Measured: block 0.36 %, pixel
+/// 1.8 % (reference noise 0.05 % / 0.37 %); the whole pipeline 253 s of stage time and at most
+/// 5.9 GiB (factors) here. The limits: 2 % block relMAE, 8 GiB per stage (time is
+/// measured by `make bench`, not asserted).
+#[test]
+fn blender_smoke_128_at_its_own_resolution_matches_the_path_tracer() {
+    let d = tempdir("accuracy-smoke-128");
+    let c = pipeline_vs_reference(d.path(), "blender-smoke-128");
+    assert!(measure(&c, "block_rel_mae") <= 0.02, "{c}");
+    let f = read_json(&d.path().join("factors.zff.report.json"));
+    assert_eq!(f["exchange"], "hierarchical", "{f}");
+    for r in ["elements.zel", "factors.zff", "solution-R.zsol", "solution-G.zsol", "solution-B.zsol", "images/main"] {
+        let rep = read_json(&d.path().join(format!("{r}.report.json")));
+        let rss = rep["max_rss_bytes"].as_u64().unwrap_or(0);
+        eprintln!("{r}: {:.1} s, {:.2} GiB", rep["seconds"].as_f64().unwrap_or(f64::NAN), rss as f64 / (1u64 << 30) as f64);
+        assert!(rss > 0 && rss <= 8 << 30, "{r}: peak {rss} B");
+    }
+}
+

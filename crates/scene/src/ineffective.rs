@@ -105,6 +105,25 @@ pub fn for_formfactors(scene: &Scene, method: FormFactorMethod) -> Vec<Ineffecti
     out
 }
 
+/// The notes of a factors run that stores dense rows (`exchange` `dense`, or `auto` resolved to
+/// it): the hierarchy's settings do nothing there.
+pub fn for_dense_exchange(scene: &Scene, why: &str) -> Vec<Ineffective> {
+    let f = &scene.discretisation.formfactors;
+    let d = crate::FormFactorSettings::default();
+    let mut out = vec![];
+    let why = format!("the factors are dense ({why}): it is used only by exchange \"hierarchical\"");
+    if f.link_ratio != d.link_ratio {
+        note(&mut out, "discretisation.formfactors.link_ratio", why.as_str());
+    }
+    if f.link_tolerance != d.link_tolerance {
+        note(&mut out, "discretisation.formfactors.link_tolerance", why.as_str());
+    }
+    if f.cluster_cone_deg != d.cluster_cone_deg {
+        note(&mut out, "discretisation.formfactors.cluster_cone_deg", why.as_str());
+    }
+    out
+}
+
 /// The notes of the render stage.
 pub fn for_render(scene: &Scene) -> Vec<Ineffective> {
     let r: &RenderSettings = &scene.discretisation.render;

@@ -149,7 +149,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
     let (mut f, stats) = zonal_formfactor::compute(e, &settings, rows.clone(), &|k| pb.inc(k)).with_context(|| format!("{}", elements_path.display()))?;
     pb.finish_and_clear();
     let mut report = Report::new(TOOL);
-    zonal_cli::say_ineffective(&mut report, &scene.path, zonal_scene::ineffective::for_formfactors(&scene.scene, method));
+    zonal_cli::say_ineffective(&mut report, &scene.path, [zonal_scene::ineffective::for_formfactors(&scene.scene, method), zonal_scene::ineffective::for_dense_exchange(&scene.scene, &why)].concat());
     if e.zone_count() == 0 {
         report.left_out("volume factors (SiVk, VkVm)", "the scene has no medium");
     }
