@@ -1,0 +1,369 @@
+//! Issue 11's N log N check of the hierarchical exchange, on the real tools: one scene with a
+//! medium at three zone sizes (patch size scaled with it), `exchange: "hierarchical"` forced,
+//! through zonal-voxelize, zonal-formfactors and zonal-solve (one band). From the reports: N
+//! (patches + zones), the factors stage's `seconds` and `max_rss_bytes`, `factors_bytes`,
+//! `blocks` and `member_entries`, the solve's `seconds` and `max_rss_bytes`. Each quantity y is
+//! fitted as `log y = a + p log N` by least squares over the sizes, and its exponent p is printed
+//! next to the exponent N log N itself has over the same N (`p_nlogn`, the slope of
+//! `log(N log N)` against `log N` fitted the same way): `PASS` when `p <= p_nlogn + 0.05`, else
+//! `over`. Prints one table, one JSON line per size and one per fitted quantity; asserts nothing
+//! (a benchmark, not a test).
+//!
+//! Run: `make bench`, or with the tools built (`cargo build --release --workspace --bins`)
+//! `ZONAL_BIN_DIR=$PWD/target/release cargo bench -p zonal-formfactors --bench hierarchy_scaling`.
+//! Environment (or arguments after `--`: the scene, then the sizes):
+//! - `ZONAL_BIN_DIR`: the tools' folder (default `target/release` of the workspace).
+//! - `ZONAL_BENCH_SCENE`: the scene file (default `scenes/cornell-fog.json`; relative paths are
+//!   taken from the workspace root). Its data files are found relative to its own folder.
+//! - `ZONAL_BENCH_SIZES`: zone sizes (m), comma-separated, at least two (default: the scene's
+//!   zone size times 2, sqrt 2 and 1; for cornell-fog 0.1, 0.0707, 0.05). The patch size is the
+//!   scene's times the same ratio. E.g. `ZONAL_BENCH_SCENE=scenes/blender-smoke-128.json
+//!   ZONAL_BENCH_SIZES=0.0625,0.03125,0.015625` (patches 1, 0.5, 0.25 m).
+//! - `ZONAL_BENCH_BAND`: the band solved (default the scene's first).
+//! - `ZONAL_BENCH_RUNS`: runs of the factors and solve stages per size (default 1); times are
+//!   the median, peak RSS the largest.
+use anyhow::{bail, ensure, Context, Result};
+use serde::de::DeserializeOwned;
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use zonal_format::reports::{FormFactorsReport, SolveReport, StageReport};
+
+/// An exponent this much above N log N's is `over`.
+const SLACK: f64 = 0.05;
+
+/// A fresh folder under the system's temp folder, removed when dropped.
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new() -> Result<TempDir> {
+        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH)?.subsec_nanos();
+        let d = std::env::temp_dir().join(format!("zonal-bench-hier-{}-{nanos}", std::process::id()));
+        std::fs::create_dir(&d).with_context(|| format!("{}: cannot create", d.display()))?;
+        Ok(TempDir(d))
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+struct Tools {
+    dir: PathBuf,
+}
+
+impl Tools {
+    /// Runs tool `name` with `args` and `--quiet`, returning its wall-clock seconds.
+    fn run(&self, name: &str, args: &[&str]) -> Result<f64> {
+        zonal_cli::run_timed(&self.dir.join(name), args, true)
+    }
+}
+
+/// A path as a command-line argument; the tools take UTF-8 paths.
+fn p(x: &Path) -> Result<&str> {
+    x.to_str().with_context(|| format!("{}: not a UTF-8 path (set TMPDIR to a folder with a UTF-8 name)", x.display()))
+}
+
+fn read_report<T: DeserializeOwned>(artifact: &Path) -> Result<StageReport<T>> {
+    let f = PathBuf::from(format!("{}.report.json", artifact.display()));
+    let text = std::fs::read_to_string(&f).with_context(|| format!("{}: cannot read", f.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{}: not the expected report", f.display()))
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// `x` rounded to 4 significant digits (JSON stays readable; null if not finite).
+fn r4(x: f64) -> Value {
+    if !x.is_finite() {
+        return Value::Null;
+    }
+    if x == 0.0 {
+        return json!(0.0);
+    }
+    let k = 3 - x.abs().log10().floor() as i32;
+    if k >= 0 {
+        let f = 10f64.powi(k);
+        json!((x * f).round() / f)
+    } else {
+        // Large values: integers (no 207799999.99999997).
+        let f = 10f64.powi(-k);
+        json!(((x / f).round() * f) as i64)
+    }
+}
+
+fn line(kind: &str, scene: &str, mut v: Value) {
+    let mut o = serde_json::Map::new();
+    o.insert("bench".into(), json!("hierarchy_scaling"));
+    o.insert("line".into(), json!(kind));
+    o.insert("scene".into(), json!(scene));
+    if let Value::Object(fields) = &mut v {
+        o.append(fields);
+    }
+    println!("{}", Value::Object(o));
+}
+
+/// The least-squares slope of `y` against `x`.
+fn slope(x: &[f64], y: &[f64]) -> f64 {
+    let n = x.len() as f64;
+    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
+    let sxy: f64 = x.iter().zip(y).map(|(a, b)| (a - mx) * (b - my)).sum();
+    let sxx: f64 = x.iter().map(|a| (a - mx) * (a - mx)).sum();
+    sxy / sxx
+}
+
+/// The exponent p of `log y = a + p log n`, least squares (NaN where a y is not positive).
+fn exponent(n: &[f64], y: &[f64]) -> f64 {
+    if y.iter().any(|&v| !(v > 0.0 && v.is_finite())) {
+        return f64::NAN;
+    }
+    let lx: Vec<f64> = n.iter().map(|v| v.ln()).collect();
+    let ly: Vec<f64> = y.iter().map(|v| v.ln()).collect();
+    slope(&lx, &ly)
+}
+
+/// A scene path as given: relative paths from the workspace root.
+fn scene_path(root: &Path, s: &str) -> PathBuf {
+    let q = Path::new(s);
+    if q.is_absolute() {
+        q.to_path_buf()
+    } else {
+        root.join(q)
+    }
+}
+
+/// The scene's data files (surfaces, media, camera paths) made absolute against `dir`.
+fn absolute_files(scene: &mut Value, dir: &Path) {
+    for key in ["surfaces", "media", "camera_paths"] {
+        for it in scene[key].as_array_mut().into_iter().flatten() {
+            if let Some(Value::String(f)) = it.get_mut("file") {
+                if Path::new(f.as_str()).is_relative() {
+                    *f = dir.join(f.as_str()).to_string_lossy().into_owned();
+                }
+            }
+        }
+    }
+}
+
+/// One size's measurements.
+struct Size {
+    zone: f64,
+    patch: f64,
+    n: u64,
+    patches: u64,
+    zones: u64,
+    ff_s: f64,
+    ff_wall_s: f64,
+    ff_rss: f64,
+    estimate_s: f64,
+    build_s: f64,
+    rays: u64,
+    grid_steps: u64,
+    factors_bytes: u64,
+    dense_bytes: u64,
+    blocks: u64,
+    near_blocks: u64,
+    member_entries: u64,
+    depth: u64,
+    solve_s: f64,
+    solve_rss: f64,
+    solve_iterations: u64,
+}
+
+fn main() -> Result<()> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").canonicalize()?;
+    // cargo bench passes `--bench` (and filters after it); positional arguments are ours.
+    let args: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with('-')).collect();
+    let scene_arg = args.first().cloned().or_else(|| std::env::var("ZONAL_BENCH_SCENE").ok()).unwrap_or_else(|| "scenes/cornell-fog.json".into());
+    let sizes_arg = args.get(1).cloned().or_else(|| std::env::var("ZONAL_BENCH_SIZES").ok());
+    let runs: usize = std::env::var("ZONAL_BENCH_RUNS").ok().map(|s| s.parse()).transpose().context("ZONAL_BENCH_RUNS")?.unwrap_or(1);
+    ensure!(runs >= 1, "ZONAL_BENCH_RUNS must be at least 1");
+    let bin = std::env::var_os("ZONAL_BIN_DIR").map(PathBuf::from).unwrap_or_else(|| root.join("target/release"));
+    let scene_src = scene_path(&root, &scene_arg);
+    let scene_name = scene_src.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| scene_arg.clone());
+    let tools_needed = ["zonal-voxelize", "zonal-formfactors", "zonal-solve"];
+    if let Some(t) = tools_needed.iter().find(|t| !bin.join(t).exists()) {
+        line("skipped", &scene_name, json!({"why": format!("{} is not built: cargo build --release --workspace --bins (or set ZONAL_BIN_DIR)", bin.join(t).display())}));
+        return Ok(());
+    }
+    let tools = Tools { dir: bin };
+    let t_bench = Instant::now();
+    let cpus = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let load = std::fs::read_to_string("/proc/loadavg").ok().and_then(|s| s.split_whitespace().next().and_then(|x| x.parse::<f64>().ok()));
+
+    // The scene, its data files made absolute, and its own sizes.
+    let text = std::fs::read_to_string(&scene_src).with_context(|| format!("{}: cannot read", scene_src.display()))?;
+    let mut scene: Value = serde_json::from_str(&text).with_context(|| format!("{}: not JSON", scene_src.display()))?;
+    let scene_dir = scene_src.parent().map(Path::to_path_buf).unwrap_or_else(|| root.clone());
+    absolute_files(&mut scene, &scene_dir);
+    ensure!(scene["media"].as_array().is_some_and(|m| !m.is_empty()), "{}: no media (the benchmark scales zones)", scene_src.display());
+    if scene.get("discretisation").is_none() {
+        scene["discretisation"] = json!({});
+    }
+    let disc = &scene["discretisation"];
+    let base_patch = disc.get("patch_size").map_or(Some(0.1), Value::as_f64).context("discretisation.patch_size is not a number")?;
+    // Zones per axis scale together: the reference edge of `[dx, dy, dz]` is the largest.
+    let base_zone: Vec<f64> = match disc.get("zone_size") {
+        None => vec![0.1],
+        Some(Value::Number(z)) => vec![z.as_f64().context("zone_size")?],
+        Some(Value::Array(a)) => a.iter().map(Value::as_f64).collect::<Option<Vec<_>>>().context("discretisation.zone_size: not numbers")?,
+        Some(v) => bail!("discretisation.zone_size = {v}: not a number or [dx, dy, dz]"),
+    };
+    let base_edge = base_zone.iter().copied().fold(0.0, f64::max);
+    let sizes: Vec<f64> = match &sizes_arg {
+        Some(s) => s.split(',').map(|x| x.trim().parse::<f64>().with_context(|| format!("ZONAL_BENCH_SIZES: {x:?} is not a number"))).collect::<Result<_>>()?,
+        None => vec![2.0 * base_edge, std::f64::consts::SQRT_2 * base_edge, base_edge],
+    };
+    ensure!(sizes.len() >= 2 && sizes.iter().all(|&z| z > 0.0), "ZONAL_BENCH_SIZES needs at least two positive zone sizes");
+    let band = match std::env::var("ZONAL_BENCH_BAND") {
+        Ok(b) => b,
+        Err(_) => scene["bands"][0]["name"].as_str().context("the scene has no bands")?.to_string(),
+    };
+
+    let tmp = TempDir::new()?;
+    let d = tmp.0.as_path();
+    let mut measured: Vec<Size> = vec![];
+    for (k, &zone) in sizes.iter().enumerate() {
+        let ratio = zone / base_edge;
+        let patch = base_patch * ratio;
+        let mut s = scene.clone();
+        let disc = &mut s["discretisation"];
+        disc["patch_size"] = json!(patch);
+        disc["zone_size"] = if base_zone.len() == 1 { json!(zone) } else { json!(base_zone.iter().map(|z| z * ratio).collect::<Vec<_>>()) };
+        if disc.get("formfactors").is_none() {
+            disc["formfactors"] = json!({});
+        }
+        disc["formfactors"]["exchange"] = json!("hierarchical");
+        let sc = d.join(format!("scene-{k}.json"));
+        std::fs::write(&sc, serde_json::to_string_pretty(&s)?)?;
+        let (el, ff, so) = (d.join(format!("elements-{k}.zel")), d.join(format!("factors-{k}.zff")), d.join(format!("solution-{k}-{band}.zsol")));
+        tools.run("zonal-voxelize", &["--scene", p(&sc)?, "-o", p(&el)?])?;
+        let (mut ff_s, mut ff_wall, mut ff_rss, mut solve_s, mut solve_rss) = (vec![], vec![], 0u64, vec![], 0u64);
+        let mut last_ff = None;
+        let mut last_solve = None;
+        for _ in 0..runs {
+            ff_wall.push(tools.run("zonal-formfactors", &["--scene", p(&sc)?, "--elements", p(&el)?, "-o", p(&ff)?, "--exchange", "hierarchical", "--force"])?);
+            let r: StageReport<FormFactorsReport> = read_report(&ff)?;
+            ff_s.push(r.seconds);
+            ff_rss = ff_rss.max(r.max_rss_bytes.unwrap_or(0));
+            last_ff = Some(r);
+            tools.run("zonal-solve", &["--scene", p(&sc)?, "--elements", p(&el)?, "--factors", p(&ff)?, "--band", &band, "-o", p(&so)?, "--force"])?;
+            let r: StageReport<SolveReport> = read_report(&so)?;
+            solve_s.push(r.seconds);
+            solve_rss = solve_rss.max(r.max_rss_bytes.unwrap_or(0));
+            last_solve = Some(r);
+        }
+        let (Some(f), Some(sv)) = (last_ff, last_solve) else { bail!("no run") };
+        let h = f.fields.hierarchy.as_ref().with_context(|| format!("{}: not hierarchical factors", ff.display()))?;
+        let (patches, zones) = (f.fields.factors.patches, f.fields.factors.zones);
+        let m = Size {
+            zone,
+            patch,
+            n: patches + zones,
+            patches,
+            zones,
+            ff_s: median(ff_s),
+            ff_wall_s: median(ff_wall),
+            ff_rss: ff_rss as f64,
+            estimate_s: f.fields.estimate_seconds,
+            build_s: h.hierarchy_build_seconds,
+            rays: f.fields.rays,
+            grid_steps: f.fields.grid_steps,
+            factors_bytes: h.factors_bytes,
+            dense_bytes: h.dense_bytes,
+            blocks: h.blocks,
+            near_blocks: h.near_blocks,
+            member_entries: h.member_entries,
+            depth: h.depth,
+            solve_s: median(solve_s),
+            solve_rss: solve_rss as f64,
+            solve_iterations: sv.fields.iterations,
+        };
+        line("size", &scene_name, json!({"zone_size": r4(m.zone), "patch_size": r4(m.patch), "n": m.n, "patches": m.patches, "zones": m.zones,
+            "formfactors_s": r4(m.ff_s), "formfactors_wall_s": r4(m.ff_wall_s), "formfactors_max_rss_bytes": m.ff_rss as u64,
+            "estimate_s": r4(m.estimate_s), "hierarchy_build_s": r4(m.build_s), "rays": m.rays, "grid_steps": m.grid_steps,
+            "grid_steps_per_ray": r4(m.grid_steps as f64 / m.rays as f64), "factors_bytes": m.factors_bytes, "dense_bytes": m.dense_bytes,
+            "blocks": m.blocks, "near_blocks": m.near_blocks, "member_entries": m.member_entries, "depth": m.depth,
+            "solve_s": r4(m.solve_s), "solve_max_rss_bytes": m.solve_rss as u64, "solve_iterations": m.solve_iterations,
+            "band": band, "runs": runs, "cpus": cpus}));
+        measured.push(m);
+    }
+
+    // The fits.
+    let n: Vec<f64> = measured.iter().map(|m| m.n as f64).collect();
+    let nlogn: Vec<f64> = n.iter().map(|v| v * v.ln()).collect();
+    let p_nlogn = exponent(&n, &nlogn);
+    let col = |f: &dyn Fn(&Size) -> f64| measured.iter().map(f).collect::<Vec<f64>>();
+    // (name, values, judged against N log N)
+    let quantities: Vec<(&str, Vec<f64>, bool)> = vec![
+        ("formfactors_seconds", col(&|m| m.ff_s), true),
+        ("formfactors_max_rss_bytes", col(&|m| m.ff_rss), true),
+        ("factors_bytes", col(&|m| m.factors_bytes as f64), true),
+        ("blocks_plus_member_entries", col(&|m| (m.blocks + m.member_entries) as f64), true),
+        ("solve_seconds", col(&|m| m.solve_s), true),
+        // What the above are made of (not judged):
+        ("estimate_seconds", col(&|m| m.estimate_s), false),
+        ("hierarchy_build_seconds", col(&|m| m.build_s), false),
+        ("grid_steps", col(&|m| m.grid_steps as f64), false),
+        ("grid_steps_per_ray", col(&|m| m.grid_steps as f64 / m.rays as f64), false),
+        ("blocks", col(&|m| m.blocks as f64), false),
+        ("member_entries", col(&|m| m.member_entries as f64), false),
+        ("solve_max_rss_bytes", col(&|m| m.solve_rss), false),
+        ("solve_iterations", col(&|m| m.solve_iterations as f64), false),
+    ];
+
+    // The table.
+    let mib = |b: f64| b / (1024.0 * 1024.0);
+    println!("hierarchy scaling, {scene_name}, band {band}, {cpus} cpus, {runs} run(s) per size");
+    println!("{:>8} {:>8} {:>7} {:>8} {:>10} {:>8} {:>9} {:>11} {:>10} {:>10} {:>8} {:>9}", "zone m", "patch m", "N", "ff s", "ff RSS MiB", "est s", "steps/ray", "factors MiB", "blocks", "members", "solve s", "solve MiB");
+    for m in &measured {
+        println!(
+            "{:>8.4} {:>8.4} {:>7} {:>8.2} {:>10.1} {:>8.2} {:>9.1} {:>11.1} {:>10} {:>10} {:>8.3} {:>9.1}",
+            m.zone,
+            m.patch,
+            m.n,
+            m.ff_s,
+            mib(m.ff_rss),
+            m.estimate_s,
+            m.grid_steps as f64 / m.rays as f64,
+            mib(m.factors_bytes as f64),
+            m.blocks,
+            m.member_entries,
+            m.solve_s,
+            mib(m.solve_rss)
+        );
+    }
+    println!("exponent p of y ~ N^p over N = {}; N log N has p = {p_nlogn:.3} here; over = p > {:.3}", n.iter().map(|v| format!("{v}")).collect::<Vec<_>>().join(", "), p_nlogn + SLACK);
+    println!("{:<28} {:>7} {:>9}  verdict", "quantity", "p", "p_NlogN");
+    for (name, y, judged) in &quantities {
+        let pv = exponent(&n, y);
+        let verdict = if !judged {
+            "(part)"
+        } else if pv <= p_nlogn + SLACK {
+            "PASS"
+        } else {
+            "over"
+        };
+        println!("{name:<28} {pv:>7.3} {p_nlogn:>9.3}  {verdict}");
+    }
+    for (name, y, judged) in &quantities {
+        let pv = exponent(&n, y);
+        let verdict = if !judged {
+            Value::Null
+        } else if pv <= p_nlogn + SLACK {
+            json!("PASS")
+        } else {
+            json!("over")
+        };
+        line("fit", &scene_name, json!({"quantity": name, "p": r4(pv), "p_nlogn": r4(p_nlogn), "slack": SLACK, "judged": judged, "verdict": verdict,
+            "n": measured.iter().map(|m| m.n).collect::<Vec<_>>(), "values": y.iter().map(|&v| r4(v)).collect::<Vec<_>>()}));
+    }
+    line("summary", &scene_name, json!({"sizes": sizes.iter().map(|&z| r4(z)).collect::<Vec<_>>(), "p_nlogn": r4(p_nlogn),
+        "over": quantities.iter().filter(|(_, y, j)| *j && exponent(&n, y) > p_nlogn + SLACK).map(|(q, _, _)| *q).collect::<Vec<_>>(),
+        "cpus": cpus, "loadavg_1min_at_start": load, "bench_wall_s": r4(t_bench.elapsed().as_secs_f64())}));
+    Ok(())
+}
