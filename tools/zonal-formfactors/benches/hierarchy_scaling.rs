@@ -6,8 +6,10 @@
 //! fitted as `log y = a + p log N` by least squares over the sizes, and its exponent p is printed
 //! next to the exponent N log N itself has over the same N (`p_nlogn`, the slope of
 //! `log(N log N)` against `log N` fitted the same way): `PASS` when `p <= p_nlogn + 0.05`, else
-//! `over`. Prints one table, one JSON line per size and one per fitted quantity; asserts nothing
-//! (a benchmark, not a test).
+//! `over`. The parts those are made of (the estimate's and the tree's seconds, DDA steps per
+//! ray, blocks and member entries apart, the factors stage's CPU seconds, which another job on
+//! the machine disturbs less than wall time) are fitted too, unjudged. Prints one table, one
+//! JSON line per size and one per fitted quantity; asserts nothing (a benchmark, not a test).
 //!
 //! Run: `make bench`, or with the tools built (`cargo build --release --workspace --bins`)
 //! `ZONAL_BIN_DIR=$PWD/target/release cargo bench -p zonal-formfactors --bench hierarchy_scaling`.
@@ -70,6 +72,18 @@ fn read_report<T: DeserializeOwned>(artifact: &Path) -> Result<StageReport<T>> {
     let f = PathBuf::from(format!("{}.report.json", artifact.display()));
     let text = std::fs::read_to_string(&f).with_context(|| format!("{}: cannot read", f.display()))?;
     serde_json::from_str(&text).with_context(|| format!("{}: not the expected report", f.display()))
+}
+
+/// CPU seconds (user + system) of this process's waited-for children so far, from
+/// `/proc/self/stat` (clock ticks of 1/100 s, Linux's `USER_HZ`); NaN where it cannot be read.
+/// Less sensitive than wall time to other work on a shared machine.
+fn children_cpu_seconds() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else { return f64::NAN };
+    // Fields after the command's closing parenthesis: state is field 3, cutime 16, cstime 17.
+    let Some((_, rest)) = stat.rsplit_once(')') else { return f64::NAN };
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let tick = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok()).unwrap_or(f64::NAN);
+    (tick(13) + tick(14)) / 100.0
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -158,6 +172,7 @@ struct Size {
     zones: u64,
     ff_s: f64,
     ff_wall_s: f64,
+    ff_cpu_s: f64,
     ff_rss: f64,
     estimate_s: f64,
     build_s: f64,
@@ -242,11 +257,13 @@ fn main() -> Result<()> {
         std::fs::write(&sc, serde_json::to_string_pretty(&s)?)?;
         let (el, ff, so) = (d.join(format!("elements-{k}.zel")), d.join(format!("factors-{k}.zff")), d.join(format!("solution-{k}-{band}.zsol")));
         tools.run("zonal-voxelize", &["--scene", p(&sc)?, "-o", p(&el)?])?;
-        let (mut ff_s, mut ff_wall, mut ff_rss, mut solve_s, mut solve_rss) = (vec![], vec![], 0u64, vec![], 0u64);
+        let (mut ff_s, mut ff_wall, mut ff_cpu, mut ff_rss, mut solve_s, mut solve_rss) = (vec![], vec![], vec![], 0u64, vec![], 0u64);
         let mut last_ff = None;
         let mut last_solve = None;
         for _ in 0..runs {
+            let cpu0 = children_cpu_seconds();
             ff_wall.push(tools.run("zonal-formfactors", &["--scene", p(&sc)?, "--elements", p(&el)?, "-o", p(&ff)?, "--exchange", "hierarchical", "--force"])?);
+            ff_cpu.push(children_cpu_seconds() - cpu0);
             let r: StageReport<FormFactorsReport> = read_report(&ff)?;
             ff_s.push(r.seconds);
             ff_rss = ff_rss.max(r.max_rss_bytes.unwrap_or(0));
@@ -268,6 +285,7 @@ fn main() -> Result<()> {
             zones,
             ff_s: median(ff_s),
             ff_wall_s: median(ff_wall),
+            ff_cpu_s: median(ff_cpu),
             ff_rss: ff_rss as f64,
             estimate_s: f.fields.estimate_seconds,
             build_s: h.hierarchy_build_seconds,
@@ -284,7 +302,7 @@ fn main() -> Result<()> {
             solve_iterations: sv.fields.iterations,
         };
         line("size", &scene_name, json!({"zone_size": r4(m.zone), "patch_size": r4(m.patch), "n": m.n, "patches": m.patches, "zones": m.zones,
-            "formfactors_s": r4(m.ff_s), "formfactors_wall_s": r4(m.ff_wall_s), "formfactors_max_rss_bytes": m.ff_rss as u64,
+            "formfactors_s": r4(m.ff_s), "formfactors_wall_s": r4(m.ff_wall_s), "formfactors_cpu_s": r4(m.ff_cpu_s), "formfactors_max_rss_bytes": m.ff_rss as u64,
             "estimate_s": r4(m.estimate_s), "hierarchy_build_s": r4(m.build_s), "rays": m.rays, "grid_steps": m.grid_steps,
             "grid_steps_per_ray": r4(m.grid_steps as f64 / m.rays as f64), "factors_bytes": m.factors_bytes, "dense_bytes": m.dense_bytes,
             "blocks": m.blocks, "near_blocks": m.near_blocks, "member_entries": m.member_entries, "depth": m.depth,
@@ -306,6 +324,7 @@ fn main() -> Result<()> {
         ("blocks_plus_member_entries", col(&|m| (m.blocks + m.member_entries) as f64), true),
         ("solve_seconds", col(&|m| m.solve_s), true),
         // What the above are made of (not judged):
+        ("formfactors_cpu_seconds", col(&|m| m.ff_cpu_s), false),
         ("estimate_seconds", col(&|m| m.estimate_s), false),
         ("hierarchy_build_seconds", col(&|m| m.build_s), false),
         ("grid_steps", col(&|m| m.grid_steps as f64), false),
@@ -319,14 +338,15 @@ fn main() -> Result<()> {
     // The table.
     let mib = |b: f64| b / (1024.0 * 1024.0);
     println!("hierarchy scaling, {scene_name}, band {band}, {cpus} cpus, {runs} run(s) per size");
-    println!("{:>8} {:>8} {:>7} {:>8} {:>10} {:>8} {:>9} {:>11} {:>10} {:>10} {:>8} {:>9}", "zone m", "patch m", "N", "ff s", "ff RSS MiB", "est s", "steps/ray", "factors MiB", "blocks", "members", "solve s", "solve MiB");
+    println!("{:>8} {:>8} {:>7} {:>8} {:>9} {:>10} {:>8} {:>9} {:>11} {:>10} {:>10} {:>8} {:>9}", "zone m", "patch m", "N", "ff s", "ff cpu s", "ff RSS MiB", "est s", "steps/ray", "factors MiB", "blocks", "members", "solve s", "solve MiB");
     for m in &measured {
         println!(
-            "{:>8.4} {:>8.4} {:>7} {:>8.2} {:>10.1} {:>8.2} {:>9.1} {:>11.1} {:>10} {:>10} {:>8.3} {:>9.1}",
+            "{:>8.4} {:>8.4} {:>7} {:>8.2} {:>9.2} {:>10.1} {:>8.2} {:>9.1} {:>11.1} {:>10} {:>10} {:>8.3} {:>9.1}",
             m.zone,
             m.patch,
             m.n,
             m.ff_s,
+            m.ff_cpu_s,
             mib(m.ff_rss),
             m.estimate_s,
             m.grid_steps as f64 / m.rays as f64,
