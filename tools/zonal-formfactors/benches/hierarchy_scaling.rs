@@ -153,7 +153,8 @@ fn scene_path(root: &Path, s: &str) -> PathBuf {
 /// The scene's data files (surfaces, media, camera paths) made absolute against `dir`.
 fn absolute_files(scene: &mut Value, dir: &Path) {
     for key in ["surfaces", "media", "camera_paths"] {
-        for it in scene[key].as_array_mut().into_iter().flatten() {
+        // `get_mut`: indexing a missing key would insert a null the scene parser refuses.
+        for it in scene.get_mut(key).and_then(Value::as_array_mut).into_iter().flatten() {
             if let Some(Value::String(f)) = it.get_mut("file") {
                 if Path::new(f.as_str()).is_relative() {
                     *f = dir.join(f.as_str()).to_string_lossy().into_owned();
