@@ -116,6 +116,9 @@ fn blender_smoke_128_at_its_own_resolution_matches_the_path_tracer() {
     assert!(measure(&c, "block_rel_mae") <= 0.02, "{c}");
     let f = read_json(&d.path().join("factors.zff.report.json"));
     assert_eq!(f["exchange"], "hierarchical", "{f}");
+    assert!(f["factors_bytes"].as_u64().unwrap() * 10 < f["dense_bytes"].as_u64().unwrap(), "{f}");
+    let left = f["left_out"].to_string();
+    assert!(left.contains("dense N x N factors (40.7 GB)") && left.contains("exchange auto"), "{left}");
     for r in ["elements.zel", "factors.zff", "solution-R.zsol", "solution-G.zsol", "solution-B.zsol", "images/main"] {
         let rep = read_json(&d.path().join(format!("{r}.report.json")));
         let rss = rep["max_rss_bytes"].as_u64().unwrap_or(0);

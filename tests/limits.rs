@@ -46,8 +46,13 @@ fn a_million_patches_are_refused_by_the_factors_stage_with_the_ways_out() {
     // 1.26 M patches are made (a few hundred MB) ...
     let o = tool("zonal-voxelize", &["--scene", &scene, "-o", zel.to_str().unwrap(), "--quiet"], &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    // ... but their 6.35 TB of factors are refused, naming the scene, the size and three ways out.
-    let o = tool("zonal-formfactors", &["--scene", &scene, "--elements", zel.to_str().unwrap(), "-o", zff.to_str().unwrap()], &[]);
+    // ... but `auto` stores them hierarchically, and under an 8 GB budget the hierarchy's blocks
+    // are refused before any is allocated, with the ways out ...
+    let o = tool("zonal-formfactors", &["--scene", &scene, "--elements", zel.to_str().unwrap(), "-o", zff.to_str().unwrap()], &[("ZONAL_MEMORY_LIMIT", "8G")]);
+    refused(&o, &["scene.json", "1260000 patches and 0 zones", "link_ratio", "patch_size larger", "ZONAL_MEMORY_LIMIT=8G"]);
+    assert!(!zff.exists());
+    // ... and their 6.35 TB of dense factors are refused, naming the scene, the size and the ways out.
+    let o = tool("zonal-formfactors", &["--scene", &scene, "--elements", zel.to_str().unwrap(), "-o", zff.to_str().unwrap(), "--exchange", "dense"], &[]);
     let line = refused(&o, &["scene.json", "1260000 patches", "6.35 TB", "discretisation.patch_size larger", "--rows", "ZONAL_MEMORY_LIMIT"]);
     assert!(!zff.exists());
     // The suggested patch size does fit the same budget: take it from the message and check the

@@ -279,7 +279,7 @@ fn the_memory_refusal_suggests_a_per_axis_zone_size_in_the_same_form() {
     let scene = slab_scene(d.path(), "slab.json", 6.0, json!([1.0 / 16.0, 0.5, 0.5]), 0.5);
     run_ok(d.path(), "zonal-voxelize", &["--quiet", "--scene", &scene, "-o", "e.zel"]);
     let o = std::process::Command::new(bin("zonal-formfactors"))
-        .args(["--scene", &scene, "--elements", "e.zel", "-o", "f.zff"])
+        .args(["--scene", &scene, "--elements", "e.zel", "-o", "f.zff", "--exchange", "dense"])
         .env(zonal_cli::MEMORY_LIMIT_VAR, "1000000")
         .current_dir(d.path())
         .output()

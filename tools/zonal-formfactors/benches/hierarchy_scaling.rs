@@ -34,24 +34,6 @@ use zonal_format::reports::{FormFactorsReport, SolveReport, StageReport};
 /// An exponent this much above N log N's is `over`.
 const SLACK: f64 = 0.05;
 
-/// A fresh folder under the system's temp folder, removed when dropped.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new() -> Result<TempDir> {
-        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH)?.subsec_nanos();
-        let d = std::env::temp_dir().join(format!("zonal-bench-hier-{}-{nanos}", std::process::id()));
-        std::fs::create_dir(&d).with_context(|| format!("{}: cannot create", d.display()))?;
-        Ok(TempDir(d))
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
 struct Tools {
     dir: PathBuf,
 }
@@ -240,8 +222,8 @@ fn main() -> Result<()> {
         Err(_) => scene["bands"][0]["name"].as_str().context("the scene has no bands")?.to_string(),
     };
 
-    let tmp = TempDir::new()?;
-    let d = tmp.0.as_path();
+    let tmp = tempfile::Builder::new().prefix("zonal-bench-hier-").tempdir().context("cannot create a temporary folder")?;
+    let d = tmp.path();
     let mut measured: Vec<Size> = vec![];
     for (k, &zone) in sizes.iter().enumerate() {
         let ratio = zone / base_edge;

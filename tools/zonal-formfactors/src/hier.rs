@@ -27,13 +27,36 @@ fn bytes_per_block(m: usize) -> u64 {
 
 /// What `exchange` resolves to for these elements: `Dense` or `Hierarchical`, and why.
 pub fn choose(s: &Settings, e: &zonal_core::Elements, budget: &Budget) -> (ExchangeStorage, String) {
-    let dense = zonal_formfactor::predicted_bytes(e, &(0..e.element_count()));
-    match s.exchange {
-        ExchangeStorage::Auto if s.method == Method::Rays && (dense > AUTO_DENSE_BYTES || dense > budget.bytes / 2) => {
-            (ExchangeStorage::Hierarchical, format!("exchange auto: dense factors would take {} (over {} or half the memory budget)", human(dense), human(AUTO_DENSE_BYTES)))
-        }
+    choose_by(s.exchange, s.method, zonal_formfactor::predicted_bytes(e, &(0..e.element_count())), budget.bytes)
+}
+
+/// [`choose`] from the numbers: `auto` keeps dense factors of `dense` bytes when they take at most
+/// [`AUTO_DENSE_BYTES`] and fit the budget (and always for the hemi-cube, which fills dense rows).
+pub fn choose_by(exchange: ExchangeStorage, method: Method, dense: u64, budget: u64) -> (ExchangeStorage, String) {
+    match exchange {
+        ExchangeStorage::Auto if method == Method::Rays && (dense > AUTO_DENSE_BYTES || dense > budget) => (
+            ExchangeStorage::Hierarchical,
+            format!("exchange auto: dense factors would take {} (over {} or the memory budget {})", human(dense), human(AUTO_DENSE_BYTES), human(budget)),
+        ),
         ExchangeStorage::Auto => (ExchangeStorage::Dense, format!("exchange auto: dense factors take {}", human(dense))),
         other => (other, format!("exchange {}", other.name())),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn auto_keeps_dense_where_it_fits() {
+        let (gb, small) = (1u64 << 30, 400u64 << 20);
+        assert_eq!(choose_by(ExchangeStorage::Auto, Method::Rays, small, 8 * gb).0, ExchangeStorage::Dense);
+        assert_eq!(choose_by(ExchangeStorage::Auto, Method::Rays, 2 * gb, 64 * gb).0, ExchangeStorage::Hierarchical);
+        assert_eq!(choose_by(ExchangeStorage::Auto, Method::Rays, small, small / 2).0, ExchangeStorage::Hierarchical);
+        assert_eq!(choose_by(ExchangeStorage::Auto, Method::Hemicube, 2 * gb, gb).0, ExchangeStorage::Dense);
+        assert_eq!(choose_by(ExchangeStorage::Dense, Method::Rays, 2 * gb, gb).0, ExchangeStorage::Dense);
+        assert_eq!(choose_by(ExchangeStorage::Hierarchical, Method::Rays, 1, gb).0, ExchangeStorage::Hierarchical);
+        assert!(choose_by(ExchangeStorage::Auto, Method::Rays, 2 * gb, 64 * gb).1.contains("2.15 GB"));
     }
 }
 
@@ -74,8 +97,10 @@ fn build(scene_path: &Path, e: &zonal_core::Elements, s: &Settings, budget: &Bud
     let max_blocks = ((budget.bytes - fixed) / bytes_per_block(m)).min((1u64 << 31) - 1) as usize;
     hierarchy::build(e, s, max_blocks).map_err(|err| match err {
         zonal_formfactor::Error::TooManyBlocks { limit } => anyhow!(
-            "{}: the hierarchy over {n} elements needs more than {limit} blocks ({} at {} B each, the memory budget {}): raise discretisation.formfactors.link_ratio (now {}; larger links, fewer blocks), make patch_size or zone_size larger, or raise {}",
+            "{}: {} patches and {} zones: the hierarchy needs more than {limit} blocks ({} at {} B each, the memory budget {}): raise discretisation.formfactors.link_ratio (now {}; larger links, fewer blocks), make patch_size or zone_size larger, or raise {}",
             scene_path.display(),
+            e.patch_count(),
+            e.zone_count(),
             human(limit as u64 * bytes_per_block(m)),
             bytes_per_block(m),
             human(budget.bytes),
@@ -94,13 +119,7 @@ pub fn run(a: &RunArgs, scene: &zonal_scene::LoadedScene, ef: &zonal_format::ele
     let shard = rows != (0..n);
     let h = hash(&ef.info.geometry_hash, s, rows.clone());
     if a.check {
-        let current = !a.force && zonal_format::current::is_current(out, Kind::Factors, &h);
-        if current {
-            zonal_cli::touch(out)?;
-            zonal_cli::touch(&zonal_format::report::report_path(out))?;
-        }
-        println!("{}", serde_json::json!({ "up_to_date": current, "rows": n }));
-        return Ok(());
+        return crate::print_check(out, &h, a.force, n);
     }
     let _lock = zonal_format::lock::OutputLock::acquire(out, TOOL)?;
     if zonal_cli::skip_if_current(TOOL, out, Kind::Factors, &h, a.force, &[])? {
@@ -115,7 +134,7 @@ pub fn run(a: &RunArgs, scene: &zonal_scene::LoadedScene, ef: &zonal_format::ele
     let entries = zonal_core::hierarchy::Members::new(&hier.tree, &hier.blocks).entries() as u64;
     let need = zonal_core::memory::product(&[hier.blocks.len() as u64, bytes_per_block(m as usize)]).saturating_add(zonal_core::memory::product(&[entries, 24, m]));
     if let Err(over) = budget.check(need, format!("the hierarchy's {} blocks and {entries} far-block members", hier.blocks.len())) {
-        bail!("{}: {n} elements: {over}: raise discretisation.formfactors.link_ratio (now {}) or link_tolerance (now {}) for fewer, larger blocks, make zone_size or patch_size larger, or raise {}", scene.path.display(), s.link_ratio, s.link_tolerance, zonal_cli::MEMORY_LIMIT_VAR);
+        bail!("{}: {} patches and {} zones: {over}: raise discretisation.formfactors.link_ratio (now {}) or link_tolerance (now {}) for fewer, larger blocks, make zone_size or patch_size larger, or raise {}", scene.path.display(), e.patch_count(), e.zone_count(), s.link_ratio, s.link_tolerance, zonal_cli::MEMORY_LIMIT_VAR);
     }
     let dense = zonal_formfactor::predicted_bytes(e, &(0..n));
     log::info!("{}: {n} elements, {} blocks ({} near), depth {}, built in {build_seconds:.2} s ({why})", scene.path.display(), hier.blocks.len(), hier.near_blocks, hier.depth);

@@ -132,13 +132,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
     }
     let hash = input_hash(&ef.info.geometry_hash, &settings, rows.clone());
     if a.check {
-        let current = !a.force && zonal_format::current::is_current(out, Kind::Factors, &hash);
-        if current {
-            zonal_cli::touch(out)?;
-            zonal_cli::touch(&zonal_format::report::report_path(out))?;
-        }
-        println!("{}", serde_json::json!({ "up_to_date": current, "rows": n }));
-        return Ok(());
+        return print_check(out, &hash, a.force, n);
     }
     let _lock = zonal_format::lock::OutputLock::acquire(out, TOOL)?; // one writer per output, until we return
     if zonal_cli::skip_if_current(TOOL, out, Kind::Factors, &hash, a.force, &[])? {
@@ -186,6 +180,18 @@ pub fn run(a: &RunArgs) -> Result<()> {
         });
     };
     finish(out, &ef.info.geometry_hash, hash, &e.bands, &f, &settings_json(&settings), shard, report, fields, t0)
+}
+
+/// `--check`: prints `{"up_to_date": BOOL, "rows": N}` and touches a current output and its
+/// report, as a run would.
+pub(crate) fn print_check(out: &Path, hash: &InputHash, force: bool, n: usize) -> Result<()> {
+    let current = !force && zonal_format::current::is_current(out, Kind::Factors, hash);
+    if current {
+        zonal_cli::touch(out)?;
+        zonal_cli::touch(&zonal_format::report::report_path(out))?;
+    }
+    println!("{}", serde_json::json!({ "up_to_date": current, "rows": n }));
+    Ok(())
 }
 
 /// Refuses, before any allocation, rows whose factors do not fit the memory budget: one line with
