@@ -376,7 +376,7 @@ fn emitting_box_seen_head_on_through_the_pipeline() {
 #[test]
 fn quick_study_runs_and_its_errors_fall() {
     // zonal-study --quick on cornell-fog (64 x 64 pixels, three rungs of the reference and of
-    // each form-factor estimator, hybrid render, and the rays rungs rendered again in the smooth
+    // each form-factor estimator (and of the hierarchical rays factors), hybrid render, and the rays rungs rendered again in the smooth
     // mode): the outputs exist,
     // the reference's noise-corrected error falls as 1/sqrt(spp) (spp x4 per rung: ratio 2, within
     // 25 %: the estimate of a mean square over 12288 pixel values from a 256-spp reference), and
@@ -398,7 +398,7 @@ fn quick_study_runs_and_its_errors_fall() {
     for w in r.windows(2) {
         assert!((w[0] / w[1] - 2.0).abs() < 0.5, "reference errors {r:?}");
     }
-    for (est, mode) in [("rays", "hybrid"), ("hemicube", "hybrid"), ("rays", "smooth")] {
+    for (est, mode) in [("rays", "hybrid"), ("hemicube", "hybrid"), ("hierarchical", "hybrid"), ("rays", "smooth")] {
         for k in ["image_rel_mae", "image_block_rel_mae"] {
             let z: Vec<f64> = rows.iter().filter(|r| r["estimator"] == est && r["render_mode"] == mode).map(|r| r[k].as_f64().unwrap()).collect();
             assert_eq!(z.len(), 3);
@@ -410,7 +410,7 @@ fn quick_study_runs_and_its_errors_fall() {
     assert!(rows.iter().all(|r| r["image_block_rel_mae"].as_f64().is_some_and(|x| x > 0.0)));
     assert!(study["reference_noise_block_rel_mae"].as_f64().is_some_and(|x| x > 0.0));
     let csv = std::fs::read_to_string(d.path().join("study/study.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 13, "a header, 3 reference rows, 3 + 3 hybrid zonal rows, 3 smooth rows");
+    assert_eq!(csv.lines().count(), 16, "a header, 3 reference rows, 3 + 3 + 3 hybrid zonal rows, 3 smooth rows");
     assert!(csv.lines().next().unwrap().split(',').any(|c| c == "image_block_rel_mae"));
     let png = std::fs::read(d.path().join("study/study.png")).unwrap();
     assert_eq!(&png[1..4], b"PNG");

@@ -175,7 +175,7 @@ impl Factors {
                 f.artifact.f32s("g", Some(&[m, r, n]))?;
             }
             Some(h) => {
-                if h.unit.len() as u64 != m || h.nodes != (2 * n).saturating_sub(1) {
+                if h.unit.len() as u64 != m || h.nodes != n.saturating_mul(2).saturating_sub(1) {
                     return Err(corrupt(format!("info.hierarchy: {} units for {m} matrices, {} nodes for {n} elements", h.unit.len(), h.nodes)));
                 }
                 f.artifact.u32s("tree_child", Some(&[h.nodes, 2]))?;

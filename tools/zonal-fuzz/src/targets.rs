@@ -66,6 +66,15 @@ pub fn run(target: &str, input: &[u8], dir: &Path) -> Result<bool, String> {
                     let _ = f.matrix_of_band(b);
                 }
                 let _ = f.settings();
+                // Hierarchical factors: the solve's checks and one product through the operator.
+                for m in 0..f.info.matrices as usize {
+                    if let Ok(Some(op)) = zonal_solve::block_operator(&file, &f, m) {
+                        let x = vec![1.0; op.n()];
+                        let mut y = vec![0.0; op.n()];
+                        op.apply(&x, &mut y);
+                        sum += y.iter().sum::<f64>();
+                    }
+                }
                 std::hint::black_box(sum);
                 true
             }
@@ -186,7 +195,7 @@ pub fn seeds(target: &str, root: &Path, bins: &Path, work: &Path) -> Result<Vec<
             let dir = pipeline(root, bins, work)?;
             let files: Vec<&str> = match target {
                 "elements" => vec!["elements.zel"],
-                "factors" => vec!["factors.zff"],
+                "factors" => vec!["factors.zff", "factors-hierarchical.zff"],
                 "solution" => vec!["solution-R.zsol", "solution-G.zsol"],
                 _ => vec!["elements.zel", "factors.zff", "solution-B.zsol"],
             };
@@ -268,7 +277,7 @@ fn sorted(dir: &Path, ext: &str) -> Result<Vec<PathBuf>> {
 /// 0.5 m, 64 rays per element) into `work/pipeline`, once.
 fn pipeline(root: &Path, bins: &Path, work: &Path) -> Result<PathBuf> {
     let dir = work.join("pipeline");
-    if dir.join("solution-B.zsol").exists() {
+    if dir.join("solution-B.zsol").exists() && dir.join("factors-hierarchical.zff").exists() {
         return Ok(dir);
     }
     std::fs::create_dir_all(&dir)?;
@@ -282,6 +291,7 @@ fn pipeline(root: &Path, bins: &Path, work: &Path) -> Result<PathBuf> {
     let mut steps: Vec<(&str, Vec<String>)> = vec![
         ("zonal-voxelize", vec!["--scene".into(), sc.clone(), "-o".into(), s("elements.zel")]),
         ("zonal-formfactors", vec!["--scene".into(), sc.clone(), "--elements".into(), s("elements.zel"), "-o".into(), s("factors.zff")]),
+        ("zonal-formfactors", vec!["--scene".into(), sc.clone(), "--elements".into(), s("elements.zel"), "-o".into(), s("factors-hierarchical.zff"), "--exchange".into(), "hierarchical".into()]),
     ];
     for band in ["R", "G", "B"] {
         steps.push(("zonal-solve", vec!["--scene".into(), sc.clone(), "--elements".into(), s("elements.zel"), "--factors".into(), s("factors.zff"), "--band".into(), band.into(), "-o".into(), s(&format!("solution-{band}.zsol"))]));

@@ -210,6 +210,9 @@ pub fn block_operator(path: &Path, factors: &Factors, m: usize) -> anyhow::Resul
     if !d.complete {
         anyhow::bail!("{}: holds only some rows' deposits (a shard): merge the shards first with `zonal-formfactors merge`", path.display());
     }
+    if d.values.iter().chain(d.members).any(|v| !(v.is_finite() && *v >= 0.0)) {
+        anyhow::bail!("{}: a block's exchange area or a member's share is negative or not finite; re-run zonal-formfactors", path.display());
+    }
     let g: Vec<f64> = d.values.to_vec();
     let op = zonal_core::hierarchy::BlockOperator::new(tree, blocks, g, d.members.to_vec(), factors.weight(m).to_vec()).map_err(|w| anyhow::anyhow!("{}: {w}; re-run zonal-formfactors", path.display()))?;
     Ok(Some(op))

@@ -39,7 +39,8 @@ pub struct Level {
     pub zone_size: f64,
     /// `discretisation.formfactors.rays_per_element` (`rays`).
     pub rays: u32,
-    /// `discretisation.formfactors.method`: `"rays"` or `"hemicube"`.
+    /// `"rays"` or `"hemicube"` (`discretisation.formfactors.method`, dense factors), or
+    /// `"hierarchical"` (the rays estimator, `exchange` `hierarchical`).
     pub estimator: &'static str,
     /// `discretisation.formfactors.hemicube_resolution` (`hemicube`).
     pub resolution: u32,
@@ -53,8 +54,9 @@ pub struct Level {
 pub fn ladder(quick: bool) -> Vec<Level> {
     let l = |p, z, r| Level { patch_size: p, zone_size: z, rays: r, estimator: "rays", resolution: 0 };
     let h = |p, z, res| Level { patch_size: p, zone_size: z, rays: 0, estimator: "hemicube", resolution: res };
+    let t = |p, z, r| Level { patch_size: p, zone_size: z, rays: r, estimator: "hierarchical", resolution: 0 };
     if quick {
-        vec![l(0.25, 0.25, 128), l(0.2, 0.2, 256), l(0.125, 0.125, 256), h(0.25, 0.25, 16), h(0.2, 0.2, 24), h(0.125, 0.125, 32)]
+        vec![l(0.25, 0.25, 128), l(0.2, 0.2, 256), l(0.125, 0.125, 256), h(0.25, 0.25, 16), h(0.2, 0.2, 24), h(0.125, 0.125, 32), t(0.25, 0.25, 128), t(0.2, 0.2, 256), t(0.125, 0.125, 256)]
     } else {
         vec![
             l(0.25, 0.25, 128),
@@ -67,6 +69,11 @@ pub fn ladder(quick: bool) -> Vec<Level> {
             h(0.2, 0.2, 48),
             h(0.125, 0.125, 64),
             h(0.1, 0.1, 96),
+            // The hierarchy goes on where dense rows stop fitting (0.035 m: 27,000 elements).
+            t(0.1, 0.1, 512),
+            t(0.0625, 0.0625, 512),
+            t(0.05, 0.05, 512),
+            t(0.035, 0.035, 512),
         ]
     }
 }
@@ -112,7 +119,8 @@ pub fn scene_copy(scene: &Value, dir: &Path, level: Level, mode: &str, max_px: O
     if d.get("formfactors").is_none() {
         d["formfactors"] = json!({});
     }
-    d["formfactors"]["method"] = json!(level.estimator);
+    d["formfactors"]["method"] = json!(if level.estimator == "hierarchical" { "rays" } else { level.estimator });
+    d["formfactors"]["exchange"] = json!(if level.estimator == "hierarchical" { "hierarchical" } else { "dense" });
     if level.estimator == "hemicube" {
         d["formfactors"]["hemicube_resolution"] = json!(level.resolution);
     } else {
@@ -385,6 +393,7 @@ pub fn plot_doc(doc: &Value, path: &Path) -> anyhow::Result<((f64, f64), (f64, f
         // The same solutions as the blue points (their labels would repeat the blue ones).
         Series { name: "zonal smooth (seed's rendering), rays factors".into(), colour: rgb(140, 60, 170), points: pick("zonal", Some("rays"), Some("smooth")), labelled: false },
         Series { name: "zonal hybrid, hemicube factors".into(), colour: rgb(230, 130, 0), points: pick("zonal", Some("hemicube"), Some("hybrid")), labelled: true },
+        Series { name: "zonal hybrid, hierarchical rays factors".into(), colour: rgb(20, 150, 60), points: pick("zonal", Some("hierarchical"), Some("hybrid")), labelled: true },
         Series { name: "Monte Carlo reference".into(), colour: rgb(210, 30, 30), points: pick("reference", None, None), labelled: true },
     ];
     let title = format!(
@@ -460,7 +469,7 @@ mod tests {
     #[test]
     fn ladders_go_coarse_to_fine() {
         for q in [true, false] {
-            for est in ["rays", "hemicube"] {
+            for est in ["rays", "hemicube", "hierarchical"] {
                 let l: Vec<Level> = ladder(q).into_iter().filter(|l| l.estimator == est).collect();
                 assert!(l.len() >= 3);
                 // Finer elements at every rung, and never fewer rays or cells.
@@ -468,7 +477,7 @@ mod tests {
                 assert!(l.iter().all(|x| x.patch_size == x.zone_size));
             }
             // The hybrid mode's rays ladder: few rays per element (128 to 512).
-            assert!(ladder(q).iter().filter(|l| l.estimator == "rays").all(|l| (128..=512).contains(&l.rays)));
+            assert!(ladder(q).iter().filter(|l| l.estimator != "hemicube").all(|l| (128..=512).contains(&l.rays)));
             assert!(spp_ladder(q).windows(2).all(|w| w[1] > w[0]));
         }
     }
