@@ -78,6 +78,34 @@ pub fn set_quiet(quiet: bool) {
     });
 }
 
+/// The stage binaries in one folder, for the drivers and benchmarks that run the real tools
+/// (zonal-study, `make bench`): [`Tools::run`] runs and times one, [`path_arg`] passes a path.
+#[derive(Clone, Debug)]
+pub struct Tools {
+    /// The folder holding the binaries.
+    pub dir: std::path::PathBuf,
+    /// Pass `--quiet` to every tool.
+    pub quiet: bool,
+}
+
+impl Tools {
+    /// Runs tool `name` with `args`, returning its wall-clock seconds; a tool that is not built
+    /// is an error saying how to build it.
+    pub fn run(&self, name: &str, args: &[&str]) -> anyhow::Result<f64> {
+        let exe = self.dir.join(name);
+        if !exe.exists() {
+            anyhow::bail!("{} is not built: run `cargo build --release --workspace --bins` (or point ZONAL_BIN_DIR at the tools)", exe.display());
+        }
+        run_timed(&exe, args, self.quiet)
+    }
+}
+
+/// A path as a command-line argument: the tools take UTF-8 paths.
+pub fn path_arg(x: &std::path::Path) -> anyhow::Result<&str> {
+    use anyhow::Context;
+    x.to_str().with_context(|| format!("{}: not a UTF-8 path (set TMPDIR to a folder with a UTF-8 name)", x.display()))
+}
+
 /// Runs the tool `exe` with `args` (plus `--quiet` when `quiet`), waiting for it; returns its
 /// wall-clock seconds, or an error with its command line and stderr when it fails. The drivers
 /// (zonal-study, the benchmarks) time the real tools through this.

@@ -531,9 +531,7 @@ mod tests {
         }
         assert_eq!(op.self_term, vec![0.1, 0.2, 0.3, 0.4]);
         let rs = row_sums(&op.tree, &op.blocks, &op.g, &op.share);
-        for i in 0..4 {
-            assert!((rs[i] - op.row_sum[i]).abs() < 1e-14);
-        }
+        assert!(rs.iter().zip(&op.row_sum).all(|(a, b)| (a - b).abs() < 1e-14));
         // A uniform x gives an exactly zero difference form.
         op.apply_diff(&[7.25; 4], &mut yd);
         assert!(yd.iter().all(|&v| v == 0.0));

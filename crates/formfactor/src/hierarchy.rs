@@ -386,7 +386,9 @@ pub fn estimate(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>, 
         row: NodeMap<usize>,
         acc: Vec<(u32, f64)>,
     }
-    let per_row: Vec<(Vec<f64>, Vec<f64>, u64, u64, f64)> = rows
+    // Per row: weights, escapes (per matrix), rays, grid steps, variance sum.
+    type RowOut = (Vec<f64>, Vec<f64>, u64, u64, f64);
+    let per_row: Vec<RowOut> = rows
         .clone()
         .into_par_iter()
         .map_init(

@@ -34,20 +34,11 @@ use zonal_format::reports::{FormFactorsReport, SolveReport, StageReport};
 /// An exponent this much above N log N's is `over`.
 const SLACK: f64 = 0.05;
 
-struct Tools {
-    dir: PathBuf,
-}
+use zonal_cli::Tools;
 
-impl Tools {
-    /// Runs tool `name` with `args` and `--quiet`, returning its wall-clock seconds.
-    fn run(&self, name: &str, args: &[&str]) -> Result<f64> {
-        zonal_cli::run_timed(&self.dir.join(name), args, true)
-    }
-}
-
-/// A path as a command-line argument; the tools take UTF-8 paths.
+/// A path as a command-line argument.
 fn p(x: &Path) -> Result<&str> {
-    x.to_str().with_context(|| format!("{}: not a UTF-8 path (set TMPDIR to a folder with a UTF-8 name)", x.display()))
+    zonal_cli::path_arg(x)
 }
 
 fn read_report<T: DeserializeOwned>(artifact: &Path) -> Result<StageReport<T>> {
@@ -188,7 +179,7 @@ fn main() -> Result<()> {
         line("skipped", &scene_name, json!({"why": format!("{} is not built: cargo build --release --workspace --bins (or set ZONAL_BIN_DIR)", bin.join(t).display())}));
         return Ok(());
     }
-    let tools = Tools { dir: bin };
+    let tools = Tools { dir: bin, quiet: true };
     let t_bench = Instant::now();
     let cpus = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     let load = std::fs::read_to_string("/proc/loadavg").ok().and_then(|s| s.split_whitespace().next().and_then(|x| x.parse::<f64>().ok()));

@@ -43,22 +43,6 @@ pub fn choose_by(exchange: ExchangeStorage, method: Method, dense: u64, budget: 
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn auto_keeps_dense_where_it_fits() {
-        let (gb, small) = (1u64 << 30, 400u64 << 20);
-        assert_eq!(choose_by(ExchangeStorage::Auto, Method::Rays, small, 8 * gb).0, ExchangeStorage::Dense);
-        assert_eq!(choose_by(ExchangeStorage::Auto, Method::Rays, 2 * gb, 64 * gb).0, ExchangeStorage::Hierarchical);
-        assert_eq!(choose_by(ExchangeStorage::Auto, Method::Rays, small, small / 2).0, ExchangeStorage::Hierarchical);
-        assert_eq!(choose_by(ExchangeStorage::Auto, Method::Hemicube, 2 * gb, gb).0, ExchangeStorage::Dense);
-        assert_eq!(choose_by(ExchangeStorage::Dense, Method::Rays, 2 * gb, gb).0, ExchangeStorage::Dense);
-        assert_eq!(choose_by(ExchangeStorage::Hierarchical, Method::Rays, 1, gb).0, ExchangeStorage::Hierarchical);
-        assert!(choose_by(ExchangeStorage::Auto, Method::Rays, 2 * gb, 64 * gb).1.contains("2.15 GB"));
-    }
-}
 
 fn hash(geometry_hash: &str, s: &Settings, rows: std::ops::Range<usize>) -> InputHash {
     let mut h = Hasher::new("zonal-formfactors hierarchical v1");
@@ -349,4 +333,21 @@ pub fn merge(out: &Path, shards: &[PathBuf], t0: std::time::Instant) -> Result<(
     // The dense size for the report, from the counts alone.
     let dense = zonal_core::memory::product(&[f.matrices as u64, n as u64, n as u64, 4]);
     finish(out, &info0.elements_geometry_hash, h, &bands, hier, f, &s, false, dense, report, est, t0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn auto_keeps_dense_where_it_fits() {
+        let (gb, small) = (1u64 << 30, 400u64 << 20);
+        assert_eq!(choose_by(ExchangeStorage::Auto, Method::Rays, small, 8 * gb).0, ExchangeStorage::Dense);
+        assert_eq!(choose_by(ExchangeStorage::Auto, Method::Rays, 2 * gb, 64 * gb).0, ExchangeStorage::Hierarchical);
+        assert_eq!(choose_by(ExchangeStorage::Auto, Method::Rays, small, small / 2).0, ExchangeStorage::Hierarchical);
+        assert_eq!(choose_by(ExchangeStorage::Auto, Method::Hemicube, 2 * gb, gb).0, ExchangeStorage::Dense);
+        assert_eq!(choose_by(ExchangeStorage::Dense, Method::Rays, 2 * gb, gb).0, ExchangeStorage::Dense);
+        assert_eq!(choose_by(ExchangeStorage::Hierarchical, Method::Rays, 1, gb).0, ExchangeStorage::Hierarchical);
+        assert!(choose_by(ExchangeStorage::Auto, Method::Rays, 2 * gb, 64 * gb).1.contains("2.15 GB"));
+    }
 }

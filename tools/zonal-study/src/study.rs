@@ -133,21 +133,7 @@ pub fn scene_copy(scene: &Value, dir: &Path, level: Level, mode: &str, max_px: O
     Ok(s)
 }
 
-struct Tools {
-    dir: PathBuf,
-    quiet: bool,
-}
-
-impl Tools {
-    /// Runs tool `name` with `args`, returning its wall-clock seconds.
-    fn run(&self, name: &str, args: &[&str]) -> anyhow::Result<f64> {
-        let exe = self.dir.join(name);
-        if !exe.exists() {
-            bail!("{} is not built: run `cargo build --release --workspace --bins` (zonal-study runs the tools beside it)", exe.display());
-        }
-        zonal_cli::run_timed(&exe, args, self.quiet)
-    }
-}
+use zonal_cli::Tools;
 
 fn p(x: &Path) -> &str {
     x.to_str().unwrap_or_default()
