@@ -100,6 +100,29 @@ impl Tools {
     }
 }
 
+/// The median of `v` (the upper middle one for an even count, NaN for none): the benchmarks'
+/// summary of repeated runs.
+pub fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+/// `x` rounded to 4 significant digits, for benchmark JSON that stays readable (large values come
+/// out as whole numbers, not 207799999.99999997); zero and non-finite values unchanged.
+pub fn round4(x: f64) -> f64 {
+    if !x.is_finite() || x == 0.0 {
+        return x;
+    }
+    let k = 3 - x.abs().log10().floor() as i32;
+    if k >= 0 {
+        let f = 10f64.powi(k);
+        (x * f).round() / f
+    } else {
+        let f = 10f64.powi(-k);
+        (x / f).round() * f
+    }
+}
+
 /// A path as a command-line argument: the tools take UTF-8 paths.
 pub fn path_arg(x: &std::path::Path) -> anyhow::Result<&str> {
     use anyhow::Context;
@@ -123,4 +146,17 @@ pub fn run_timed(exe: &std::path::Path, args: &[&str], quiet: bool) -> anyhow::R
         anyhow::bail!("{name} {} failed ({}):\n{}", all.join(" "), o.status, String::from_utf8_lossy(&o.stderr).trim_end());
     }
     Ok(secs)
+}
+
+#[cfg(test)]
+mod bench_helpers {
+    #[test]
+    fn median_and_round4() {
+        assert_eq!(super::median(vec![3.0, 1.0, 2.0]), 2.0);
+        assert!(super::median(vec![]).is_nan());
+        assert_eq!(super::round4(0.123456), 0.1235);
+        assert_eq!(super::round4(207799999.99999997), 207800000.0);
+        assert_eq!(super::round4(0.0), 0.0);
+        assert!(super::round4(f64::NAN).is_nan());
+    }
 }

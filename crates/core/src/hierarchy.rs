@@ -103,7 +103,7 @@ impl Tree {
         s
     }
     /// Per node, the elements under it: `(first, count)` into the leaf order of a preorder walk
-    /// (the order of [`Tree::leaf_order`]).
+    /// (the order of [`Members::order`]).
     pub fn ranges(&self) -> Vec<(u32, u32)> {
         let mut count = vec![0u32; self.len()];
         for a in (0..self.len()).rev() {
@@ -119,15 +119,6 @@ impl Tree {
             }
         }
         first.into_iter().zip(count).collect()
-    }
-    /// The elements in the order of a preorder walk (the order [`Tree::ranges`] refers to).
-    pub fn leaf_order(&self) -> Vec<u32> {
-        let r = self.ranges();
-        let mut order = vec![0u32; self.leaf.len()];
-        for (e, &l) in self.leaf.iter().enumerate() {
-            order[r[l as usize].0 as usize] = e as u32;
-        }
-        order
     }
 }
 
@@ -216,15 +207,10 @@ impl Incidence {
     pub fn of(&self, a: usize) -> std::ops::Range<usize> {
         self.start[a] as usize..self.start[a + 1] as usize
     }
-
-    /// Bytes held.
-    pub fn bytes(&self) -> u64 {
-        (self.start.len() * 8 + self.other.len() * 8) as u64
-    }
 }
 
 /// Where the members of the far blocks are: a far block `(a, b)` (not two leaves) has one entry
-/// per element of `a` (in leaf order, [`Tree::leaf_order`]) and then one per element of `b`; a
+/// per element of `a` (in leaf order: a preorder walk's, [`Members::order`]) and then one per element of `b`; a
 /// near block has none. Entries of all far blocks follow each other in block order.
 #[derive(Clone, Debug)]
 pub struct Members {
@@ -234,6 +220,8 @@ pub struct Members {
     pub ranges: Vec<(u32, u32)>,
     /// Per element, its position in leaf order.
     pub rank: Vec<u32>,
+    /// The elements in leaf order (the inverse of `rank`).
+    pub order: Vec<u32>,
     total: u64,
 }
 
@@ -241,9 +229,10 @@ impl Members {
     /// The layout of `blocks` over `tree`.
     pub fn new(tree: &Tree, blocks: &[[u32; 2]]) -> Members {
         let ranges = tree.ranges();
-        let mut rank = vec![0u32; tree.leaf.len()];
+        let (mut rank, mut order) = (vec![0u32; tree.leaf.len()], vec![0u32; tree.leaf.len()]);
         for (e, &l) in tree.leaf.iter().enumerate() {
             rank[e] = ranges[l as usize].0;
+            order[rank[e] as usize] = e as u32;
         }
         let mut offset = Vec::with_capacity(blocks.len());
         let mut total = 0u64;
@@ -255,7 +244,7 @@ impl Members {
                 total += (ranges[a as usize].1 + ranges[b as usize].1) as u64;
             }
         }
-        Members { offset, ranges, rank, total }
+        Members { offset, ranges, rank, order, total }
     }
     /// Entries E.
     pub fn entries(&self) -> usize {
@@ -315,7 +304,7 @@ impl std::ops::Deref for MemberIndex<'_> {
 /// blocks add `G_ab` to both sides (once to a self pair), a far block `G_ab s_i` to each member.
 pub fn row_sums(tree: &Tree, blocks: &[[u32; 2]], g: &[f64], share: &[f64]) -> Vec<f64> {
     let mem = Members::new(tree, blocks);
-    let order = tree.leaf_order();
+    let order = &mem.order;
     let mut rs = vec![0.0; tree.leaf.len()];
     for (k, &[a, b]) in blocks.iter().enumerate() {
         let (ra, rb) = (mem.ranges[a as usize], mem.ranges[b as usize]);
@@ -358,8 +347,6 @@ pub struct BlockOperator {
     pub share: Vec<f64>,
     /// The layout of `share`.
     pub members: Members,
-    /// The elements in leaf order.
-    pub order: Vec<u32>,
     /// Per element, its weight (m^2).
     pub weight: Vec<f64>,
     /// Per element, `(G 1)_i` (self term included).
@@ -382,8 +369,7 @@ impl BlockOperator {
                 self_term[tree.element[a as usize] as usize] = g[l];
             }
         }
-        let order = tree.leaf_order();
-        let mut op = BlockOperator { tree, blocks, g, share, members, order, weight, row_sum: vec![], self_term };
+        let mut op = BlockOperator { tree, blocks, g, share, members, weight, row_sum: vec![], self_term };
         let ones = vec![1.0; op.weight.len()];
         let mut rs = vec![0.0; op.weight.len()];
         op.apply(&ones, &mut rs);
@@ -398,10 +384,9 @@ impl BlockOperator {
 
     /// `y = G x` over all elements.
     pub fn apply(&self, x: &[f64], y: &mut [f64]) {
-        let t = &self.tree;
         let n = self.n();
         // In leaf order, so that every node's members are contiguous.
-        let xs: Vec<f64> = self.order.iter().map(|&e| x[e as usize]).collect();
+        let xs: Vec<f64> = self.members.order.iter().map(|&e| x[e as usize]).collect();
         let mut ys = vec![0.0; n];
         let r = &self.members.ranges;
         for (k, &[a, b]) in self.blocks.iter().enumerate() {
@@ -428,8 +413,7 @@ impl BlockOperator {
                 *yv += g * s * xa;
             }
         }
-        let _ = t;
-        for (p, &e) in self.order.iter().enumerate() {
+        for (p, &e) in self.members.order.iter().enumerate() {
             y[e as usize] = ys[p];
         }
     }
@@ -444,11 +428,6 @@ impl BlockOperator {
         for i in 0..y.len() {
             y[i] = self.row_sum[i] * d[i] - y[i];
         }
-    }
-
-    /// Bytes held.
-    pub fn bytes(&self) -> u64 {
-        (self.g.len() * 16 + self.share.len() * 8 + self.weight.len() * 40 + self.tree.len() * 28) as u64
     }
 }
 
@@ -469,7 +448,7 @@ mod tests {
         assert_eq!(t.parent, vec![NONE, 0, 1, 1, 0, 4, 4]);
         assert_eq!(t.leaf, vec![2, 3, 5, 6]);
         assert_eq!(t.ranges()[4], (2, 2));
-        assert_eq!(t.leaf_order(), vec![0, 1, 2, 3]);
+        assert_eq!(Members::new(&t, &[]).order, vec![0, 1, 2, 3]);
         assert!(Tree::new(4, vec![[1, 4]; 7], vec![NONE; 7]).is_err());
         assert!(Tree::new(2, vec![[1, 2], [NONE, NONE], [NONE, NONE]], vec![NONE, 0, 0]).is_err());
         assert!(Tree::new(2, vec![[2, 1], [NONE, NONE], [NONE, NONE]], vec![NONE, 0, 1]).is_ok());

@@ -610,7 +610,7 @@ pub fn block_g(h: &HierRows, tree: &Tree, blocks: &[[u32; 2]], mi: usize) -> Vec
 pub fn shares_in_place(h: &mut HierRows, tree: &Tree, blocks: &[[u32; 2]]) {
     let mem = zonal_core::hierarchy::MemberIndex::new(tree, blocks);
     let ne = mem.entries();
-    let order = tree.leaf_order();
+    let order = &mem.order;
     for mi in 0..h.matrices {
         let unit = h.unit[mi];
         let mut members = std::mem::take(&mut h.members);

@@ -71,22 +71,10 @@ fn same_layout(a: &Image, b: &Image, what: &str) -> Result<()> {
     Ok(())
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
 
-/// `x` rounded to 4 significant digits (JSON stays readable; null if not finite).
+/// `x` rounded to 4 significant digits (null if not finite).
 fn r4(x: f64) -> Value {
-    if !x.is_finite() {
-        return Value::Null;
-    }
-    if x == 0.0 {
-        return json!(0.0);
-    }
-    let k = 3 - x.abs().log10().floor() as i32;
-    let f = 10f64.powi(k);
-    json!((x * f).round() / f)
+    json!(zonal_cli::round4(x))
 }
 
 fn line(kind: &str, scene: &str, mut v: Value) {
@@ -194,7 +182,7 @@ fn main() -> Result<()> {
         let t = tools.run("zonal-reference", &["--scene", p(&sc)?, "--elements", p(&el)?, "--images", p(&out)?, "--cameras", p(&f0)?, "--spp", &spp.to_string(), "--seed", &seed.to_string()])?;
         Ok((t, out))
     };
-    let startup_2spp = median((0..STARTUP_RUNS).map(|k| reference(2, 1000 + k as u32, &format!("2spp-{k}")).map(|r| r.0)).collect::<Result<Vec<_>>>()?);
+    let startup_2spp = zonal_cli::median((0..STARTUP_RUNS).map(|k| reference(2, 1000 + k as u32, &format!("2spp-{k}")).map(|r| r.0)).collect::<Result<Vec<_>>>()?);
     let mut runs = vec![];
     for (spp, seed) in [(n0, 11), (4 * n0, 12)] {
         let (t, out) = reference(spp, seed, &format!("{spp}spp"))?;

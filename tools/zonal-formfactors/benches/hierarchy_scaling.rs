@@ -59,28 +59,10 @@ fn children_cpu_seconds() -> f64 {
     (tick(13) + tick(14)) / 100.0
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
 
-/// `x` rounded to 4 significant digits (JSON stays readable; null if not finite).
+/// `x` rounded to 4 significant digits (null if not finite).
 fn r4(x: f64) -> Value {
-    if !x.is_finite() {
-        return Value::Null;
-    }
-    if x == 0.0 {
-        return json!(0.0);
-    }
-    let k = 3 - x.abs().log10().floor() as i32;
-    if k >= 0 {
-        let f = 10f64.powi(k);
-        json!((x * f).round() / f)
-    } else {
-        // Large values: integers (no 207799999.99999997).
-        let f = 10f64.powi(-k);
-        json!(((x / f).round() * f) as i64)
-    }
+    json!(zonal_cli::round4(x))
 }
 
 fn line(kind: &str, scene: &str, mut v: Value) {
@@ -257,9 +239,9 @@ fn main() -> Result<()> {
             n: patches + zones,
             patches,
             zones,
-            ff_s: median(ff_s),
-            ff_wall_s: median(ff_wall),
-            ff_cpu_s: median(ff_cpu),
+            ff_s: zonal_cli::median(ff_s),
+            ff_wall_s: zonal_cli::median(ff_wall),
+            ff_cpu_s: zonal_cli::median(ff_cpu),
             ff_rss: ff_rss as f64,
             estimate_s: f.fields.estimate_seconds,
             build_s: h.hierarchy_build_seconds,
@@ -271,7 +253,7 @@ fn main() -> Result<()> {
             near_blocks: h.near_blocks,
             member_entries: h.member_entries,
             depth: h.depth,
-            solve_s: median(solve_s),
+            solve_s: zonal_cli::median(solve_s),
             solve_rss: solve_rss as f64,
             solve_iterations: sv.fields.iterations,
         };

@@ -154,7 +154,11 @@ struct Estimate {
 fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], mut hier: Hierarchy, mut f: HierRows, s: &Settings, shard: bool, dense: u64, mut report: Report, est: Estimate, t0: std::time::Instant) -> Result<()> {
     let m = f.matrices;
     let all_blocks = hier.blocks.len();
-    if !shard {
+    // What the file stores per block and per far-block member: a shard its integer sums, a
+    // complete file the combined G per block [M, L] and the members' shares [M, E].
+    let (values, members) = if shard {
+        (std::mem::take(&mut f.sums), std::mem::take(&mut f.members))
+    } else {
         // Blocks that received nothing (parts of one plane, pairs that see nothing) are dropped.
         let l = hier.blocks.len();
         let g: Vec<Vec<f64>> = (0..m).map(|mi| hierarchy::block_g(&f, &hier.tree, &hier.blocks, mi)).collect();
@@ -185,40 +189,19 @@ fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], mu
             kept_shares
         };
         drop(old);
+        f.members = vec![];
         let mut it = keep.iter();
         hier.blocks.retain(|_| *it.next().unwrap_or(&false));
-        f.sums = values; // from here on: G per block, [M, L]
-        f.members = shares; // and the members' shares, [M, E]
         report.left_out(format!("{} blocks that exchange nothing", l - kept), "no ray joined their clusters (parts of one plane, or hidden from each other)");
-    }
+        (values, shares)
+    };
     let l = hier.blocks.len();
     let n = f.patches + f.zones;
     let per_block = if shard { 8 + 16 * m } else { 8 + 8 * m };
-    let entries = f.members.len() / (m.max(1) * if shard { 2 } else { 1 });
-    let bytes = (hier.tree.len() * 12 + l * per_block + 16 * m * f.rows.len() + f.members.len() * 8) as u64;
-    let (mut sq, mut sum, mut count, mut max) = (0.0, 0.0, 0usize, 0.0f64);
-    if !shard {
-        // The estimated error: how unevenly each element's rows come out when the blocks share
-        // their exchange by weight (0 for dense rows of the same rays).
-        let blocks: Vec<[u32; 2]> = hier.blocks.clone();
-        for mi in 0..m {
-            let g = f.sums[mi * l..(mi + 1) * l].to_vec();
-            let w = f.weight[mi * n..(mi + 1) * n].to_vec();
-            let ne = f.members.len() / m.max(1);
-            let rs = zonal_core::hierarchy::row_sums(&hier.tree, &blocks, &g, &f.members[mi * ne..(mi + 1) * ne]);
-            for i in 0..n {
-                let wi = w[i];
-                if wi > 0.0 {
-                    let d = (rs[i] + f.escape[mi * n + i] - wi) / wi;
-                    sq += d * d;
-                    sum += d.abs();
-                    count += 1;
-                    max = max.max(d.abs());
-                }
-            }
-        }
-    }
-    let mean = |x: f64| if count > 0 { x / count as f64 } else { 0.0 };
+    let entries = members.len() / (m.max(1) * if shard { 2 } else { 1 });
+    let bytes = (hier.tree.len() * 12 + l * per_block + 16 * m * f.rows.len() + members.len() * 8) as u64;
+    let defect = (!shard).then(|| sharing_defect(&hier, &values, &members, &f.weight, &f.escape, m, n));
+    let (max, mean, rms) = defect.unwrap_or((0.0, 0.0, 0.0));
     let st = &est.stats;
     report.fields(&FormFactorsReport {
         method: "rays".into(),
@@ -236,7 +219,7 @@ fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], mu
         row_end: est.rows.end as u64,
         shard,
         smoothing: None,
-        factors: FactorsSummary { row_sum_defect_max: max, row_sum_defect_mean: mean(sum), matrices: m as u64, patches: f.patches as u64, zones: f.zones as u64 },
+        factors: FactorsSummary { row_sum_defect_max: max, row_sum_defect_mean: mean, matrices: m as u64, patches: f.patches as u64, zones: f.zones as u64 },
         hierarchy: Some(HierarchyReport {
             exchange: "hierarchical".into(),
             link_ratio: s.link_ratio,
@@ -253,7 +236,7 @@ fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], mu
             factors_bytes: bytes,
             dense_bytes: dense,
             hierarchy_build_seconds: est.build_seconds,
-            row_sum_defect_rms: (!shard).then(|| mean(sq).sqrt()),
+            row_sum_defect_rms: defect.map(|_| rms),
             merged_shards: est.merged_shards,
         }),
     });
@@ -268,12 +251,35 @@ fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], mu
         elements_geometry_hash: geometry_hash.to_string(),
     };
     let hi = HierInfo { nodes: hier.tree.len() as u64, blocks: l as u64, members: entries as u64, unit: f.unit.clone(), link_ratio: s.link_ratio, link_tolerance: s.link_tolerance, cluster_cone_deg: s.cluster_cone_deg };
-    let data = HierData { tree_child: hier.tree.child.as_flattened(), tree_element: &hier.tree.element, blocks: hier.blocks.as_flattened(), values: &f.sums, complete: !shard, members: &f.members };
+    let data = HierData { tree_child: hier.tree.child.as_flattened(), tree_element: &hier.tree.element, blocks: hier.blocks.as_flattened(), values: &values, complete: !shard, members: &members };
     zonal_format::factors::write_hierarchical(out, &zonal_cli::writer(TOOL), hash, bands, &info, Some(&settings_json(s)), &hi, data, &f.weight, &f.escape)?;
     let seconds = t0.elapsed().as_secs_f64();
     report.write(out, seconds).with_context(|| format!("{}: cannot write the report", out.display()))?;
     log::info!("{}: hierarchical, rows {}..{} of {} patches + {} zones, {l} blocks ({:.1} per element), {} instead of {} dense, {seconds:.2} s", out.display(), f.rows.start, f.rows.end, f.patches, f.zones, l as f64 / n.max(1) as f64, human(bytes), human(dense));
     Ok(())
+}
+
+/// The estimated error of sharing the blocks (complete files): over rows with weight > 0, how far
+/// `sum_j G_ij + escape_i` is from `weight_i` (0 for dense rows of the same rays), as
+/// `(max, mean, rms)` of the relative defect over every matrix.
+fn sharing_defect(hier: &Hierarchy, g: &[f64], shares: &[f64], weight: &[f64], escape: &[f64], m: usize, n: usize) -> (f64, f64, f64) {
+    let (l, ne) = (hier.blocks.len(), shares.len() / m.max(1));
+    let (mut sq, mut sum, mut count, mut max) = (0.0, 0.0, 0usize, 0.0f64);
+    for mi in 0..m {
+        let rs = zonal_core::hierarchy::row_sums(&hier.tree, &hier.blocks, &g[mi * l..(mi + 1) * l], &shares[mi * ne..(mi + 1) * ne]);
+        for i in 0..n {
+            let wi = weight[mi * n + i];
+            if wi > 0.0 {
+                let d = ((rs[i] + escape[mi * n + i] - wi) / wi).abs();
+                sq += d * d;
+                sum += d;
+                count += 1;
+                max = max.max(d);
+            }
+        }
+    }
+    let c = count.max(1) as f64;
+    (max, sum / c, (sq / c).sqrt())
 }
 
 /// The tree and blocks of an opened hierarchical file, checked.
