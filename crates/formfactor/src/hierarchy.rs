@@ -15,7 +15,7 @@
 //!   they are the same whatever the thread count, the order or the row shards; a block's exchange
 //!   area is the mean of its two directions, `G_ab = (D_ab + D_ba) / 2`: symmetric by construction.
 
-use crate::transport::{row_weights, Scratch, Transport};
+use crate::transport::{row_weights, Scratch, Shortcut, Span, Transport};
 use crate::{Error, Settings, Stats};
 use rayon::prelude::*;
 use std::collections::HashMap;
@@ -23,7 +23,7 @@ use std::hash::{BuildHasherDefault, Hasher};
 use std::ops::Range;
 use std::sync::atomic::{AtomicU64, Ordering};
 use zonal_core::hierarchy::{Tree, NONE};
-use zonal_core::{DVec3, Elements};
+use zonal_core::{DVec3, Elements, Ray, ZoneGrid};
 
 /// Sums are integers of `total weight / 2^52`, exact in f64 and in any order.
 pub const UNITS: f64 = 4503599627370496.0; // 2^52
@@ -172,7 +172,19 @@ impl Ctx<'_> {
         let c = &self.center;
         let mid = n / 2;
         items.select_nth_unstable_by(mid, |&a, &b| c[a as usize][ax].total_cmp(&c[b as usize][ax]).then(a.cmp(&b)));
-        mid
+        if class != Class::Zones {
+            return mid;
+        }
+        // Zones split between two layers of cells, never inside one, so that every node's box
+        // holds no cell of another node (a full box of uniform medium is one span for the rays):
+        // the layer of the median goes to the side that leaves the halves nearer equal.
+        let v = c[items[mid] as usize][ax];
+        let below = items.iter().filter(|&&i| c[i as usize][ax] < v).count();
+        let upto = items.iter().filter(|&&i| c[i as usize][ax] <= v).count();
+        let k = if below > 0 && (upto == n || mid - below <= upto - mid) { below } else { upto };
+        let cut = |i: u32| if k == below { c[i as usize][ax] >= v } else { c[i as usize][ax] > v };
+        items.sort_unstable_by_key(|&i| (cut(i), i));
+        k
     }
 }
 
@@ -344,6 +356,243 @@ pub struct HierRows {
     pub unplaced: u64,
 }
 
+/// The tree's spans of uniform medium: per node of zones, the index box of its cells and whether
+/// every cell in that box is one of its zones, all with one Kt in every matrix (to
+/// [`SPAN_TAU`] over the box's diagonal). A ray crosses such a node's box in one step
+/// (`tau (1 - exp(-Kt l))` over the whole chord, what the cells one by one sum to), so that in a
+/// homogeneous medium the rays' cost no longer grows with the number of cells they cross.
+/// The largest spread of optical depth over a span's box (`(Kt_max - Kt_min)` times its
+/// diagonal): the relative error a span may make in any transmittance (voxelized media carry
+/// rounding differences of about 1e-15 relative between cells of one density).
+const SPAN_TAU: f64 = 1e-9;
+
+struct Uniform {
+    lo: Vec<[u32; 3]>,
+    hi: Vec<[u32; 3]>,
+    /// Per node: whether it is uniform.
+    uniform: Vec<bool>,
+    /// Per element: the highest uniform node above its leaf (its leaf itself for a zone without
+    /// a larger uniform node; `NONE` for a patch).
+    top: Vec<u32>,
+    /// Per node: its depth (the root 0).
+    depth: Vec<u32>,
+    /// Per node: whether a uniform node with children lies under it (or is it), so that rays
+    /// may cross its cells in a span and no landing member can be told apart.
+    spans: Vec<bool>,
+}
+
+impl Uniform {
+    fn new(e: &Elements, tree: &Tree, kt: &[f64], m: usize) -> Uniform {
+        let (nn, p) = (tree.len(), e.patch_count());
+        let (mut lo, mut hi) = (vec![[u32::MAX; 3]; nn], vec![[0u32; 3]; nn]);
+        let (mut zones, mut count) = (vec![false; nn], vec![0u64; nn]);
+        // Per node and matrix: the smallest and largest Kt of its zones.
+        let (mut kmin, mut kmax) = (vec![f64::INFINITY; nn * m], vec![0.0f64; nn * m]);
+        let Some(grid) = e.grid else {
+            return Uniform { lo, hi, uniform: vec![false; nn], top: vec![NONE; tree.leaf.len()], depth: vec![0; nn], spans: vec![false; nn] };
+        };
+        // Children follow their parent in preorder: the reverse order sees them first.
+        for a in (0..nn).rev() {
+            let [c0, c1] = tree.child[a];
+            if c0 == NONE {
+                let el = tree.element[a] as usize;
+                if el >= p {
+                    let c = grid.coords(e.zone_cell[el - p]);
+                    (lo[a], hi[a], zones[a], count[a]) = (c, c, true, 1);
+                    for mi in 0..m {
+                        (kmin[a * m + mi], kmax[a * m + mi]) = (kt[(el - p) * m + mi], kt[(el - p) * m + mi]);
+                    }
+                }
+                continue;
+            }
+            let (c0, c1) = (c0 as usize, c1 as usize);
+            zones[a] = zones[c0] && zones[c1];
+            if !zones[a] {
+                continue;
+            }
+            for x in 0..3 {
+                lo[a][x] = lo[c0][x].min(lo[c1][x]);
+                hi[a][x] = hi[c0][x].max(hi[c1][x]);
+            }
+            count[a] = count[c0] + count[c1];
+            for mi in 0..m {
+                kmin[a * m + mi] = kmin[c0 * m + mi].min(kmin[c1 * m + mi]);
+                kmax[a * m + mi] = kmax[c0 * m + mi].max(kmax[c1 * m + mi]);
+            }
+        }
+        let volume = |a: usize| (0..3).map(|x| (hi[a][x] - lo[a][x] + 1) as u64).product::<u64>();
+        let diagonal = |a: usize| (0..3).map(|x| ((hi[a][x] - lo[a][x] + 1) as f64 * grid.cell[x]).powi(2)).sum::<f64>().sqrt();
+        let same_kt = |a: usize| (0..m).all(|mi| (kmax[a * m + mi] - kmin[a * m + mi]) * diagonal(a) <= SPAN_TAU);
+        let uniform: Vec<bool> = (0..nn).map(|a| zones[a] && count[a] == volume(a) && same_kt(a)).collect();
+        let (mut top_node, mut depth) = (vec![NONE; nn], vec![0u32; nn]);
+        for a in 0..nn {
+            let up = tree.parent[a];
+            if up != NONE {
+                depth[a] = depth[up as usize] + 1;
+            }
+            if uniform[a] {
+                top_node[a] = if up != NONE && uniform[up as usize] { top_node[up as usize] } else { a as u32 };
+            }
+        }
+        let mut spans = vec![false; nn];
+        for a in (0..nn).rev() {
+            let [c0, c1] = tree.child[a];
+            spans[a] = c0 != NONE && (uniform[a] || spans[c0 as usize] || spans[c1 as usize]);
+        }
+        let top = tree.leaf.iter().map(|&l| top_node[l as usize]).collect();
+        Uniform { lo, hi, uniform, top, depth, spans }
+    }
+
+    /// Whether any span exists.
+    fn any(&self) -> bool {
+        self.spans.first().copied().unwrap_or(false)
+    }
+}
+
+/// Row `i`'s shortcut: a zone inside a uniform node that is, or lies inside, the other side of
+/// one of the row's far blocks is crossed to the end of that node's box in one step, its
+/// absorption added to the block (and to the row's own member entry, after the row). The
+/// member it lands on, which the cells one by one would have told, is sampled instead: one point
+/// of the chord, drawn with the absorption's own density `Kt exp(-Kt s)`, receives the span's
+/// deposit as its zone's landing estimate, which is so unbiased for every zone of the span;
+/// [`LANDING_POINTS`] such points, stratified, share it.
+struct RowCut<'a> {
+    tree: &'a Tree,
+    u: &'a Uniform,
+    grid: &'a ZoneGrid,
+    e: &'a Elements,
+    /// Kt per zone and matrix, `[zone * m + matrix]`.
+    kt: &'a [f64],
+    /// The row's blocks by their other side: `2 block + side`.
+    map: &'a NodeMap<u32>,
+    /// The row's deposits per block: slot of `2 block + side`, then `[slot * m + matrix]`.
+    slot: &'a mut NodeMap<usize>,
+    acc: &'a mut Vec<(u32, f64)>,
+    /// The row's weight per matrix (m^2): deposits are fractions of it.
+    weight: &'a [f64],
+    mem: &'a zonal_core::hierarchy::MemberIndex<'a>,
+    /// The row's sampled landings, added to the landing sums after the row.
+    land: &'a mut Landings,
+    m: usize,
+    /// The random stream of the row's landing points: its seed and the spans drawn so far.
+    stream: u64,
+    drawn: u64,
+    /// The span last given: its slot, block (`2 block + side`), ray, start, length, start zone and node.
+    current: usize,
+    blk: u32,
+    ray: Ray,
+    t: f64,
+    len: f64,
+    zone: usize,
+    node: usize,
+    draw: f64,
+}
+
+/// A row's sampled landings per element (`[matrix * n + element]`, weighted m^2), each element
+/// listed once with the row's block (`2 block + side`) that holds it.
+struct Landings {
+    acc: Vec<f64>,
+    seen: Vec<bool>,
+    touched: Vec<(u32, u32)>,
+}
+
+impl Landings {
+    fn new(m: usize, n: usize) -> Landings {
+        Landings { acc: vec![0.0; m * n], seen: vec![false; n], touched: vec![] }
+    }
+    fn add(&mut self, j: usize, blk: u32, mi: usize, amount: f64) {
+        if !self.seen[j] {
+            self.seen[j] = true;
+            self.touched.push((j as u32, blk));
+        }
+        let n = self.seen.len();
+        self.acc[mi * n + j] += amount;
+    }
+}
+
+/// Landing points drawn per span and matrix (stratified over the absorption's distribution).
+const LANDING_POINTS: usize = 4;
+
+/// SplitMix64's output function: a well-mixed 64-bit value of `x`.
+fn mix(mut x: u64) -> u64 {
+    x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    x ^ (x >> 31)
+}
+
+impl Shortcut for RowCut<'_> {
+    fn span(&mut self, ray: &Ray, zone: usize, t: f64, t_end: f64) -> Option<Span> {
+        let (tree, u) = (self.tree, self.u);
+        let leaf = tree.leaf[zone];
+        let top = u.top[zone];
+        if top == leaf || top == NONE {
+            return None;
+        }
+        // The far block holding (row, zone): the nearest ancestor of the zone in the row's map.
+        let mut b = leaf;
+        let blk = loop {
+            if let Some(&x) = self.map.get(&b) {
+                break x;
+            }
+            b = tree.parent[b as usize];
+            if b == NONE {
+                return None;
+            }
+        };
+        if b == leaf {
+            return None; // a near pair: cell by cell
+        }
+        // The smaller of the block's side and the uniform node (both above the zone's leaf).
+        let node = if u.depth[b as usize] >= u.depth[top as usize] { b } else { top } as usize;
+        if !u.uniform[node] {
+            return None;
+        }
+        let (o, c) = (DVec3::from(self.grid.origin), DVec3::from(self.grid.cell));
+        let corner = |k: [u32; 3], add: u32| o + c * DVec3::new((k[0] + add) as f64, (k[1] + add) as f64, (k[2] + add) as f64);
+        let (_, t_out) = zonal_core::geom::ray_box(ray, corner(u.lo[node], 0), corner(u.hi[node], 1), t, t_end)?;
+        if t_out <= t {
+            return None;
+        }
+        let m = self.m;
+        let acc = &mut *self.acc;
+        self.current = *self.slot.entry(blk).or_insert_with(|| {
+            acc.extend((0..m).map(|_| (blk, 0.0)));
+            acc.len() / m - 1
+        });
+        self.drawn += 1;
+        let r = mix(self.stream ^ mix(self.drawn));
+        (self.blk, self.ray, self.t, self.len, self.zone, self.node) = (blk, *ray, t, t_out - t, zone - self.e.patch_count(), node);
+        self.draw = (r >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
+        Some(Span { t_out, lo: u.lo[node], hi: u.hi[node] })
+    }
+
+    fn deposit(&mut self, mi: usize, amount: f64) {
+        let amount = self.weight[mi] * amount;
+        self.acc[self.current * self.m + mi].1 += amount;
+        let (k_blk, side) = (self.blk / 2, 1 - self.blk % 2);
+        if self.mem.side(k_blk as usize, side as usize).is_none() {
+            return;
+        }
+        // LANDING_POINTS stratified landing points: distances s into the chord with density
+        // Kt exp(-Kt s) / (1 - exp(-Kt L)), each receiving its part of the deposit.
+        let kt = self.kt[self.zone * self.m + mi];
+        let (lo, hi) = (self.u.lo[self.node], self.u.hi[self.node]);
+        let part = amount / LANDING_POINTS as f64;
+        let absorbed = (-kt * self.len).exp_m1();
+        for k in 0..LANDING_POINTS {
+            let v = (k as f64 + self.draw) / LANDING_POINTS as f64;
+            let s = if kt > 0.0 { -(v * absorbed).ln_1p() / kt } else { v * self.len };
+            let q = (self.ray.at(self.t + s.clamp(0.0, self.len)) - DVec3::from(self.grid.origin)) / DVec3::from(self.grid.cell);
+            let cell: [u32; 3] = std::array::from_fn(|a| (q[a].floor().max(0.0) as u32).clamp(lo[a], hi[a]));
+            let z = self.e.cell_zone[self.grid.linear(cell[0], cell[1], cell[2]) as usize];
+            if z == zonal_core::VACUUM {
+                continue; // not in a full box (cannot happen)
+            }
+            self.land.add(self.e.patch_count() + z as usize, self.blk, mi, part);
+        }
+    }
+}
+
 /// The units of each matrix's sums: its elements' total weight / 2^52.
 pub fn units(e: &Elements, kts: &[Vec<f64>]) -> Vec<f64> {
     let area: f64 = e.patch_area.iter().sum();
@@ -362,6 +611,11 @@ pub fn units(e: &Elements, kts: &[Vec<f64>]) -> Vec<f64> {
 /// Estimates rows `rows` into the blocks of `h` (see the module documentation). `progress` is
 /// called with the number of rows finished since its last call.
 pub fn estimate(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>, progress: &(dyn Fn(u64) + Sync)) -> (HierRows, Stats) {
+    estimate_with(e, st, h, rows, progress, true)
+}
+
+/// [`estimate`], crossing spans of uniform medium in one step only when `spans`.
+fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>, progress: &(dyn Fn(u64) + Sync), spans: bool) -> (HierRows, Stats) {
     let t0 = std::time::Instant::now();
     let (t, band_matrix) = Transport::new(e);
     let (m, n) = (t.m, t.n);
@@ -373,6 +627,8 @@ pub fn estimate(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>, 
     let tree = &h.tree;
     let mem = zonal_core::hierarchy::MemberIndex::new(tree, &h.blocks);
     let ne = mem.entries();
+    let uniform = if spans { Uniform::new(e, tree, &t.kt, m) } else { Uniform::new(&Elements::default(), tree, &[], m) };
+    let grid = e.grid;
     let members: Vec<AtomicU64> = (0..m * ne * 2).map(|_| AtomicU64::new(0)).collect();
     let add = |a: &AtomicU64, amount: f64, unit: f64| {
         let q = (amount / unit).round();
@@ -385,6 +641,7 @@ pub fn estimate(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>, 
         map: NodeMap<u32>,
         row: NodeMap<usize>,
         acc: Vec<(u32, f64)>,
+        land: Landings,
     }
     // Per row: weights, escapes (per matrix), rays, grid steps, variance sum.
     type RowOut = (Vec<f64>, Vec<f64>, u64, u64, f64);
@@ -392,14 +649,8 @@ pub fn estimate(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>, 
         .clone()
         .into_par_iter()
         .map_init(
-            || Work { s: Scratch::tracking(m, n), map: NodeMap::default(), row: NodeMap::default(), acc: vec![] },
+            || Work { s: Scratch::tracking(m, n), map: NodeMap::default(), row: NodeMap::default(), acc: vec![], land: Landings::new(if uniform.any() { m } else { 0 }, if uniform.any() { n } else { 0 }) },
             |wk, i| {
-                let s = &mut wk.s;
-                s.clear_tracked();
-                s.rays = 0;
-                s.steps = 0;
-                crate::rays::shoot_row(&t, st, i, s);
-                let w = row_weights(&t, i);
                 // The blocks of row i: every ancestor's blocks, by their other side.
                 wk.map.clear();
                 let mut a = tree.leaf[i];
@@ -417,6 +668,19 @@ pub fn estimate(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>, 
                 }
                 wk.row.clear();
                 wk.acc.clear();
+                let s = &mut wk.s;
+                s.clear_tracked();
+                s.rays = 0;
+                s.steps = 0;
+                let w = row_weights(&t, i);
+                match (&grid, uniform.any()) {
+                    (Some(grid), true) => {
+                        let stream = mix(st.seed ^ mix(i as u64 ^ 0x5350_414e)); // "SPAN"
+                        let mut cut = RowCut { tree, u: &uniform, grid, e, kt: &t.kt, map: &wk.map, slot: &mut wk.row, acc: &mut wk.acc, weight: &w, mem: &mem, land: &mut wk.land, m, stream, drawn: 0, current: 0, blk: 0, ray: Ray::new(DVec3::ZERO, DVec3::X), t: 0.0, len: 0.0, zone: 0, node: 0, draw: 0.0 };
+                        crate::rays::shoot_row(&t, st, i, s, &mut cut);
+                    }
+                    _ => crate::rays::shoot_row(&t, st, i, s, &mut crate::transport::NoShortcut),
+                }
                 let mut var = 0.0;
                 let mut lost = 0u64;
                 for &j in &s.touched {
@@ -459,6 +723,16 @@ pub fn estimate(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>, 
                         add(&members[(mi * ne + x) * 2], amount, unit[mi]);
                     }
                 }
+                // The spans' sampled landings on the members of the other side.
+                for &(j, blk) in &wk.land.touched {
+                    let j = j as usize;
+                    wk.land.seen[j] = false;
+                    let Some(x) = mem.entry(blk / 2, 1 - blk % 2, j) else { continue };
+                    for mi in 0..m {
+                        add(&members[(mi * ne + x) * 2 + 1], std::mem::take(&mut wk.land.acc[mi * n + j]), unit[mi]);
+                    }
+                }
+                wk.land.touched.clear();
                 if lost > 0 {
                     unplaced.fetch_add(lost, Ordering::Relaxed);
                 }
@@ -650,4 +924,52 @@ pub fn shares_in_place(h: &mut HierRows, tree: &Tree, blocks: &[[u32; 2]]) {
     }
     h.members.truncate(h.matrices * ne);
     h.members.shrink_to_fit();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::validation::Builder;
+
+    /// A closed unit box of 6 x 6 patches a side filled with 8^3 zones of one Kt (with the
+    /// rounding noise voxelized media carry), and its hierarchy.
+    fn fog() -> (Elements, Settings, Hierarchy) {
+        let mut b = Builder::new(1);
+        b.closed_box(1.0, 6);
+        b.medium(ZoneGrid { origin: [0.0; 3], cell: [0.125; 3], dims: [8, 8, 8] }, &[1.5]);
+        for (k, kt) in b.e.zone_kt.iter_mut().enumerate() {
+            *kt *= 1.0 + 1e-15 * (k % 3) as f64;
+        }
+        let s = Settings { rays_per_element: 64, ..Settings::default() };
+        let h = build(&b.e, &s, usize::MAX).expect("hierarchy");
+        (b.e, s, h)
+    }
+
+    #[test]
+    fn spans_give_the_cells_block_sums_in_fewer_steps() {
+        let (e, s, h) = fog();
+        let n = e.element_count();
+        let (with, st_with) = estimate_with(&e, &s, &h, 0..n, &|_| {}, true);
+        let (without, st_without) = estimate_with(&e, &s, &h, 0..n, &|_| {}, false);
+        let u = Uniform::new(&e, &h.tree, &Transport::new(&e).0.kt, 1);
+        assert!(u.any(), "the fog is one uniform medium: spans expected");
+        // Rounding only: every row's block deposits are rounded to integer units once per row.
+        let total: f64 = without.sums.iter().sum();
+        let diff: f64 = with.sums.iter().zip(&without.sums).map(|(a, b)| (a - b).abs()).sum();
+        assert!(diff <= 1e-9 * total, "block sums differ by {diff} of {total}");
+        for (x, (a, b)) in with.members.iter().zip(&without.members).enumerate().step_by(2) {
+            assert!((a - b).abs() <= 1e-9 * total, "own estimate of member entry {}: {a} against {b}", x / 2);
+        }
+        // Landings are sampled, but each span's deposit lands whole on its side's members.
+        let mem = zonal_core::hierarchy::MemberIndex::new(&h.tree, &h.blocks);
+        for k in 0..h.blocks.len() {
+            for side in 0..2 {
+                let Some(r) = mem.side(k, side) else { continue };
+                let land = |f: &HierRows| r.clone().map(|x| f.members[2 * x + 1]).sum::<f64>();
+                assert!((land(&with) - land(&without)).abs() <= 1e-9 * total + 8.0 * r.len() as f64 * n as f64, "block {k} side {side}");
+            }
+        }
+        assert_eq!(with.weight, without.weight);
+        assert!(st_with.grid_steps < st_without.grid_steps, "{} steps with spans, {} without", st_with.grid_steps, st_without.grid_steps);
+    }
 }

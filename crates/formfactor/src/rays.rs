@@ -20,13 +20,14 @@
 //! zero, the walk stops) keeps full relative precision in every deposit.
 
 use crate::sampling::{cosine_direction, sphere_direction, PatchSampler, RowSampler};
-use crate::transport::{drive_rows, row_weights, RowCounts, Scratch, Transport};
+use crate::transport::{drive_rows, row_weights, NoShortcut, RowCounts, Scratch, Shortcut, Transport};
 use crate::{assemble, RawRows, Settings, Stats};
 use std::ops::Range;
 use zonal_core::{DVec3, Elements, Ray};
 
-/// Shoots row `i`'s rays into `s` (fractions of the ray count).
-pub(crate) fn shoot_row(t: &Transport, st: &Settings, i: usize, s: &mut Scratch) {
+/// Shoots row `i`'s rays into `s` (fractions of the ray count), the spans of uniform medium
+/// `cut` gives crossed in one step ([`Transport::carry_with`]).
+pub(crate) fn shoot_row(t: &Transport, st: &Settings, i: usize, s: &mut Scratch, cut: &mut impl Shortcut) {
     let nr = st.rays_per_element;
     let smp = RowSampler::new(st.seed, i as u64);
     let w = 1.0 / nr as f64;
@@ -37,7 +38,7 @@ pub(crate) fn shoot_row(t: &Transport, st: &Settings, i: usize, s: &mut Scratch)
         for r in 0..nr {
             let o = ps.point(smp.position(r, 0), smp.position(r, 1));
             let d = cosine_direction(nrm, smp.direction(r, 0), smp.direction(r, 1));
-            t.carry(&Ray::new(o, d), i as u32, w, true, s);
+            t.carry_with(&Ray::new(o, d), i as u32, w, true, s, cut);
         }
     } else {
         let k = i - t.p;
@@ -48,7 +49,7 @@ pub(crate) fn shoot_row(t: &Transport, st: &Settings, i: usize, s: &mut Scratch)
         for r in 0..nr {
             let o = lo + size * DVec3::new(smp.position(r, 0), smp.position(r, 1), smp.position(r, 2));
             let d = sphere_direction(smp.direction(r, 0), smp.direction(r, 1));
-            t.carry(&Ray::new(o, d), u32::MAX, w, true, s);
+            t.carry_with(&Ray::new(o, d), u32::MAX, w, true, s, cut);
         }
     }
 }
@@ -67,7 +68,7 @@ pub(crate) fn estimate(e: &Elements, st: &Settings, rows: Range<usize>, progress
             s.clear();
             s.rays = 0;
             s.steps = 0;
-            shoot_row(&t, st, i, s);
+            shoot_row(&t, st, i, s, &mut NoShortcut);
             let w = row_weights(&t, i);
             let mut var = 0.0;
             for mi in 0..m {

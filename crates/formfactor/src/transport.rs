@@ -105,6 +105,14 @@ impl<'a> Transport<'a> {
     /// Carries one ray of weight `w`: deposits in the zones crossed (when `deposit_zones`), on
     /// the front of the patch hit, else into the escape. Returns the hit.
     pub fn carry(&self, ray: &Ray, skip: u32, w: f64, deposit_zones: bool, s: &mut Scratch) -> Option<Hit> {
+        self.carry_with(ray, skip, w, deposit_zones, s, &mut NoShortcut)
+    }
+
+    /// [`Transport::carry`] that lets `cut` take the ray across a span of uniform medium in one
+    /// step: where [`Shortcut::span`] gives one, the ray's absorption over it (the same
+    /// telescoped sum `tau (1 - exp(-Kt l))` the cells would give one by one) goes to
+    /// [`Shortcut::deposit`] instead of the zones, and the walk goes on after the span.
+    pub fn carry_with(&self, ray: &Ray, skip: u32, w: f64, deposit_zones: bool, s: &mut Scratch, cut: &mut impl Shortcut) -> Option<Hit> {
         let (m, n, p) = (self.m, self.n, self.p);
         s.tau.fill(1.0);
         s.rays += 1;
@@ -113,38 +121,67 @@ impl<'a> Transport<'a> {
         if let Some(grid) = &self.grid {
             let cell_zone = &self.e.cell_zone;
             let (tau, acc, steps, seen, touched) = (&mut s.tau, &mut s.acc, &mut s.steps, &mut s.seen, &mut s.touched);
-            grid.walk(ray, 0.0, t_end, |seg| {
-                let z = cell_zone[seg.cell as usize];
-                if z == VACUUM {
-                    return true;
-                }
-                *steps += 1;
-                let len = seg.t1 - seg.t0;
-                let z = z as usize;
-                if deposit_zones {
-                    Scratch::mark(seen, touched, p + z);
-                }
-                let mut alive = false;
-                for mi in 0..m {
-                    let t = tau[mi];
-                    if t == 0.0 {
-                        continue;
+            let (mut t_start, mut skipped): (f64, Option<Span>) = (0.0, None);
+            loop {
+                let mut jumped: Option<Span> = None;
+                grid.walk(ray, t_start, t_end, |seg| {
+                    let z = cell_zone[seg.cell as usize];
+                    if z == VACUUM {
+                        return true;
                     }
-                    // Absorbed fraction t (1 - exp(-Kt l)), without cancellation for small Kt l.
-                    let mut dep = -t * (-self.kt[z * m + mi] * len).exp_m1();
-                    let mut rest = t - dep;
-                    if rest < TAU_CUT {
-                        dep = t;
-                        rest = 0.0;
+                    if let Some(sp) = &skipped {
+                        // The cells of the span just crossed, met again by rounding at its end.
+                        if sp.contains(grid.coords(seg.cell)) {
+                            return true;
+                        }
                     }
-                    if deposit_zones {
-                        acc[mi * n + p + z] += w * dep;
+                    *steps += 1;
+                    let z = z as usize;
+                    let span = cut.span(ray, p + z, seg.t0, t_end);
+                    let len = match &span {
+                        Some(sp) => sp.t_out - seg.t0,
+                        None => seg.t1 - seg.t0,
+                    };
+                    if deposit_zones && span.is_none() {
+                        Scratch::mark(seen, touched, p + z);
                     }
-                    tau[mi] = rest;
-                    alive |= rest > 0.0;
+                    let mut alive = false;
+                    for mi in 0..m {
+                        let t = tau[mi];
+                        if t == 0.0 {
+                            continue;
+                        }
+                        // Absorbed fraction t (1 - exp(-Kt l)), without cancellation for small Kt l.
+                        let mut dep = -t * (-self.kt[z * m + mi] * len).exp_m1();
+                        let mut rest = t - dep;
+                        if rest < TAU_CUT {
+                            dep = t;
+                            rest = 0.0;
+                        }
+                        if deposit_zones {
+                            if span.is_some() {
+                                cut.deposit(mi, w * dep);
+                            } else {
+                                acc[mi * n + p + z] += w * dep;
+                            }
+                        }
+                        tau[mi] = rest;
+                        alive |= rest > 0.0;
+                    }
+                    if alive && span.is_some() {
+                        jumped = span;
+                        return false;
+                    }
+                    alive
+                });
+                match jumped {
+                    Some(sp) => {
+                        t_start = sp.t_out;
+                        skipped = Some(sp);
+                    }
+                    None => break,
                 }
-                alive
-            });
+            }
         }
         match hit {
             Some(h) if h.front => {
@@ -161,6 +198,44 @@ impl<'a> Transport<'a> {
         }
         hit
     }
+}
+
+/// A span of uniform medium a ray crosses in one step: up to ray parameter `t_out`, through the
+/// grid cells `lo..=hi` (their indices along x, y, z).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Span {
+    pub t_out: f64,
+    pub lo: [u32; 3],
+    pub hi: [u32; 3],
+}
+
+impl Span {
+    fn contains(&self, c: [u32; 3]) -> bool {
+        (0..3).all(|a| self.lo[a] <= c[a] && c[a] <= self.hi[a])
+    }
+}
+
+/// Where [`Transport::carry_with`] may cross uniform medium in one step, and where the
+/// absorption over such a span goes.
+pub(crate) trait Shortcut {
+    /// For a ray at parameter `t` in the cell of element `zone` (a zone's element index), with
+    /// its first surface hit at `t_end`: a span from `t` on whose cells all have that zone's Kt
+    /// in every matrix, or `None` to go cell by cell.
+    fn span(&mut self, ray: &Ray, zone: usize, t: f64, t_end: f64) -> Option<Span>;
+    /// Weight absorbed in matrix `mi` over the span last given.
+    fn deposit(&mut self, mi: usize, amount: f64);
+}
+
+/// No shortcuts: every cell on its own (the dense estimators).
+pub(crate) struct NoShortcut;
+
+impl Shortcut for NoShortcut {
+    #[inline]
+    fn span(&mut self, _: &Ray, _: usize, _: f64, _: f64) -> Option<Span> {
+        None
+    }
+    #[inline]
+    fn deposit(&mut self, _: usize, _: f64) {}
 }
 
 /// Row weights `[matrix]` of element `i`.
