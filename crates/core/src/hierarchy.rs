@@ -2,9 +2,10 @@
 //! all elements and a set of **blocks** `(a, b)` of tree nodes that partitions the element pairs,
 //! so that every pair `(i, j)` lies in exactly one block (either orientation). A block between two
 //! far clusters stands for all `|a| x |b|` pairs with one exchange area `G_ab = sum G_ij`,
-//! distributed over the members in proportion to their weights:
+//! distributed over the *parts* of its sides (their nodes [`SHARE_DEPTH`] levels down) by
+//! estimated shares, and within a part by weight ([`Members`], [`BlockOperator`]):
 //!
-//! `G_ij ~ (W_i / W_a) (W_j / W_b) G_ab`   for the block `(a, b)` holding `(i, j)`,
+//! `G_ij ~ G_ab s_p (w_i / W_p) t_q (w_j / W_q)`   for the block `(a, b)` holding `(i, j)`,
 //!
 //! which is symmetric, so the solve stays the symmetric one of the dense matrix. Blocks between two
 //! leaves are the single pairs of the near field (a leaf with itself: the self term).
@@ -209,9 +210,20 @@ impl Incidence {
     }
 }
 
-/// Where the members of the far blocks are: a far block `(a, b)` (not two leaves) has one entry
-/// per element of `a` (in leaf order: a preorder walk's, [`Members::order`]) and then one per element of `b`; a
-/// near block has none. Entries of all far blocks follow each other in block order.
+/// Levels below a far block's side at which its shares are kept ([`Members`]): 3, a k-d tree's
+/// octants (docs/model.md section 9).
+pub const SHARE_DEPTH: u32 = 3;
+
+/// [`Members`] depth of files written before shares were kept per octant: one entry per element.
+pub const SHARE_LEAVES: u32 = u32::MAX;
+
+/// Where the shares of the far blocks are. A far block `(a, b)` (not two leaves) keeps one share
+/// per *part* of each side: the nodes `depth` levels below the side (or the leaves above that
+/// level), in preorder, first `a`'s, then `b`'s. A near block has none. Entries of all far
+/// blocks follow each other in block order. Within a part, an element's share is the part's
+/// split by weight (`w_i / W_part`), so a far block stands for
+/// `G_ij = G_ab s_p(i) (w_i / W_p(i)) t_q(j) (w_j / W_q(j))`. With depth [`SHARE_LEAVES`], every
+/// part is one element (the layout of files written before).
 #[derive(Clone, Debug)]
 pub struct Members {
     /// Per block, its first entry (`u64::MAX` for a near block).
@@ -222,33 +234,84 @@ pub struct Members {
     pub rank: Vec<u32>,
     /// The elements in leaf order (the inverse of `rank`).
     pub order: Vec<u32>,
+    /// The depth of the parts below a side.
+    pub depth: u32,
+    /// Per entry, its part (a node).
+    pub part: Vec<u32>,
+    /// Per node `x` and level `k <= depth`: how many parts `x` has `k` levels down,
+    /// `[x * (depth + 1) + k]` (empty for [`SHARE_LEAVES`]).
+    parts: Vec<u32>,
+    child: Vec<[u32; 2]>,
     total: u64,
 }
 
 impl Members {
-    /// The layout of `blocks` over `tree`.
-    pub fn new(tree: &Tree, blocks: &[[u32; 2]]) -> Members {
+    /// The layout of `blocks` over `tree` with parts `depth` levels below each side.
+    pub fn new(tree: &Tree, blocks: &[[u32; 2]], depth: u32) -> Members {
         let ranges = tree.ranges();
         let (mut rank, mut order) = (vec![0u32; tree.leaf.len()], vec![0u32; tree.leaf.len()]);
         for (e, &l) in tree.leaf.iter().enumerate() {
             rank[e] = ranges[l as usize].0;
             order[rank[e] as usize] = e as u32;
         }
-        let mut offset = Vec::with_capacity(blocks.len());
+        let mut parts = vec![];
+        if depth != SHARE_LEAVES {
+            let d = depth as usize + 1;
+            parts = vec![1u32; tree.len() * d];
+            for a in (0..tree.len()).rev() {
+                let [c0, c1] = tree.child[a];
+                if c0 != NONE {
+                    for k in 1..d {
+                        parts[a * d + k] = parts[c0 as usize * d + k - 1] + parts[c1 as usize * d + k - 1];
+                    }
+                }
+            }
+        }
+        let mut m = Members { offset: Vec::with_capacity(blocks.len()), ranges, rank, order, depth, part: vec![], parts, child: tree.child.clone(), total: 0 };
         let mut total = 0u64;
         for &[a, b] in blocks {
             if tree.is_leaf(a as usize) && tree.is_leaf(b as usize) {
-                offset.push(u64::MAX);
+                m.offset.push(u64::MAX);
             } else {
-                offset.push(total);
-                total += (ranges[a as usize].1 + ranges[b as usize].1) as u64;
+                m.offset.push(total);
+                total += (m.side_len(a) + m.side_len(b)) as u64;
             }
         }
-        Members { offset, ranges, rank, order, total }
+        m.total = total;
+        let mut part = Vec::with_capacity(total as usize);
+        for &[a, b] in blocks {
+            if !(tree.is_leaf(a as usize) && tree.is_leaf(b as usize)) {
+                m.push_parts(a, &mut part);
+                m.push_parts(b, &mut part);
+            }
+        }
+        m.part = part;
+        m
     }
     /// Entries E.
     pub fn entries(&self) -> usize {
         self.total as usize
+    }
+    /// The number of parts of side `a`.
+    fn side_len(&self, a: u32) -> usize {
+        if self.depth == SHARE_LEAVES {
+            self.ranges[a as usize].1 as usize
+        } else {
+            self.parts[a as usize * (self.depth as usize + 1) + self.depth as usize] as usize
+        }
+    }
+    /// Appends the parts of side `a` in preorder.
+    fn push_parts(&self, a: u32, out: &mut Vec<u32>) {
+        let mut stack = vec![(a, 0u32)];
+        while let Some((x, k)) = stack.pop() {
+            let [c0, c1] = self.child[x as usize];
+            if c0 == NONE || k == self.depth {
+                out.push(x);
+            } else {
+                stack.push((c1, k + 1));
+                stack.push((c0, k + 1));
+            }
+        }
     }
     /// The entries of `side` (0: the block's first node, 1: its second) of block `k` (`None` for
     /// a near block). `blocks[k]` must be the block the layout was made from.
@@ -257,10 +320,32 @@ impl Members {
         if off == u64::MAX {
             return None;
         }
-        let ca = self.ranges[block[0] as usize].1 as usize;
-        let cb = self.ranges[block[1] as usize].1 as usize;
+        let ca = self.side_len(block[0]);
+        let cb = self.side_len(block[1]);
         let off = off as usize;
         Some(if side == 0 { off..off + ca } else { off + ca..off + ca + cb })
+    }
+    /// The position of element `e`'s part among the parts of side node `a` (`e` under `a`).
+    #[inline]
+    pub fn part_index(&self, a: u32, e: usize) -> usize {
+        if self.depth == SHARE_LEAVES {
+            return (self.rank[e] - self.ranges[a as usize].0) as usize;
+        }
+        let d = self.depth as usize + 1;
+        let (mut x, mut idx) = (a as usize, 0usize);
+        for k in (1..d).rev() {
+            let [c0, c1] = self.child[x];
+            if c0 == NONE {
+                break;
+            }
+            if self.rank[e] < self.ranges[c1 as usize].0 {
+                x = c0 as usize;
+            } else {
+                idx += self.parts[c0 as usize * d + k - 1] as usize;
+                x = c1 as usize;
+            }
+        }
+        idx
     }
 }
 
@@ -272,20 +357,20 @@ pub struct MemberIndex<'a> {
 }
 
 impl<'a> MemberIndex<'a> {
-    /// The layout of `blocks` over `tree`.
-    pub fn new(tree: &Tree, blocks: &'a [[u32; 2]]) -> Self {
-        MemberIndex { members: Members::new(tree, blocks), blocks }
+    /// The layout of `blocks` over `tree`, parts `depth` levels down.
+    pub fn new(tree: &Tree, blocks: &'a [[u32; 2]], depth: u32) -> Self {
+        MemberIndex { members: Members::new(tree, blocks, depth), blocks }
     }
     /// Entries E.
     pub fn entries(&self) -> usize {
         self.members.entries()
     }
-    /// The entry of element `e` on `side` of block `k` (`None` for a near block).
+    /// The entry of element `e`'s part on `side` of block `k` (`None` for a near block).
     #[inline]
     pub fn entry(&self, k: u32, side: u32, e: usize) -> Option<usize> {
         let r = self.side(k as usize, side as usize)?;
-        let node = self.blocks[k as usize][side as usize] as usize;
-        Some(r.start + (self.members.rank[e] - self.members.ranges[node].0) as usize)
+        let node = self.blocks[k as usize][side as usize];
+        Some(r.start + self.members.part_index(node, e))
     }
     /// The entries of `side` of block `k`.
     pub fn side(&self, k: usize, side: usize) -> Option<std::ops::Range<usize>> {
@@ -300,41 +385,23 @@ impl std::ops::Deref for MemberIndex<'_> {
     }
 }
 
-/// `(G 1)_i` of blocks with exchange areas `g` and far-block shares `share` (f64 [E]): near
-/// blocks add `G_ab` to both sides (once to a self pair), a far block `G_ab s_i` to each member.
-pub fn row_sums(tree: &Tree, blocks: &[[u32; 2]], g: &[f64], share: &[f64]) -> Vec<f64> {
-    let mem = Members::new(tree, blocks);
-    let order = &mem.order;
-    let mut rs = vec![0.0; tree.leaf.len()];
-    for (k, &[a, b]) in blocks.iter().enumerate() {
-        let (ra, rb) = (mem.ranges[a as usize], mem.ranges[b as usize]);
-        match mem.side_of(k, 0, [a, b]).zip(mem.side_of(k, 1, [a, b])) {
-            None => {
-                rs[order[ra.0 as usize] as usize] += g[k];
-                if a != b {
-                    rs[order[rb.0 as usize] as usize] += g[k];
-                }
-            }
-            Some((sa, sb)) => {
-                for (p, x) in sa.enumerate() {
-                    rs[order[ra.0 as usize + p] as usize] += g[k] * share[x];
-                }
-                for (p, x) in sb.enumerate() {
-                    rs[order[rb.0 as usize + p] as usize] += g[k] * share[x];
-                }
-            }
-        }
-    }
-    rs
+/// `(G 1)_i` of blocks with exchange areas `g`, far-block shares `share` (f64 [E]) in parts
+/// `depth` levels down, elements of weights `weight`: near blocks add `G_ab` to both sides (once
+/// to a self pair), a far block `G_ab s_p w_i / W_p` to each element `i` of each part `p`.
+pub fn row_sums(tree: &Tree, blocks: &[[u32; 2]], g: &[f64], share: &[f64], weight: &[f64], depth: u32) -> Result<Vec<f64>, String> {
+    let op = BlockOperator::new(tree.clone(), blocks.to_vec(), g.to_vec(), share.to_vec(), weight.to_vec(), depth)?;
+    Ok(op.row_sum)
 }
 
 /// The operator `x -> G x` of one matrix's blocks.
 ///
-/// A near block (two leaves) is one pair: `G_ij = G_ab`. A far block is **rank one**: `G_ij =
-/// G_ab s_i t_j`, with `s` the shares of `a`'s members in its exchange with `b` (summing to 1;
-/// estimated from the members' own rays and the rays of `b` landing on them) and `t` those of
-/// `b`'s members: each member keeps the part of the exchange that the rays found for it, and the
-/// block stays symmetric. O(near blocks + far-block members) per product.
+/// A near block (two leaves) is one pair: `G_ij = G_ab`. A far block is **rank one**, in parts
+/// ([`Members`]): `G_ij = G_ab s_p (w_i / W_p) t_q (w_j / W_q)` for `i` in part `p` of `a` and
+/// `j` in part `q` of `b`, with `s` the parts' shares of `a`'s exchange with `b` (summing to 1;
+/// estimated from the parts' own rays and the rays of `b` landing on them) and `t` those of
+/// `b`'s parts; the block stays symmetric. One product costs the near blocks, the far blocks'
+/// parts, and two passes over the tree (the parts' weighted means of `x` up, what they receive
+/// down): O(near blocks + far-block parts + nodes).
 #[derive(Clone, Debug)]
 pub struct BlockOperator {
     /// The tree.
@@ -343,12 +410,14 @@ pub struct BlockOperator {
     pub blocks: Vec<[u32; 2]>,
     /// Per block, its exchange area `G_ab` (m^2).
     pub g: Vec<f64>,
-    /// The far blocks' member shares (f64 [E], [`Members`]).
+    /// The far blocks' part shares (f64 [E], [`Members`]).
     pub share: Vec<f64>,
     /// The layout of `share`.
     pub members: Members,
     /// Per element, its weight (m^2).
     pub weight: Vec<f64>,
+    /// Per node, the weight of its elements (m^2).
+    pub node_weight: Vec<f64>,
     /// Per element, `(G 1)_i` (self term included).
     pub row_sum: Vec<f64>,
     /// Per element, the self term `G_ii` (its leaf's self block, 0 when it has none).
@@ -356,12 +425,16 @@ pub struct BlockOperator {
 }
 
 impl BlockOperator {
-    /// The operator of `blocks` with exchange areas `g` and far-block shares `share` over
-    /// `tree`, for elements of weights `weight`. Refuses arrays of the wrong length.
-    pub fn new(tree: Tree, blocks: Vec<[u32; 2]>, g: Vec<f64>, share: Vec<f64>, weight: Vec<f64>) -> Result<BlockOperator, String> {
-        let members = Members::new(&tree, &blocks);
-        if g.len() != blocks.len() || share.len() != members.entries() || weight.len() != tree.leaf.len() {
-            return Err(format!("{} exchange areas for {} blocks, {} shares for {} far-block members, {} weights for {} elements", g.len(), blocks.len(), share.len(), members.entries(), weight.len(), tree.leaf.len()));
+    /// The operator of `blocks` with exchange areas `g` and far-block shares `share` in parts
+    /// `depth` levels down over `tree`, for elements of weights `weight`. Refuses arrays of the
+    /// wrong length.
+    pub fn new(tree: Tree, blocks: Vec<[u32; 2]>, g: Vec<f64>, share: Vec<f64>, weight: Vec<f64>, depth: u32) -> Result<BlockOperator, String> {
+        if weight.len() != tree.leaf.len() {
+            return Err(format!("{} weights for {} elements", weight.len(), tree.leaf.len()));
+        }
+        let members = Members::new(&tree, &blocks, depth);
+        if g.len() != blocks.len() || share.len() != members.entries() {
+            return Err(format!("{} exchange areas for {} blocks, {} shares for {} far-block parts", g.len(), blocks.len(), share.len(), members.entries()));
         }
         let mut self_term = vec![0.0; weight.len()];
         for (l, &[a, b]) in blocks.iter().enumerate() {
@@ -369,7 +442,8 @@ impl BlockOperator {
                 self_term[tree.element[a as usize] as usize] = g[l];
             }
         }
-        let mut op = BlockOperator { tree, blocks, g, share, members, weight, row_sum: vec![], self_term };
+        let node_weight = tree.sums(|e| weight[e]);
+        let mut op = BlockOperator { tree, blocks, g, share, members, weight, node_weight, row_sum: vec![], self_term };
         let ones = vec![1.0; op.weight.len()];
         let mut rs = vec![0.0; op.weight.len()];
         op.apply(&ones, &mut rs);
@@ -385,36 +459,52 @@ impl BlockOperator {
     /// `y = G x` over all elements.
     pub fn apply(&self, x: &[f64], y: &mut [f64]) {
         let n = self.n();
-        // In leaf order, so that every node's members are contiguous.
-        let xs: Vec<f64> = self.members.order.iter().map(|&e| x[e as usize]).collect();
-        let mut ys = vec![0.0; n];
-        let r = &self.members.ranges;
+        let t = &self.tree;
+        let wn = &self.node_weight;
+        // Up: every node's weighted mean of x, `sum w x / W`.
+        let mut mean = t.sums(|e| self.weight[e] * x[e]);
+        for (v, &w) in mean.iter_mut().zip(wn) {
+            *v = if w > 0.0 { *v / w } else { 0.0 };
+        }
+        // Far blocks: what each part receives (per unit of its weight); near blocks directly.
+        let mut recv = vec![0.0; t.len()];
+        for v in y.iter_mut().take(n) {
+            *v = 0.0;
+        }
+        let part = &self.members.part;
         for (k, &[a, b]) in self.blocks.iter().enumerate() {
             let g = self.g[k];
-            let (ra, rb) = (r[a as usize], r[b as usize]);
-            let Some(off) = (self.members.offset[k] != u64::MAX).then_some(self.members.offset[k] as usize) else {
-                let (i, j) = (ra.0 as usize, rb.0 as usize);
+            let Some((ra, rb)) = self.members.side_of(k, 0, [a, b]).zip(self.members.side_of(k, 1, [a, b])) else {
+                let (i, j) = (t.element[a as usize] as usize, t.element[b as usize] as usize);
                 if a == b {
-                    ys[i] += g * xs[i];
+                    y[i] += g * x[i];
                 } else {
-                    ys[i] += g * xs[j];
-                    ys[j] += g * xs[i];
+                    y[i] += g * x[j];
+                    y[j] += g * x[i];
                 }
                 continue;
             };
-            let (fa, ca, fb, cb) = (ra.0 as usize, ra.1 as usize, rb.0 as usize, rb.1 as usize);
-            let (sa, sb) = (&self.share[off..off + ca], &self.share[off + ca..off + ca + cb]);
-            let xa: f64 = sa.iter().zip(&xs[fa..fa + ca]).map(|(s, v)| s * v).sum();
-            let xb: f64 = sb.iter().zip(&xs[fb..fb + cb]).map(|(s, v)| s * v).sum();
-            for (yv, s) in ys[fa..fa + ca].iter_mut().zip(sa) {
-                *yv += g * s * xb;
+            let xa: f64 = ra.clone().map(|q| self.share[q] * mean[part[q] as usize]).sum();
+            let xb: f64 = rb.clone().map(|q| self.share[q] * mean[part[q] as usize]).sum();
+            for q in ra {
+                recv[part[q] as usize] += g * self.share[q] * xb;
             }
-            for (yv, s) in ys[fb..fb + cb].iter_mut().zip(sb) {
-                *yv += g * s * xa;
+            for q in rb {
+                recv[part[q] as usize] += g * self.share[q] * xa;
             }
         }
-        for (p, &e) in self.members.order.iter().enumerate() {
-            y[e as usize] = ys[p];
+        // Down: each element gets its parts' receipts split by weight, `w_i / W_p`.
+        for a in 0..t.len() {
+            let w = wn[a];
+            recv[a] = if w > 0.0 { recv[a] / w } else { 0.0 };
+            let up = t.parent[a];
+            if up != NONE {
+                recv[a] += recv[up as usize];
+            }
+            if t.child[a][0] == NONE {
+                let e = t.element[a] as usize;
+                y[e] += self.weight[e] * recv[a];
+            }
         }
     }
 
@@ -448,7 +538,7 @@ mod tests {
         assert_eq!(t.parent, vec![NONE, 0, 1, 1, 0, 4, 4]);
         assert_eq!(t.leaf, vec![2, 3, 5, 6]);
         assert_eq!(t.ranges()[4], (2, 2));
-        assert_eq!(Members::new(&t, &[]).order, vec![0, 1, 2, 3]);
+        assert_eq!(Members::new(&t, &[], SHARE_DEPTH).order, vec![0, 1, 2, 3]);
         assert!(Tree::new(4, vec![[1, 4]; 7], vec![NONE; 7]).is_err());
         assert!(Tree::new(2, vec![[1, 2], [NONE, NONE], [NONE, NONE]], vec![NONE, 0, 0]).is_err());
         assert!(Tree::new(2, vec![[2, 1], [NONE, NONE], [NONE, NONE]], vec![NONE, 0, 1]).is_ok());
@@ -470,16 +560,13 @@ mod tests {
         assert!(check_blocks(&t, &[[1, 2], [2, 2], [3, 3], [5, 5], [6, 6], [5, 6], [1, 4]], false).is_err());
     }
 
-    /// The operator equals the dense matrix it stands for: `(W_i/W_a)(W_j/W_b) G_ab`.
+    /// The operator equals the dense matrix it stands for: `(W_i/W_a)(W_j/W_b) G_ab`, with
+    /// shares per element (the layout before parts) and with one part per side (depth 0).
     #[test]
     fn operator_is_the_dense_matrix_of_its_blocks() {
-        let t = four();
         let blocks = vec![[2, 2], [3, 3], [5, 5], [6, 6], [2, 3], [5, 6], [1, 4]];
         let g = vec![0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 2.0];
         let w = vec![1.0, 3.0, 2.0, 2.0];
-        // The far block (1, 4) shares by weight: W_i / W_a on both sides.
-        let share = vec![0.25, 0.75, 0.5, 0.5];
-        let op = BlockOperator::new(t, blocks, g, share, w.clone()).unwrap();
         let mut dense = [[0.0f64; 4]; 4];
         dense[0][0] = 0.1;
         dense[1][1] = 0.2;
@@ -495,24 +582,48 @@ mod tests {
                 dense[j][i] = dense[i][j];
             }
         }
-        let x = [1.0, -2.0, 0.5, 3.0];
-        let mut y = vec![0.0; 4];
-        op.apply(&x, &mut y);
-        let mut yd = vec![0.0; 4];
-        op.apply_diff(&x, &mut yd);
-        for i in 0..4 {
-            let want: f64 = (0..4).map(|j| dense[i][j] * x[j]).sum();
-            let want_d: f64 = (0..4).map(|j| dense[i][j] * (x[i] - x[j])).sum();
-            let rs: f64 = dense[i].iter().sum();
-            assert!((y[i] - want).abs() < 1e-14, "{i}: {} {want}", y[i]);
-            assert!((yd[i] - want_d).abs() < 1e-14, "{i}: {} {want_d}", yd[i]);
-            assert!((op.row_sum[i] - rs).abs() < 1e-14);
+        // The far block (1, 4) shares by weight: W_i / W_a per element, or 1 per side's one part.
+        for (depth, share) in [(SHARE_LEAVES, vec![0.25, 0.75, 0.5, 0.5]), (0, vec![1.0, 1.0]), (1, vec![0.25, 0.75, 0.5, 0.5])] {
+            let op = BlockOperator::new(four(), blocks.clone(), g.clone(), share, w.clone(), depth).unwrap();
+            assert_eq!(op.members.entries(), if depth == 0 { 2 } else { 4 });
+            let x = [1.0, -2.0, 0.5, 3.0];
+            let mut y = vec![0.0; 4];
+            op.apply(&x, &mut y);
+            let mut yd = vec![0.0; 4];
+            op.apply_diff(&x, &mut yd);
+            for i in 0..4 {
+                let want: f64 = (0..4).map(|j| dense[i][j] * x[j]).sum();
+                let want_d: f64 = (0..4).map(|j| dense[i][j] * (x[i] - x[j])).sum();
+                let rs: f64 = dense[i].iter().sum();
+                assert!((y[i] - want).abs() < 1e-14, "depth {depth}, {i}: {} {want}", y[i]);
+                assert!((yd[i] - want_d).abs() < 1e-14, "depth {depth}, {i}: {} {want_d}", yd[i]);
+                assert!((op.row_sum[i] - rs).abs() < 1e-14);
+            }
+            assert_eq!(op.self_term, vec![0.1, 0.2, 0.3, 0.4]);
+            let rs = row_sums(&op.tree, &op.blocks, &op.g, &op.share, &op.weight, depth).unwrap();
+            assert!(rs.iter().zip(&op.row_sum).all(|(a, b)| (a - b).abs() < 1e-14));
+            // A uniform x gives an exactly zero difference form.
+            op.apply_diff(&[7.25; 4], &mut yd);
+            assert!(yd.iter().all(|&v| v.abs() < 1e-14), "{yd:?}");
         }
-        assert_eq!(op.self_term, vec![0.1, 0.2, 0.3, 0.4]);
-        let rs = row_sums(&op.tree, &op.blocks, &op.g, &op.share);
-        assert!(rs.iter().zip(&op.row_sum).all(|(a, b)| (a - b).abs() < 1e-14));
-        // A uniform x gives an exactly zero difference form.
-        op.apply_diff(&[7.25; 4], &mut yd);
-        assert!(yd.iter().all(|&v| v == 0.0));
+    }
+
+    /// Parts: a side's nodes `depth` levels down in preorder, each element found in its part.
+    #[test]
+    fn parts_of_a_side() {
+        let t = four();
+        for (depth, want) in [(0u32, vec![0u32]), (1, vec![1, 4]), (2, vec![2, 3, 5, 6]), (7, vec![2, 3, 5, 6])] {
+            let m = MemberIndex::new(&t, &[[1, 4]], depth);
+            let mut root = vec![];
+            m.push_parts(0, &mut root);
+            assert_eq!(root, want, "depth {depth}");
+            for e in 0..4 {
+                let side = (e >= 2) as u32;
+                let x = m.entry(0, side, e).unwrap();
+                let p = m.part[x] as usize;
+                let (f, c) = m.ranges[p];
+                assert!(f <= m.rank[e] && m.rank[e] < f + c, "depth {depth}: element {e} not in its part {p}");
+            }
+        }
     }
 }

@@ -71,6 +71,13 @@ pub const SETTINGS_KEY: &str = "settings";
 /// The `info` key of a hierarchical file ([`HierInfo`]); dense files do not have it.
 pub const HIERARCHY_KEY: &str = "hierarchy";
 
+/// The largest `share_depth` read (or `u32::MAX`, one share per element).
+pub const MAX_SHARE_DEPTH: u32 = 16;
+
+fn share_leaves() -> u32 {
+    u32::MAX
+}
+
 /// The hierarchy of a hierarchical factors file (`info.hierarchy`).
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -79,8 +86,13 @@ pub struct HierInfo {
     pub nodes: u64,
     /// Blocks L.
     pub blocks: u64,
-    /// Far-block member entries E (`zonal_core::hierarchy::Members`).
+    /// Far-block share entries E (`zonal_core::hierarchy::Members`): one per part of each far
+    /// block's sides.
     pub members: u64,
+    /// Levels below a far block's side at which its shares are kept (its parts); files written
+    /// before parts have one share per element, read as `4294967295` (`u32::MAX`).
+    #[serde(default = "share_leaves")]
+    pub share_depth: u32,
     /// Per matrix, the unit of `block_sums` (m^2).
     pub unit: Vec<f64>,
     /// The `link_ratio` the blocks were built with.
@@ -177,6 +189,9 @@ impl Factors {
             Some(h) => {
                 if h.unit.len() as u64 != m || h.nodes != n.saturating_mul(2).saturating_sub(1) {
                     return Err(corrupt(format!("info.hierarchy: {} units for {m} matrices, {} nodes for {n} elements", h.unit.len(), h.nodes)));
+                }
+                if h.share_depth > MAX_SHARE_DEPTH && h.share_depth != u32::MAX {
+                    return Err(corrupt(format!("info.hierarchy.share_depth {} is above {MAX_SHARE_DEPTH}", h.share_depth)));
                 }
                 f.artifact.u32s("tree_child", Some(&[h.nodes, 2]))?;
                 f.artifact.u32s("tree_element", Some(&[h.nodes]))?;

@@ -200,7 +200,7 @@ pub struct HierarchyReport {
     pub near_blocks: u64,
     /// `blocks / N`.
     pub blocks_per_element: f64,
-    /// Far-block member entries (one share per element and far block it is in).
+    /// Far-block share entries (one per part of each side: its nodes `SHARE_DEPTH` levels down).
     pub member_entries: u64,
     /// `member_entries / N`.
     pub member_entries_per_element: f64,

@@ -22,7 +22,7 @@ use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
 use std::ops::Range;
 use std::sync::atomic::{AtomicU64, Ordering};
-use zonal_core::hierarchy::{Tree, NONE};
+use zonal_core::hierarchy::{Tree, NONE, SHARE_DEPTH};
 use zonal_core::{DVec3, Elements, Ray, ZoneGrid};
 
 /// Sums are integers of `total weight / 2^52`, exact in f64 and in any order.
@@ -39,6 +39,9 @@ pub struct Hierarchy {
     pub near_blocks: usize,
     /// Deepest leaf (the root has depth 0).
     pub depth: usize,
+    /// Levels below a far block's side at which its shares are kept
+    /// ([`zonal_core::hierarchy::Members`]).
+    pub share_depth: u32,
 }
 
 /// What a node's members are, for the admissibility of its blocks.
@@ -230,7 +233,7 @@ pub fn build(e: &Elements, s: &Settings, max_blocks: usize) -> Result<Hierarchy,
     let p = e.patch_count();
     if n == 0 {
         let tree = Tree::new(0, vec![], vec![]).map_err(Error::Elements)?;
-        return Ok(Hierarchy { tree, blocks: vec![], near_blocks: 0, depth: 0 });
+        return Ok(Hierarchy { tree, blocks: vec![], near_blocks: 0, depth: 0, share_depth: SHARE_DEPTH });
     }
     let (mut center, mut lo, mut hi) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
     for i in 0..p {
@@ -303,7 +306,7 @@ pub fn build(e: &Elements, s: &Settings, max_blocks: usize) -> Result<Hierarchy,
     let child = nodes.iter().map(|x| x.child).collect();
     let element = nodes.iter().map(|x| x.element).collect();
     let tree = Tree::new(n, child, element).map_err(|w| Error::Elements(format!("cluster tree: {w}")))?;
-    Ok(Hierarchy { tree, blocks, near_blocks: near, depth: ctx.depth })
+    Ok(Hierarchy { tree, blocks, near_blocks: near, depth: ctx.depth, share_depth: SHARE_DEPTH })
 }
 
 /// A multiplicative hasher for node numbers (the row maps are hot).
@@ -625,7 +628,7 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
     let sums: Vec<AtomicU64> = (0..m * l * 2).map(|_| AtomicU64::new(0)).collect();
     let unplaced = AtomicU64::new(0);
     let tree = &h.tree;
-    let mem = zonal_core::hierarchy::MemberIndex::new(tree, &h.blocks);
+    let mem = zonal_core::hierarchy::MemberIndex::new(tree, &h.blocks, h.share_depth);
     let ne = mem.entries();
     let uniform = if spans { Uniform::new(e, tree, &t.kt, m) } else { Uniform::new(&Elements::default(), tree, &[], m) };
     let grid = e.grid;
@@ -805,19 +808,17 @@ pub fn merge(mut shards: Vec<HierRows>) -> Result<HierRows, Error> {
     Ok(out)
 }
 
-/// What [`block_g`] and [`member_shares`] weigh the two directions by: per element its weight and
-/// `d` (1 for a patch, the self-absorbed fraction `G_jj / w_j` of a zone), per node the mean
-/// weight and the weighted mean of `d`.
-struct Weights<'a> {
-    w: &'a [f64],
-    d: Vec<f64>,
+/// What [`block_g`] and [`shares_in_place`] weigh the two directions by, per node: its total
+/// and mean weight and the weighted mean of `d` (1 for a patch, the self-absorbed fraction
+/// `G_jj / w_j` of a zone).
+struct Weights {
     node_w: Vec<f64>,
     mean_w: Vec<f64>,
     mean_d: Vec<f64>,
 }
 
-impl<'a> Weights<'a> {
-    fn new(h: &'a HierRows, tree: &Tree, blocks: &[[u32; 2]], mi: usize) -> Self {
+impl Weights {
+    fn new(h: &HierRows, tree: &Tree, blocks: &[[u32; 2]], mi: usize) -> Self {
         let l = blocks.len();
         let n = h.patches + h.zones;
         let w = &h.weight[mi * n..(mi + 1) * n];
@@ -836,7 +837,7 @@ impl<'a> Weights<'a> {
         let count = tree.sums(|_| 1.0);
         let mean_w = (0..tree.len()).map(|a| node_w[a] / count[a]).collect();
         let mean_d = (0..tree.len()).map(|a| if node_w[a] > 0.0 { node_wd[a] / node_w[a] } else { 1.0 }).collect();
-        Weights { w, d, node_w, mean_w, mean_d }
+        Weights { node_w, mean_w, mean_d }
     }
 }
 
@@ -872,45 +873,44 @@ pub fn block_g(h: &HierRows, tree: &Tree, blocks: &[[u32; 2]], mi: usize) -> Vec
         .collect()
 }
 
-/// The members' shares of the far blocks (f64 [E] per matrix): each member's exchange with
-/// the other side estimated twice, by its own rays (`o`) and by the other side's rays landing on
-/// it (`l`), combined by the same variance weights,
-/// `G_i,b = (w_b d_i o_i + w_i d_b l_i) / (w_b d_i + w_i d_b)`, and normalised over the side
+/// The parts' shares of the far blocks (f64 [E] per matrix, parts `depth` levels below each
+/// side, [`zonal_core::hierarchy::Members`]): each part's exchange with the other side estimated
+/// twice, by its own rays (`o`) and by the other side's rays landing on it (`l`), combined by the
+/// same variance weights with the part's mean weight `w_p` and mean `d_p`,
+/// `G_p,b = (w_b d_p o_p + w_p d_b l_p) / (w_b d_p + w_p d_b)`, and normalised over the side
 /// (by weight where both estimates are 0 over the whole side).
 ///
-/// The members' shares of every matrix, written over `h.members` (f64 [M, E, 2] of sums becomes
+/// The shares of every matrix are written over `h.members` (f64 [M, E, 2] of sums becomes
 /// f64 [M, E] of shares) without another array of that size: entry x is written after entries
 /// 2x and 2x + 1 were read, in increasing x.
-pub fn shares_in_place(h: &mut HierRows, tree: &Tree, blocks: &[[u32; 2]]) {
-    let mem = zonal_core::hierarchy::MemberIndex::new(tree, blocks);
+pub fn shares_in_place(h: &mut HierRows, tree: &Tree, blocks: &[[u32; 2]], depth: u32) {
+    let mem = zonal_core::hierarchy::MemberIndex::new(tree, blocks, depth);
     let ne = mem.entries();
-    let order = &mem.order;
+    let part = &mem.part;
     for mi in 0..h.matrices {
         let unit = h.unit[mi];
         let mut members = std::mem::take(&mut h.members);
         {
             let wt = Weights::new(h, tree, blocks, mi);
-            let (w, d) = (wt.w, &wt.d);
             let raw = &mut members[mi * ne * 2..(mi + 1) * ne * 2];
             for (k, &[a, b]) in blocks.iter().enumerate() {
                 for (side, (this, other)) in [(a, b), (b, a)].into_iter().enumerate() {
                     let Some(range) = mem.side(k, side) else { continue };
-                    let (first, _) = mem.ranges[this as usize];
                     let (wo, dd) = (wt.mean_w[other as usize], wt.mean_d[other as usize]);
                     let mut total = 0.0;
-                    for (p, x) in range.clone().enumerate() {
-                        let el = order[first as usize + p] as usize;
+                    for x in range.clone() {
+                        let p = part[x] as usize;
                         let (o, l) = (raw[2 * x] * unit, raw[2 * x + 1] * unit);
-                        let (co, cl) = (wo * d[el], w[el] * dd);
+                        let (co, cl) = (wo * wt.mean_d[p], wt.mean_w[p] * dd);
                         let v = if co + cl > 0.0 { (co * o + cl * l) / (co + cl) } else { 0.5 * (o + l) };
                         raw[x] = v;
                         total += v;
                     }
-                    for (p, x) in range.enumerate() {
+                    for x in range {
                         raw[x] = if total > 0.0 {
                             raw[x] / total
                         } else if wt.node_w[this as usize] > 0.0 {
-                            w[order[first as usize + p] as usize] / wt.node_w[this as usize]
+                            wt.node_w[part[x] as usize] / wt.node_w[this as usize]
                         } else {
                             0.0
                         };
@@ -961,7 +961,7 @@ mod tests {
             assert!((a - b).abs() <= 1e-9 * total, "own estimate of member entry {}: {a} against {b}", x / 2);
         }
         // Landings are sampled, but each span's deposit lands whole on its side's members.
-        let mem = zonal_core::hierarchy::MemberIndex::new(&h.tree, &h.blocks);
+        let mem = zonal_core::hierarchy::MemberIndex::new(&h.tree, &h.blocks, h.share_depth);
         for k in 0..h.blocks.len() {
             for side in 0..2 {
                 let Some(r) = mem.side(k, side) else { continue };

@@ -115,7 +115,7 @@ pub fn run(a: &RunArgs, scene: &zonal_scene::LoadedScene, ef: &zonal_format::ele
     // Before the sums are allocated: blocks (pairs, incidence, two sums per matrix) and the
     // far blocks' members (two sums per matrix while estimating, then one share).
     let m = zonal_formfactor::band_matrices(e).1.len() as u64;
-    let entries = zonal_core::hierarchy::Members::new(&hier.tree, &hier.blocks).entries() as u64;
+    let entries = zonal_core::hierarchy::Members::new(&hier.tree, &hier.blocks, hier.share_depth).entries() as u64;
     let need = zonal_core::memory::product(&[hier.blocks.len() as u64, bytes_per_block(m as usize)]).saturating_add(zonal_core::memory::product(&[entries, 24, m]));
     if let Err(over) = budget.check(need, format!("the hierarchy's {} blocks and {entries} far-block members", hier.blocks.len())) {
         bail!("{}: {} patches and {} zones: {over}: raise discretisation.formfactors.link_ratio (now {}) or link_tolerance (now {}) for fewer, larger blocks, make zone_size or patch_size larger, or raise {}", scene.path.display(), e.patch_count(), e.zone_count(), s.link_ratio, s.link_tolerance, zonal_cli::MEMORY_LIMIT_VAR);
@@ -169,8 +169,8 @@ fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], mu
             values.extend((0..l).filter(|&k| keep[k]).map(|k| gm[k]));
         }
         // The shares of the far blocks, in place of their sums; then those of the blocks kept.
-        hierarchy::shares_in_place(&mut f, &hier.tree, &hier.blocks);
-        let old = zonal_core::hierarchy::Members::new(&hier.tree, &hier.blocks);
+        hierarchy::shares_in_place(&mut f, &hier.tree, &hier.blocks, hier.share_depth);
+        let old = zonal_core::hierarchy::Members::new(&hier.tree, &hier.blocks, hier.share_depth);
         let all_far_kept = (0..l).all(|k| keep[k] || old.offset[k] == u64::MAX);
         let shares = if all_far_kept {
             std::mem::take(&mut f.members)
@@ -250,7 +250,7 @@ fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], mu
         row_end: f.rows.end as u64,
         elements_geometry_hash: geometry_hash.to_string(),
     };
-    let hi = HierInfo { nodes: hier.tree.len() as u64, blocks: l as u64, members: entries as u64, unit: f.unit.clone(), link_ratio: s.link_ratio, link_tolerance: s.link_tolerance, cluster_cone_deg: s.cluster_cone_deg };
+    let hi = HierInfo { nodes: hier.tree.len() as u64, blocks: l as u64, members: entries as u64, unit: f.unit.clone(), link_ratio: s.link_ratio, link_tolerance: s.link_tolerance, cluster_cone_deg: s.cluster_cone_deg, share_depth: hier.share_depth };
     let data = HierData { tree_child: hier.tree.child.as_flattened(), tree_element: &hier.tree.element, blocks: hier.blocks.as_flattened(), values: &values, complete: !shard, members: &members };
     zonal_format::factors::write_hierarchical(out, &zonal_cli::writer(TOOL), hash, bands, &info, Some(&settings_json(s)), &hi, data, &f.weight, &f.escape)?;
     let seconds = t0.elapsed().as_secs_f64();
@@ -266,7 +266,7 @@ fn sharing_defect(hier: &Hierarchy, g: &[f64], shares: &[f64], weight: &[f64], e
     let (l, ne) = (hier.blocks.len(), shares.len() / m.max(1));
     let (mut sq, mut sum, mut count, mut max) = (0.0, 0.0, 0usize, 0.0f64);
     for mi in 0..m {
-        let rs = zonal_core::hierarchy::row_sums(&hier.tree, &hier.blocks, &g[mi * l..(mi + 1) * l], &shares[mi * ne..(mi + 1) * ne]);
+        let Ok(rs) = zonal_core::hierarchy::row_sums(&hier.tree, &hier.blocks, &g[mi * l..(mi + 1) * l], &shares[mi * ne..(mi + 1) * ne], &weight[mi * n..(mi + 1) * n], hier.share_depth) else { return (f64::NAN, f64::NAN, f64::NAN) };
         for i in 0..n {
             let wi = weight[mi * n + i];
             if wi > 0.0 {
@@ -288,7 +288,8 @@ pub fn read_hierarchy(path: &Path, fa: &Factors) -> Result<Hierarchy> {
     let child: Vec<[u32; 2]> = d.tree_child.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
     let tree = Tree::new(fa.n(), child, d.tree_element.to_vec()).map_err(|w| anyhow!("{}: the cluster tree is corrupt: {w}; re-run zonal-formfactors", path.display()))?;
     let blocks: Vec<[u32; 2]> = d.blocks.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
-    Ok(Hierarchy { tree, blocks, near_blocks: 0, depth: 0 })
+    let share_depth = fa.hierarchy.as_ref().map_or(zonal_core::hierarchy::SHARE_LEAVES, |h| h.share_depth);
+    Ok(Hierarchy { tree, blocks, near_blocks: 0, depth: 0, share_depth })
 }
 
 /// `zonal-formfactors merge` of hierarchical shards.

@@ -214,7 +214,8 @@ pub fn block_operator(path: &Path, factors: &Factors, m: usize) -> anyhow::Resul
         anyhow::bail!("{}: a block's exchange area or a member's share is negative or not finite; re-run zonal-formfactors", path.display());
     }
     let g: Vec<f64> = d.values.to_vec();
-    let op = zonal_core::hierarchy::BlockOperator::new(tree, blocks, g, d.members.to_vec(), factors.weight(m).to_vec()).map_err(|w| anyhow::anyhow!("{}: {w}; re-run zonal-formfactors", path.display()))?;
+    let depth = factors.hierarchy.as_ref().map_or(zonal_core::hierarchy::SHARE_LEAVES, |h| h.share_depth);
+    let op = zonal_core::hierarchy::BlockOperator::new(tree, blocks, g, d.members.to_vec(), factors.weight(m).to_vec(), depth).map_err(|w| anyhow::anyhow!("{}: {w}; re-run zonal-formfactors", path.display()))?;
     Ok(Some(op))
 }
 
