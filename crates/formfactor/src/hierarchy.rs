@@ -452,47 +452,8 @@ impl Uniform {
     }
 }
 
-/// Row `i`'s shortcut: a zone inside a uniform node that is, or lies inside, the other side of
-/// one of the row's far blocks is crossed to the end of that node's box in one step, its
-/// absorption added to the block (and to the row's own member entry, after the row). The
-/// member it lands on, which the cells one by one would have told, is sampled instead: one point
-/// of the chord, drawn with the absorption's own density `Kt exp(-Kt s)`, receives the span's
-/// deposit as its zone's landing estimate, which is so unbiased for every zone of the span;
-/// [`LANDING_POINTS`] such points, stratified, share it.
-struct RowCut<'a> {
-    tree: &'a Tree,
-    u: &'a Uniform,
-    grid: &'a ZoneGrid,
-    e: &'a Elements,
-    /// Kt per zone and matrix, `[zone * m + matrix]`.
-    kt: &'a [f64],
-    /// The row's blocks by their other side: `2 block + side`.
-    map: &'a NodeMap<u32>,
-    /// The row's deposits per block: slot of `2 block + side`, then `[slot * m + matrix]`.
-    slot: &'a mut NodeMap<usize>,
-    acc: &'a mut Vec<(u32, f64)>,
-    /// The row's weight per matrix (m^2): deposits are fractions of it.
-    weight: &'a [f64],
-    mem: &'a zonal_core::hierarchy::MemberIndex<'a>,
-    /// The row's sampled landings, added to the landing sums after the row.
-    land: &'a mut Landings,
-    m: usize,
-    /// The random stream of the row's landing points: its seed and the spans drawn so far.
-    stream: u64,
-    drawn: u64,
-    /// The span last given: its slot, block (`2 block + side`), ray, start, length, start zone and node.
-    current: usize,
-    blk: u32,
-    ray: Ray,
-    t: f64,
-    len: f64,
-    zone: usize,
-    node: usize,
-    draw: f64,
-}
-
-/// A row's sampled landings per element (`[matrix * n + element]`, weighted m^2), each element
-/// listed once with the row's block (`2 block + side`) that holds it.
+/// A row's landings by spans, per element (`[matrix * n + element]`, weighted m^2; a span's first
+/// zone stands for its part), each element listed once with the row's block (`2 block + side`).
 struct Landings {
     acc: Vec<f64>,
     seen: Vec<bool>,
@@ -513,14 +474,31 @@ impl Landings {
     }
 }
 
-/// Landing points drawn per span and matrix (stratified over the absorption's distribution).
-const LANDING_POINTS: usize = 4;
-
-/// SplitMix64's output function: a well-mixed 64-bit value of `x`.
-fn mix(mut x: u64) -> u64 {
-    x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    x ^ (x >> 31)
+/// Row `i`'s shortcut: a zone inside a uniform node, whose pair with the row lies in a far
+/// block, is crossed to the end of the smaller of that uniform node and the zone's part of the
+/// block's other side in one step; the absorption is added to the block (and to the row's own
+/// entry, after the row) and lands on that part: exactly what the cells one by one would give,
+/// to rounding. (Spans over several parts, split by the absorption along each part's piece of the
+/// chord, took 9 % fewer steps but 30 % more time on cornell-fog at 0.05 m.)
+struct RowCut<'a> {
+    tree: &'a Tree,
+    u: &'a Uniform,
+    grid: &'a ZoneGrid,
+    /// The row's blocks by their other side: `2 block + side`.
+    map: &'a NodeMap<u32>,
+    /// The row's deposits per block: slot of `2 block + side`, then `[slot * m + matrix]`.
+    slot: &'a mut NodeMap<usize>,
+    acc: &'a mut Vec<(u32, f64)>,
+    /// The row's weight per matrix (m^2): deposits are fractions of it.
+    weight: &'a [f64],
+    share_depth: u32,
+    /// The row's landings on the parts, added to the landing sums after the row.
+    land: &'a mut Landings,
+    m: usize,
+    /// The span last given: its slot, block (`2 block + side`) and first zone (an element).
+    current: usize,
+    blk: u32,
+    zone: usize,
 }
 
 impl Shortcut for RowCut<'_> {
@@ -545,9 +523,14 @@ impl Shortcut for RowCut<'_> {
         if b == leaf {
             return None; // a near pair: cell by cell
         }
-        // The smaller of the block's side and the uniform node (both above the zone's leaf).
-        let node = if u.depth[b as usize] >= u.depth[top as usize] { b } else { top } as usize;
-        if !u.uniform[node] {
+        // The zone's part of that side: its ancestor share_depth levels below the side.
+        let mut part = leaf;
+        while u.depth[part as usize] > u.depth[b as usize].saturating_add(self.share_depth) {
+            part = tree.parent[part as usize];
+        }
+        // The smaller of the part and the uniform node (both above the zone's leaf).
+        let node = if u.depth[part as usize] >= u.depth[top as usize] { part } else { top } as usize;
+        if node == leaf as usize || !u.uniform[node] {
             return None;
         }
         let (o, c) = (DVec3::from(self.grid.origin), DVec3::from(self.grid.cell));
@@ -562,37 +545,15 @@ impl Shortcut for RowCut<'_> {
             acc.extend((0..m).map(|_| (blk, 0.0)));
             acc.len() / m - 1
         });
-        self.drawn += 1;
-        let r = mix(self.stream ^ mix(self.drawn));
-        (self.blk, self.ray, self.t, self.len, self.zone, self.node) = (blk, *ray, t, t_out - t, zone - self.e.patch_count(), node);
-        self.draw = (r >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
+        (self.blk, self.zone) = (blk, zone);
         Some(Span { t_out, lo: u.lo[node], hi: u.hi[node] })
     }
 
+    #[inline]
     fn deposit(&mut self, mi: usize, amount: f64) {
         let amount = self.weight[mi] * amount;
         self.acc[self.current * self.m + mi].1 += amount;
-        let (k_blk, side) = (self.blk / 2, 1 - self.blk % 2);
-        if self.mem.side(k_blk as usize, side as usize).is_none() {
-            return;
-        }
-        // LANDING_POINTS stratified landing points: distances s into the chord with density
-        // Kt exp(-Kt s) / (1 - exp(-Kt L)), each receiving its part of the deposit.
-        let kt = self.kt[self.zone * self.m + mi];
-        let (lo, hi) = (self.u.lo[self.node], self.u.hi[self.node]);
-        let part = amount / LANDING_POINTS as f64;
-        let absorbed = (-kt * self.len).exp_m1();
-        for k in 0..LANDING_POINTS {
-            let v = (k as f64 + self.draw) / LANDING_POINTS as f64;
-            let s = if kt > 0.0 { -(v * absorbed).ln_1p() / kt } else { v * self.len };
-            let q = (self.ray.at(self.t + s.clamp(0.0, self.len)) - DVec3::from(self.grid.origin)) / DVec3::from(self.grid.cell);
-            let cell: [u32; 3] = std::array::from_fn(|a| (q[a].floor().max(0.0) as u32).clamp(lo[a], hi[a]));
-            let z = self.e.cell_zone[self.grid.linear(cell[0], cell[1], cell[2]) as usize];
-            if z == zonal_core::VACUUM {
-                continue; // not in a full box (cannot happen)
-            }
-            self.land.add(self.e.patch_count() + z as usize, self.blk, mi, part);
-        }
+        self.land.add(self.zone, self.blk, mi, amount);
     }
 }
 
@@ -642,33 +603,50 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
     struct Work {
         s: Scratch,
         map: NodeMap<u32>,
+        /// The ancestors (root first) whose blocks are in `map`.
+        chain: Vec<u32>,
         row: NodeMap<usize>,
         acc: Vec<(u32, f64)>,
         land: Landings,
     }
     // Per row: weights, escapes (per matrix), rays, grid steps, variance sum.
     type RowOut = (Vec<f64>, Vec<f64>, u64, u64, f64);
-    let per_row: Vec<RowOut> = rows
-        .clone()
+    // Rows in leaf order, so that a worker's next row shares most of its ancestors: its map of
+    // blocks then changes only below the common ancestor (each node's blocks enter a worker's map
+    // about once, not once per row under it).
+    let mut seq: Vec<usize> = rows.clone().collect();
+    seq.sort_by_key(|&i| mem.rank[i]);
+    let mut per_row: Vec<(usize, RowOut)> = seq
         .into_par_iter()
         .map_init(
-            || Work { s: Scratch::tracking(m, n), map: NodeMap::default(), row: NodeMap::default(), acc: vec![], land: Landings::new(if uniform.any() { m } else { 0 }, if uniform.any() { n } else { 0 }) },
+            || Work { s: Scratch::tracking(m, n), map: NodeMap::default(), chain: vec![], row: NodeMap::default(), acc: vec![], land: Landings::new(if uniform.any() { m } else { 0 }, if uniform.any() { n } else { 0 }) },
             |wk, i| {
-                // The blocks of row i: every ancestor's blocks, by their other side.
-                wk.map.clear();
+                // The blocks of row i: every ancestor's blocks, by their other side (entry
+                // 2 block + side: side 0 when the row is under the block's first node).
+                let mut chain = vec![];
                 let mut a = tree.leaf[i];
                 loop {
-                    for q in inc.of(a as usize) {
-                        // Entry 2 block + side: side 0 when the row is under the block's first node.
-                        let blk = inc.block[q];
-                        let side = (h.blocks[blk as usize][0] != a) as u32;
-                        wk.map.insert(inc.other[q], 2 * blk + side);
-                    }
+                    chain.push(a);
                     if a == 0 {
                         break;
                     }
                     a = tree.parent[a as usize];
                 }
+                chain.reverse();
+                let common = wk.chain.iter().zip(&chain).take_while(|(x, y)| x == y).count();
+                for &a in &wk.chain[common..] {
+                    for q in inc.of(a as usize) {
+                        wk.map.remove(&inc.other[q]);
+                    }
+                }
+                for &a in &chain[common..] {
+                    for q in inc.of(a as usize) {
+                        let blk = inc.block[q];
+                        let side = (h.blocks[blk as usize][0] != a) as u32;
+                        wk.map.insert(inc.other[q], 2 * blk + side);
+                    }
+                }
+                wk.chain = chain;
                 wk.row.clear();
                 wk.acc.clear();
                 let s = &mut wk.s;
@@ -678,8 +656,7 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
                 let w = row_weights(&t, i);
                 match (&grid, uniform.any()) {
                     (Some(grid), true) => {
-                        let stream = mix(st.seed ^ mix(i as u64 ^ 0x5350_414e)); // "SPAN"
-                        let mut cut = RowCut { tree, u: &uniform, grid, e, kt: &t.kt, map: &wk.map, slot: &mut wk.row, acc: &mut wk.acc, weight: &w, mem: &mem, land: &mut wk.land, m, stream, drawn: 0, current: 0, blk: 0, ray: Ray::new(DVec3::ZERO, DVec3::X), t: 0.0, len: 0.0, zone: 0, node: 0, draw: 0.0 };
+                        let mut cut = RowCut { tree, u: &uniform, grid, map: &wk.map, slot: &mut wk.row, acc: &mut wk.acc, weight: &w, share_depth: h.share_depth, land: &mut wk.land, m, current: 0, blk: 0, zone: 0 };
                         crate::rays::shoot_row(&t, st, i, s, &mut cut);
                     }
                     _ => crate::rays::shoot_row(&t, st, i, s, &mut crate::transport::NoShortcut),
@@ -726,7 +703,7 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
                         add(&members[(mi * ne + x) * 2], amount, unit[mi]);
                     }
                 }
-                // The spans' sampled landings on the members of the other side.
+                // The spans' landings on the parts of the other side.
                 for &(j, blk) in &wk.land.touched {
                     let j = j as usize;
                     wk.land.seen[j] = false;
@@ -741,14 +718,15 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
                 }
                 let esc: Vec<f64> = (0..m).map(|mi| w[mi] * s.esc[mi]).collect();
                 progress(1);
-                (w, esc, s.rays, s.steps, var / st.rays_per_element as f64)
+                (i, (w, esc, s.rays, s.steps, var / st.rays_per_element as f64))
             },
         )
         .collect();
+    per_row.sort_unstable_by_key(|&(i, _)| i);
     let r = rows.len();
     let (mut weight, mut escape) = (vec![0.0; m * r], vec![0.0; m * r]);
     let (mut rays, mut steps, mut var) = (0u64, 0u64, 0.0);
-    for (k, (w, es, ry, sp, v)) in per_row.into_iter().enumerate() {
+    for (k, (_, (w, es, ry, sp, v))) in per_row.into_iter().enumerate() {
         for mi in 0..m {
             weight[mi * r + k] = w[mi];
             escape[mi * r + k] = es[mi];
@@ -931,22 +909,22 @@ mod tests {
     use super::*;
     use crate::validation::Builder;
 
-    /// A closed unit box of 6 x 6 patches a side filled with 8^3 zones of one Kt (with the
+    /// A closed unit box of 4 x 4 patches a side filled with 16^3 zones of one Kt (with the
     /// rounding noise voxelized media carry), and its hierarchy.
     fn fog() -> (Elements, Settings, Hierarchy) {
         let mut b = Builder::new(1);
-        b.closed_box(1.0, 6);
-        b.medium(ZoneGrid { origin: [0.0; 3], cell: [0.125; 3], dims: [8, 8, 8] }, &[1.5]);
+        b.closed_box(1.0, 4);
+        b.medium(ZoneGrid { origin: [0.0; 3], cell: [0.0625; 3], dims: [16, 16, 16] }, &[1.5]);
         for (k, kt) in b.e.zone_kt.iter_mut().enumerate() {
             *kt *= 1.0 + 1e-15 * (k % 3) as f64;
         }
-        let s = Settings { rays_per_element: 64, ..Settings::default() };
+        let s = Settings { rays_per_element: 16, ..Settings::default() };
         let h = build(&b.e, &s, usize::MAX).expect("hierarchy");
         (b.e, s, h)
     }
 
     #[test]
-    fn spans_give_the_cells_block_sums_in_fewer_steps() {
+    fn spans_give_the_cells_sums_in_fewer_steps() {
         let (e, s, h) = fog();
         let n = e.element_count();
         let (with, st_with) = estimate_with(&e, &s, &h, 0..n, &|_| {}, true);
@@ -957,18 +935,11 @@ mod tests {
         let total: f64 = without.sums.iter().sum();
         let diff: f64 = with.sums.iter().zip(&without.sums).map(|(a, b)| (a - b).abs()).sum();
         assert!(diff <= 1e-9 * total, "block sums differ by {diff} of {total}");
-        for (x, (a, b)) in with.members.iter().zip(&without.members).enumerate().step_by(2) {
-            assert!((a - b).abs() <= 1e-9 * total, "own estimate of member entry {}: {a} against {b}", x / 2);
+        // Own and landing estimates of every part, likewise.
+        for (x, (a, b)) in with.members.iter().zip(&without.members).enumerate() {
+            assert!((a - b).abs() <= 1e-9 * total, "{} estimate of part entry {}: {a} against {b}", ["own", "landing"][x % 2], x / 2);
         }
-        // Landings are sampled, but each span's deposit lands whole on its side's members.
-        let mem = zonal_core::hierarchy::MemberIndex::new(&h.tree, &h.blocks, h.share_depth);
-        for k in 0..h.blocks.len() {
-            for side in 0..2 {
-                let Some(r) = mem.side(k, side) else { continue };
-                let land = |f: &HierRows| r.clone().map(|x| f.members[2 * x + 1]).sum::<f64>();
-                assert!((land(&with) - land(&without)).abs() <= 1e-9 * total + 8.0 * r.len() as f64 * n as f64, "block {k} side {side}");
-            }
-        }
+        assert!(without.members.iter().skip(1).step_by(2).sum::<f64>() > 0.0);
         assert_eq!(with.weight, without.weight);
         assert!(st_with.grid_steps < st_without.grid_steps, "{} steps with spans, {} without", st_with.grid_steps, st_without.grid_steps);
     }
