@@ -18,7 +18,9 @@
 //! - `ZONAL_BENCH_SCENE`: the scene file (default `scenes/cornell-fog.json`; relative paths are
 //!   taken from the workspace root). Its data files are found relative to its own folder.
 //! - `ZONAL_BENCH_SIZES`: zone sizes (m), comma-separated, at least two (default: the scene's
-//!   zone size times 2, sqrt 2 and 1; for cornell-fog 0.1, 0.0707, 0.05). The patch size is the
+//!   zone size times 1, 1/sqrt 2 and 1/2, N up by 8; for cornell-fog 0.05, 0.0354, 0.025, N 10,016
+//!   to 72,064, 3.5 min and 4 GB on 2 cores; below that the near field still fills much of the
+//!   room and the counts grow faster, `0.1,0.0707,0.05` in 15 s shows it). The patch size is the
 //!   scene's times the same ratio. E.g. `ZONAL_BENCH_SCENE=scenes/blender-smoke-128.json
 //!   ZONAL_BENCH_SIZES=0.0625,0.03125,0.015625` (patches 1, 0.5, 0.25 m).
 //! - `ZONAL_BENCH_BAND`: the band solved (default the scene's first).
@@ -187,7 +189,7 @@ fn main() -> Result<()> {
     let base_edge = base_zone.iter().copied().fold(0.0, f64::max);
     let sizes: Vec<f64> = match &sizes_arg {
         Some(s) => s.split(',').map(|x| x.trim().parse::<f64>().with_context(|| format!("ZONAL_BENCH_SIZES: {x:?} is not a number"))).collect::<Result<_>>()?,
-        None => vec![2.0 * base_edge, std::f64::consts::SQRT_2 * base_edge, base_edge],
+        None => vec![base_edge, base_edge / std::f64::consts::SQRT_2, base_edge / 2.0],
     };
     ensure!(sizes.len() >= 2 && sizes.iter().all(|&z| z > 0.0), "ZONAL_BENCH_SIZES needs at least two positive zone sizes");
     let band = match std::env::var("ZONAL_BENCH_BAND") {
