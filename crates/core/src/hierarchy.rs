@@ -241,7 +241,6 @@ pub struct Members {
     /// Per node `x` and level `k <= depth`: how many parts `x` has `k` levels down,
     /// `[x * (depth + 1) + k]` (empty for [`SHARE_LEAVES`]).
     parts: Vec<u32>,
-    child: Vec<[u32; 2]>,
     total: u64,
 }
 
@@ -267,7 +266,7 @@ impl Members {
                 }
             }
         }
-        let mut m = Members { offset: Vec::with_capacity(blocks.len()), ranges, rank, order, depth, part: vec![], parts, child: tree.child.clone(), total: 0 };
+        let mut m = Members { offset: Vec::with_capacity(blocks.len()), ranges, rank, order, depth, part: vec![], parts, total: 0 };
         let mut total = 0u64;
         for &[a, b] in blocks {
             if tree.is_leaf(a as usize) && tree.is_leaf(b as usize) {
@@ -281,8 +280,8 @@ impl Members {
         let mut part = Vec::with_capacity(total as usize);
         for &[a, b] in blocks {
             if !(tree.is_leaf(a as usize) && tree.is_leaf(b as usize)) {
-                m.push_parts(a, &mut part);
-                m.push_parts(b, &mut part);
+                m.push_parts(tree, a, &mut part);
+                m.push_parts(tree, b, &mut part);
             }
         }
         m.part = part;
@@ -300,11 +299,11 @@ impl Members {
             self.parts[a as usize * (self.depth as usize + 1) + self.depth as usize] as usize
         }
     }
-    /// Appends the parts of side `a` in preorder.
-    fn push_parts(&self, a: u32, out: &mut Vec<u32>) {
+    /// Appends the parts of side `a` of `tree` in preorder.
+    fn push_parts(&self, tree: &Tree, a: u32, out: &mut Vec<u32>) {
         let mut stack = vec![(a, 0u32)];
         while let Some((x, k)) = stack.pop() {
-            let [c0, c1] = self.child[x as usize];
+            let [c0, c1] = tree.child[x as usize];
             if c0 == NONE || k == self.depth {
                 out.push(x);
             } else {
@@ -325,16 +324,17 @@ impl Members {
         let off = off as usize;
         Some(if side == 0 { off..off + ca } else { off + ca..off + ca + cb })
     }
-    /// The position of element `e`'s part among the parts of side node `a` (`e` under `a`).
+    /// The position of element `e`'s part among the parts of side node `a` of `tree` (`e` under
+    /// `a`).
     #[inline]
-    pub fn part_index(&self, a: u32, e: usize) -> usize {
+    pub fn part_index(&self, tree: &Tree, a: u32, e: usize) -> usize {
         if self.depth == SHARE_LEAVES {
             return (self.rank[e] - self.ranges[a as usize].0) as usize;
         }
         let d = self.depth as usize + 1;
         let (mut x, mut idx) = (a as usize, 0usize);
         for k in (1..d).rev() {
-            let [c0, c1] = self.child[x];
+            let [c0, c1] = tree.child[x];
             if c0 == NONE {
                 break;
             }
@@ -349,17 +349,18 @@ impl Members {
     }
 }
 
-/// [`Members`] with its blocks, for lookups by block number.
+/// [`Members`] with its tree and blocks, for lookups by block number.
 pub struct MemberIndex<'a> {
     /// The layout.
     pub members: Members,
+    tree: &'a Tree,
     blocks: &'a [[u32; 2]],
 }
 
 impl<'a> MemberIndex<'a> {
     /// The layout of `blocks` over `tree`, parts `depth` levels down.
-    pub fn new(tree: &Tree, blocks: &'a [[u32; 2]], depth: u32) -> Self {
-        MemberIndex { members: Members::new(tree, blocks, depth), blocks }
+    pub fn new(tree: &'a Tree, blocks: &'a [[u32; 2]], depth: u32) -> Self {
+        MemberIndex { members: Members::new(tree, blocks, depth), tree, blocks }
     }
     /// Entries E.
     pub fn entries(&self) -> usize {
@@ -370,7 +371,7 @@ impl<'a> MemberIndex<'a> {
     pub fn entry(&self, k: u32, side: u32, e: usize) -> Option<usize> {
         let r = self.side(k as usize, side as usize)?;
         let node = self.blocks[k as usize][side as usize];
-        Some(r.start + self.members.part_index(node, e))
+        Some(r.start + self.members.part_index(self.tree, node, e))
     }
     /// The entries of `side` of block `k`.
     pub fn side(&self, k: usize, side: usize) -> Option<std::ops::Range<usize>> {
@@ -615,7 +616,7 @@ mod tests {
         for (depth, want) in [(0u32, vec![0u32]), (1, vec![1, 4]), (2, vec![2, 3, 5, 6]), (7, vec![2, 3, 5, 6])] {
             let m = MemberIndex::new(&t, &[[1, 4]], depth);
             let mut root = vec![];
-            m.push_parts(0, &mut root);
+            m.push_parts(&t, 0, &mut root);
             assert_eq!(root, want, "depth {depth}");
             for e in 0..4 {
                 let side = (e >= 2) as u32;

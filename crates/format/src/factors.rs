@@ -71,11 +71,12 @@ pub const SETTINGS_KEY: &str = "settings";
 /// The `info` key of a hierarchical file ([`HierInfo`]); dense files do not have it.
 pub const HIERARCHY_KEY: &str = "hierarchy";
 
-/// The largest `share_depth` read (or `u32::MAX`, one share per element).
+/// The largest `share_depth` read (besides `zonal_core::hierarchy::SHARE_LEAVES`, one share per
+/// element).
 pub const MAX_SHARE_DEPTH: u32 = 16;
 
 fn share_leaves() -> u32 {
-    u32::MAX
+    zonal_core::hierarchy::SHARE_LEAVES
 }
 
 /// The hierarchy of a hierarchical factors file (`info.hierarchy`).
@@ -190,7 +191,7 @@ impl Factors {
                 if h.unit.len() as u64 != m || h.nodes != n.saturating_mul(2).saturating_sub(1) {
                     return Err(corrupt(format!("info.hierarchy: {} units for {m} matrices, {} nodes for {n} elements", h.unit.len(), h.nodes)));
                 }
-                if h.share_depth > MAX_SHARE_DEPTH && h.share_depth != u32::MAX {
+                if h.share_depth > MAX_SHARE_DEPTH && h.share_depth != zonal_core::hierarchy::SHARE_LEAVES {
                     return Err(corrupt(format!("info.hierarchy.share_depth {} is above {MAX_SHARE_DEPTH}", h.share_depth)));
                 }
                 f.artifact.u32s("tree_child", Some(&[h.nodes, 2]))?;

@@ -359,16 +359,16 @@ pub struct HierRows {
     pub unplaced: u64,
 }
 
-/// The tree's spans of uniform medium: per node of zones, the index box of its cells and whether
-/// every cell in that box is one of its zones, all with one Kt in every matrix (to
-/// [`SPAN_TAU`] over the box's diagonal). A ray crosses such a node's box in one step
-/// (`tau (1 - exp(-Kt l))` over the whole chord, what the cells one by one sum to), so that in a
-/// homogeneous medium the rays' cost no longer grows with the number of cells they cross.
 /// The largest spread of optical depth over a span's box (`(Kt_max - Kt_min)` times its
 /// diagonal): the relative error a span may make in any transmittance (voxelized media carry
 /// rounding differences of about 1e-15 relative between cells of one density).
 const SPAN_TAU: f64 = 1e-9;
 
+/// The tree's spans of uniform medium: per node of zones, the index box of its cells and whether
+/// every cell in that box is one of its zones, all with one Kt in every matrix (to
+/// [`SPAN_TAU`] over the box's diagonal). A ray crosses such a node's box in one step
+/// (`tau (1 - exp(-Kt l))` over the whole chord, what the cells one by one sum to), so that in a
+/// homogeneous medium the rays' cost no longer grows with the number of cells they cross.
 struct Uniform {
     lo: Vec<[u32; 3]>,
     hi: Vec<[u32; 3]>,
@@ -379,21 +379,18 @@ struct Uniform {
     top: Vec<u32>,
     /// Per node: its depth (the root 0).
     depth: Vec<u32>,
-    /// Per node: whether a uniform node with children lies under it (or is it), so that rays
-    /// may cross its cells in a span and no landing member can be told apart.
-    spans: Vec<bool>,
 }
 
 impl Uniform {
-    fn new(e: &Elements, tree: &Tree, kt: &[f64], m: usize) -> Uniform {
+    /// The spans of `tree` over the zones of `e` (Kt `[zone * m + matrix]`), or `None` where no
+    /// node with children is uniform (no ray could take a span).
+    fn new(e: &Elements, tree: &Tree, kt: &[f64], m: usize) -> Option<Uniform> {
+        let grid = e.grid?;
         let (nn, p) = (tree.len(), e.patch_count());
         let (mut lo, mut hi) = (vec![[u32::MAX; 3]; nn], vec![[0u32; 3]; nn]);
         let (mut zones, mut count) = (vec![false; nn], vec![0u64; nn]);
         // Per node and matrix: the smallest and largest Kt of its zones.
         let (mut kmin, mut kmax) = (vec![f64::INFINITY; nn * m], vec![0.0f64; nn * m]);
-        let Some(grid) = e.grid else {
-            return Uniform { lo, hi, uniform: vec![false; nn], top: vec![NONE; tree.leaf.len()], depth: vec![0; nn], spans: vec![false; nn] };
-        };
         // Children follow their parent in preorder: the reverse order sees them first.
         for a in (0..nn).rev() {
             let [c0, c1] = tree.child[a];
@@ -427,6 +424,9 @@ impl Uniform {
         let diagonal = |a: usize| (0..3).map(|x| ((hi[a][x] - lo[a][x] + 1) as f64 * grid.cell[x]).powi(2)).sum::<f64>().sqrt();
         let same_kt = |a: usize| (0..m).all(|mi| (kmax[a * m + mi] - kmin[a * m + mi]) * diagonal(a) <= SPAN_TAU);
         let uniform: Vec<bool> = (0..nn).map(|a| zones[a] && count[a] == volume(a) && same_kt(a)).collect();
+        if !(0..nn).any(|a| uniform[a] && !tree.is_leaf(a)) {
+            return None;
+        }
         let (mut top_node, mut depth) = (vec![NONE; nn], vec![0u32; nn]);
         for a in 0..nn {
             let up = tree.parent[a];
@@ -437,18 +437,24 @@ impl Uniform {
                 top_node[a] = if up != NONE && uniform[up as usize] { top_node[up as usize] } else { a as u32 };
             }
         }
-        let mut spans = vec![false; nn];
-        for a in (0..nn).rev() {
-            let [c0, c1] = tree.child[a];
-            spans[a] = c0 != NONE && (uniform[a] || spans[c0 as usize] || spans[c1 as usize]);
-        }
         let top = tree.leaf.iter().map(|&l| top_node[l as usize]).collect();
-        Uniform { lo, hi, uniform, top, depth, spans }
+        Some(Uniform { lo, hi, uniform, top, depth })
     }
+}
 
-    /// Whether any span exists.
-    fn any(&self) -> bool {
-        self.spans.first().copied().unwrap_or(false)
+/// The row's block holding its pair with element `j`: the one ancestor of `j`'s leaf in `map`
+/// (the blocks partition the pairs), with that ancestor, or `None`.
+#[inline]
+fn block_of(tree: &Tree, map: &NodeMap<u32>, j: usize) -> Option<(u32, u32)> {
+    let mut b = tree.leaf[j];
+    loop {
+        if let Some(&blk) = map.get(&b) {
+            return Some((b, blk));
+        }
+        b = tree.parent[b as usize];
+        if b == NONE {
+            return None;
+        }
     }
 }
 
@@ -479,7 +485,7 @@ impl Landings {
 /// block's other side in one step; the absorption is added to the block (and to the row's own
 /// entry, after the row) and lands on that part: exactly what the cells one by one would give,
 /// to rounding. (Spans over several parts, split by the absorption along each part's piece of the
-/// chord, took 9 % fewer steps but 30 % more time on cornell-fog at 0.05 m.)
+/// chord, took 19 % fewer steps but 31 % more time on cornell-fog at 0.05 m.)
 struct RowCut<'a> {
     tree: &'a Tree,
     u: &'a Uniform,
@@ -509,17 +515,8 @@ impl Shortcut for RowCut<'_> {
         if top == leaf || top == NONE {
             return None;
         }
-        // The far block holding (row, zone): the nearest ancestor of the zone in the row's map.
-        let mut b = leaf;
-        let blk = loop {
-            if let Some(&x) = self.map.get(&b) {
-                break x;
-            }
-            b = tree.parent[b as usize];
-            if b == NONE {
-                return None;
-            }
-        };
+        // The far block holding (row, zone).
+        let (b, blk) = block_of(tree, self.map, zone)?;
         if b == leaf {
             return None; // a near pair: cell by cell
         }
@@ -591,8 +588,7 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
     let tree = &h.tree;
     let mem = zonal_core::hierarchy::MemberIndex::new(tree, &h.blocks, h.share_depth);
     let ne = mem.entries();
-    let uniform = if spans { Uniform::new(e, tree, &t.kt, m) } else { Uniform::new(&Elements::default(), tree, &[], m) };
-    let grid = e.grid;
+    let uniform = if spans { Uniform::new(e, tree, &t.kt, m) } else { None };
     let members: Vec<AtomicU64> = (0..m * ne * 2).map(|_| AtomicU64::new(0)).collect();
     let add = |a: &AtomicU64, amount: f64, unit: f64| {
         let q = (amount / unit).round();
@@ -603,8 +599,9 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
     struct Work {
         s: Scratch,
         map: NodeMap<u32>,
-        /// The ancestors (root first) whose blocks are in `map`.
+        /// The ancestors (root first) whose blocks are in `map`, and the buffer of the next.
         chain: Vec<u32>,
+        next: Vec<u32>,
         row: NodeMap<usize>,
         acc: Vec<(u32, f64)>,
         land: Landings,
@@ -619,11 +616,12 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
     let mut per_row: Vec<(usize, RowOut)> = seq
         .into_par_iter()
         .map_init(
-            || Work { s: Scratch::tracking(m, n), map: NodeMap::default(), chain: vec![], row: NodeMap::default(), acc: vec![], land: Landings::new(if uniform.any() { m } else { 0 }, if uniform.any() { n } else { 0 }) },
+            || Work { s: Scratch::tracking(m, n), map: NodeMap::default(), chain: vec![], next: vec![], row: NodeMap::default(), acc: vec![], land: if uniform.is_some() { Landings::new(m, n) } else { Landings::new(0, 0) } },
             |wk, i| {
                 // The blocks of row i: every ancestor's blocks, by their other side (entry
                 // 2 block + side: side 0 when the row is under the block's first node).
-                let mut chain = vec![];
+                let mut chain = std::mem::take(&mut wk.next);
+                chain.clear();
                 let mut a = tree.leaf[i];
                 loop {
                     chain.push(a);
@@ -646,7 +644,7 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
                         wk.map.insert(inc.other[q], 2 * blk + side);
                     }
                 }
-                wk.chain = chain;
+                wk.next = std::mem::replace(&mut wk.chain, chain);
                 wk.row.clear();
                 wk.acc.clear();
                 let s = &mut wk.s;
@@ -654,9 +652,9 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
                 s.rays = 0;
                 s.steps = 0;
                 let w = row_weights(&t, i);
-                match (&grid, uniform.any()) {
-                    (Some(grid), true) => {
-                        let mut cut = RowCut { tree, u: &uniform, grid, map: &wk.map, slot: &mut wk.row, acc: &mut wk.acc, weight: &w, share_depth: h.share_depth, land: &mut wk.land, m, current: 0, blk: 0, zone: 0 };
+                match (&e.grid, &uniform) {
+                    (Some(grid), Some(uniform)) => {
+                        let mut cut = RowCut { tree, u: uniform, grid, map: &wk.map, slot: &mut wk.row, acc: &mut wk.acc, weight: &w, share_depth: h.share_depth, land: &mut wk.land, m, current: 0, blk: 0, zone: 0 };
                         crate::rays::shoot_row(&t, st, i, s, &mut cut);
                     }
                     _ => crate::rays::shoot_row(&t, st, i, s, &mut crate::transport::NoShortcut),
@@ -664,17 +662,7 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
                 let mut var = 0.0;
                 let mut lost = 0u64;
                 for &j in &s.touched {
-                    let mut b = tree.leaf[j as usize];
-                    let block = loop {
-                        if let Some(&blk) = wk.map.get(&b) {
-                            break Some(blk);
-                        }
-                        if b == 0 {
-                            break None;
-                        }
-                        b = tree.parent[b as usize];
-                    };
-                    let Some(blk) = block else {
+                    let Some((_, blk)) = block_of(tree, &wk.map, j as usize) else {
                         lost += 1;
                         continue;
                     };
@@ -929,8 +917,7 @@ mod tests {
         let n = e.element_count();
         let (with, st_with) = estimate_with(&e, &s, &h, 0..n, &|_| {}, true);
         let (without, st_without) = estimate_with(&e, &s, &h, 0..n, &|_| {}, false);
-        let u = Uniform::new(&e, &h.tree, &Transport::new(&e).0.kt, 1);
-        assert!(u.any(), "the fog is one uniform medium: spans expected");
+        assert!(Uniform::new(&e, &h.tree, &Transport::new(&e).0.kt, 1).is_some(), "the fog is one uniform medium: spans expected");
         // Rounding only: every row's block deposits are rounded to integer units once per row.
         let total: f64 = without.sums.iter().sum();
         let diff: f64 = with.sums.iter().zip(&without.sums).map(|(a, b)| (a - b).abs()).sum();
