@@ -347,6 +347,33 @@ impl Members {
         }
         idx
     }
+    /// The position of part node `p` among the parts of its ancestor `a` ([`Members::part_index`]
+    /// of any element under `p`), found from `p` up: the few nodes between them, none of the
+    /// per-element arrays (the estimate asks this once per row and part its rays land on).
+    #[inline]
+    pub fn part_position(&self, tree: &Tree, a: u32, p: u32) -> usize {
+        if self.depth == SHARE_LEAVES {
+            return (self.ranges[p as usize].0 - self.ranges[a as usize].0) as usize;
+        }
+        let d = self.depth as usize + 1;
+        // The path from p up to a (at most `depth` steps).
+        let mut path = [NONE; 17];
+        let (mut y, mut len) = (p, 0usize);
+        while y != a && len < d {
+            path[len] = y;
+            len += 1;
+            y = tree.parent[y as usize];
+        }
+        let mut idx = 0usize;
+        for (r, &y) in path[..len].iter().rev().enumerate() {
+            // y is a child of the node at relative depth r below a, whose level is depth - r.
+            let [c0, c1] = tree.child[tree.parent[y as usize] as usize];
+            if y == c1 {
+                idx += self.parts[c0 as usize * d + self.depth as usize - r - 1] as usize;
+            }
+        }
+        idx
+    }
 }
 
 /// [`Members`] with its tree and blocks, for lookups by block number.
@@ -624,6 +651,8 @@ mod tests {
                 let p = m.part[x] as usize;
                 let (f, c) = m.ranges[p];
                 assert!(f <= m.rank[e] && m.rank[e] < f + c, "depth {depth}: element {e} not in its part {p}");
+                let side_node = [1u32, 4][side as usize];
+                assert_eq!(m.part_position(&t, side_node, p as u32), m.part_index(&t, side_node, e), "depth {depth}: element {e}'s part {p}");
             }
         }
     }

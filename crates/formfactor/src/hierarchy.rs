@@ -18,11 +18,9 @@
 use crate::transport::{row_weights, Scratch, Shortcut, Span, Transport};
 use crate::{Error, Settings, Stats};
 use rayon::prelude::*;
-use std::collections::HashMap;
-use std::hash::{BuildHasherDefault, Hasher};
 use std::ops::Range;
 use std::sync::atomic::{AtomicU64, Ordering};
-use zonal_core::hierarchy::{Tree, NONE, SHARE_DEPTH};
+use zonal_core::hierarchy::{Incidence, MemberIndex, Tree, NONE, SHARE_DEPTH};
 use zonal_core::{DVec3, Elements, Ray, ZoneGrid};
 
 /// Sums are integers of `total weight / 2^52`, exact in f64 and in any order.
@@ -309,26 +307,6 @@ pub fn build(e: &Elements, s: &Settings, max_blocks: usize) -> Result<Hierarchy,
     Ok(Hierarchy { tree, blocks, near_blocks: near, depth: ctx.depth, share_depth: SHARE_DEPTH })
 }
 
-/// A multiplicative hasher for node numbers (the row maps are hot).
-#[derive(Default)]
-struct NodeHasher(u64);
-
-impl Hasher for NodeHasher {
-    fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.0 = (self.0 ^ b as u64).wrapping_mul(0x100000001b3);
-        }
-    }
-    fn write_u32(&mut self, x: u32) {
-        self.0 = (x as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    }
-    fn finish(&self) -> u64 {
-        self.0
-    }
-}
-
-type NodeMap<V> = HashMap<u32, V, BuildHasherDefault<NodeHasher>>;
-
 /// Rows of a hierarchical estimate (a shard holds some rows' deposits in every block).
 #[derive(Clone, Debug, PartialEq)]
 pub struct HierRows {
@@ -377,8 +355,6 @@ struct Uniform {
     /// Per element: the highest uniform node above its leaf (its leaf itself for a zone without
     /// a larger uniform node; `NONE` for a patch).
     top: Vec<u32>,
-    /// Per node: its depth (the root 0).
-    depth: Vec<u32>,
 }
 
 impl Uniform {
@@ -427,57 +403,297 @@ impl Uniform {
         if !(0..nn).any(|a| uniform[a] && !tree.is_leaf(a)) {
             return None;
         }
-        let (mut top_node, mut depth) = (vec![NONE; nn], vec![0u32; nn]);
+        let mut top_node = vec![NONE; nn];
         for a in 0..nn {
             let up = tree.parent[a];
-            if up != NONE {
-                depth[a] = depth[up as usize] + 1;
-            }
             if uniform[a] {
                 top_node[a] = if up != NONE && uniform[up as usize] { top_node[up as usize] } else { a as u32 };
             }
         }
         let top = tree.leaf.iter().map(|&l| top_node[l as usize]).collect();
-        Some(Uniform { lo, hi, uniform, top, depth })
+        Some(Uniform { lo, hi, uniform, top })
     }
 }
 
-/// The row's block holding its pair with element `j`: the one ancestor of `j`'s leaf in `map`
-/// (the blocks partition the pairs), with that ancestor, or `None`.
+/// Per node: its depth in the tree (the root 0).
+fn node_depths(tree: &Tree) -> Vec<u32> {
+    let mut depth = vec![0u32; tree.len()];
+    // Preorder: a parent comes before its children.
+    for a in 0..tree.len() {
+        let up = tree.parent[a];
+        if up != NONE {
+            depth[a] = depth[up as usize] + 1;
+        }
+    }
+    depth
+}
+
+/// A worker's view of the blocks of its current row, and what its rows deposited in them, all in
+/// arrays over the tree's nodes and over the blocks of the row's ancestors (its *chain*): the
+/// rays' path does no hashing, and the sums are added to the shared ones only when a node leaves
+/// the chain, once per worker and block rather than once per row. (A hash map here cost about a
+/// quarter of the estimate at 72,000 elements; the atomic additions, one per row, block and part
+/// landed on, about a third.)
+///
+/// The chain's blocks are numbered by *local* index `L`, ancestor by ancestor (a stack: a row's
+/// chain differs from the last row's only below their common ancestor). Each row's deposits are
+/// first summed in f64 and rounded to integer units per row and block (and per part landed on),
+/// exactly as before they were added to the shared sums: integers add in any order, so the
+/// result is the same whatever the thread count, order or shards.
+struct RowBlocks {
+    m: usize,
+    /// Per node `b`: the local block whose other side is `b`, `NONE` when `b` is no such side.
+    owner: Vec<u32>,
+    /// The chain, root first: its node and its first local block.
+    frames: Vec<(u32, u32)>,
+    /// Per frame: the row's own part index below the frame's node.
+    own_part: Vec<u32>,
+    /// Per local block: `2 block + side` (`side` 0 when the row is under the block's first
+    /// node), its other side, its frame, its entries on the row's side and on the other side
+    /// (`start, parts`; no parts for a near block), and where its integers start in `pool`.
+    code: Vec<u32>,
+    other: Vec<u32>,
+    frame: Vec<u32>,
+    own: Vec<(u64, u32)>,
+    far: Vec<(u64, u32)>,
+    at: Vec<usize>,
+    /// Per local block and matrix: the block sum, then the own parts', then the other side's
+    /// parts' landings (integer units).
+    pool: Vec<u64>,
+    /// Per local block: the row's slot, `NONE` before the row deposits in it.
+    slot_of: Vec<u32>,
+    /// Per slot: its local block; per slot and matrix (`[slot * m + matrix]`): the row's
+    /// deposits (weighted m^2).
+    slots: Vec<u32>,
+    amount: Vec<f64>,
+    /// Per part node: its landing slot, `NONE` before the row lands on it.
+    land_of: Vec<u32>,
+    /// Per landing slot: the part node, its local block, its index among the block's other
+    /// side's parts; per landing slot and matrix: what the row's rays deposited on it.
+    lands: Vec<(u32, u32, u32)>,
+    land_amount: Vec<f64>,
+}
+
+/// `amount` (weighted m^2) in integer units of `unit`.
 #[inline]
-fn block_of(tree: &Tree, map: &NodeMap<u32>, j: usize) -> Option<(u32, u32)> {
-    let mut b = tree.leaf[j];
-    loop {
-        if let Some(&blk) = map.get(&b) {
-            return Some((b, blk));
-        }
-        b = tree.parent[b as usize];
-        if b == NONE {
-            return None;
+fn units_of(amount: f64, unit: f64) -> u64 {
+    let q = (amount / unit).round();
+    if q > 0.0 {
+        q as u64
+    } else {
+        0
+    }
+}
+
+/// The shared sums of one estimate: block sums `[matrix * 2 L + 2 block + side]`, part entries
+/// `[(matrix * E + entry) * 2 + (0 own, 1 landing)]`.
+struct Shared<'a> {
+    sums: &'a [AtomicU64],
+    members: &'a [AtomicU64],
+    blocks: usize,
+    entries: usize,
+}
+
+impl Shared<'_> {
+    #[inline]
+    fn add(a: &AtomicU64, q: u64) {
+        if q > 0 {
+            a.fetch_add(q, Ordering::Relaxed);
         }
     }
 }
 
-/// A row's landings by spans, per element (`[matrix * n + element]`, weighted m^2; a span's first
-/// zone stands for its part), each element listed once with the row's block (`2 block + side`).
-struct Landings {
-    acc: Vec<f64>,
-    seen: Vec<bool>,
-    touched: Vec<(u32, u32)>,
+impl RowBlocks {
+    fn new(nodes: usize, m: usize) -> RowBlocks {
+        RowBlocks {
+            m,
+            owner: vec![NONE; nodes],
+            frames: vec![],
+            own_part: vec![],
+            code: vec![],
+            other: vec![],
+            frame: vec![],
+            own: vec![],
+            far: vec![],
+            at: vec![],
+            pool: vec![],
+            slot_of: vec![],
+            slots: vec![],
+            amount: vec![],
+            land_of: vec![NONE; nodes],
+            lands: vec![],
+            land_amount: vec![],
+        }
+    }
+
+    /// Makes the chain a row's ancestors (root first, `chain`): the frames below the
+    /// common ancestor with the last row are flushed into `shared` and dropped, the new ones
+    /// pushed with their blocks.
+    fn enter(&mut self, chain: &[u32], h: &Hierarchy, inc: &Incidence, mem: &MemberIndex, shared: &Shared) {
+        let common = self.frames.iter().zip(chain).take_while(|(f, a)| f.0 == **a).count();
+        self.pop_to(common, shared);
+        for &a in &chain[common..] {
+            let f = self.frames.len() as u32;
+            self.frames.push((a, self.code.len() as u32));
+            for q in inc.of(a as usize) {
+                let blk = inc.block[q];
+                let side = (h.blocks[blk as usize][0] != a) as usize;
+                let b = inc.other[q];
+                self.owner[b as usize] = self.code.len() as u32;
+                let range = |s: usize| mem.side(blk as usize, s).map_or((0, 0), |r| (r.start as u64, r.len() as u32));
+                let (own, far) = (range(side), range(1 - side));
+                self.code.push(2 * blk + side as u32);
+                self.other.push(b);
+                self.frame.push(f);
+                self.own.push(own);
+                self.far.push(far);
+                self.at.push(self.pool.len());
+                self.pool.extend(std::iter::repeat_n(0, self.m * (1 + own.1 as usize + far.1 as usize)));
+                self.slot_of.push(NONE);
+            }
+        }
+        // The row's part below each frame's node: the chain's node `depth` levels further
+        // down (the leaf where the chain ends first).
+        self.own_part.clear();
+        let last = chain.len() - 1;
+        for (f, &(a, _)) in self.frames.iter().enumerate() {
+            let p = chain[f.saturating_add(h.share_depth as usize).min(last)];
+            self.own_part.push(mem.part_position(&h.tree, a, p) as u32);
+        }
+    }
+
+    /// Flushes and drops the frames from `keep` on.
+    fn pop_to(&mut self, keep: usize, shared: &Shared) {
+        if keep >= self.frames.len() {
+            return;
+        }
+        let first = self.frames[keep].1 as usize;
+        let (m, l, ne) = (self.m, shared.blocks, shared.entries);
+        for k in first..self.code.len() {
+            let code = self.code[k] as usize;
+            let (own, far) = (self.own[k], self.far[k]);
+            let stride = 1 + own.1 as usize + far.1 as usize;
+            for mi in 0..m {
+                let base = self.at[k] + mi * stride;
+                Shared::add(&shared.sums[mi * 2 * l + code], self.pool[base]);
+                for p in 0..own.1 as usize {
+                    Shared::add(&shared.members[(mi * ne + own.0 as usize + p) * 2], self.pool[base + 1 + p]);
+                }
+                for p in 0..far.1 as usize {
+                    Shared::add(&shared.members[(mi * ne + far.0 as usize + p) * 2 + 1], self.pool[base + 1 + own.1 as usize + p]);
+                }
+            }
+            self.owner[self.other[k] as usize] = NONE;
+        }
+        self.pool.truncate(self.at[first]);
+        for v in [&mut self.code, &mut self.other, &mut self.frame, &mut self.slot_of] {
+            v.truncate(first);
+        }
+        self.own.truncate(first);
+        self.far.truncate(first);
+        self.at.truncate(first);
+        self.frames.truncate(keep);
+    }
+
+    /// The row's block holding its pair with element `j`: the one ancestor `b` of `j`'s leaf
+    /// that is a side of the row's blocks (the blocks partition the pairs), with its local
+    /// block, or `None`.
+    #[inline]
+    fn block_of(&self, tree: &Tree, j: usize) -> Option<(u32, u32)> {
+        let mut b = tree.leaf[j];
+        loop {
+            let k = self.owner[b as usize];
+            if k != NONE {
+                return Some((b, k));
+            }
+            b = tree.parent[b as usize];
+            if b == NONE {
+                return None;
+            }
+        }
+    }
+
+    /// Whether local block `k` is far (has parts).
+    #[inline]
+    fn is_far(&self, k: u32) -> bool {
+        self.far[k as usize].1 > 0
+    }
+
+    /// The row's slot of local block `k`.
+    #[inline]
+    fn slot(&mut self, k: u32) -> usize {
+        let s = self.slot_of[k as usize];
+        if s != NONE {
+            return s as usize;
+        }
+        let s = self.slots.len();
+        self.slot_of[k as usize] = s as u32;
+        self.slots.push(k);
+        self.amount.extend(std::iter::repeat_n(0.0, self.m));
+        s
+    }
+
+    /// The landing slot of part node `p` (of local block `k`'s other side).
+    #[inline]
+    fn land(&mut self, p: u32, k: u32, tree: &Tree, mem: &MemberIndex) -> usize {
+        let s = self.land_of[p as usize];
+        if s != NONE {
+            return s as usize;
+        }
+        let s = self.lands.len();
+        self.land_of[p as usize] = s as u32;
+        let index = mem.part_position(tree, self.other[k as usize], p) as u32;
+        self.lands.push((p, k, index));
+        self.land_amount.extend(std::iter::repeat_n(0.0, self.m));
+        s
+    }
+
+    /// Rounds the row's deposits to integer units (per matrix, `unit`) into the chain's
+    /// integers, and forgets them.
+    fn end_row(&mut self, unit: &[f64]) {
+        let m = self.m;
+        for (s, &k) in self.slots.iter().enumerate() {
+            let k = k as usize;
+            let (own, far) = (self.own[k], self.far[k]);
+            let stride = 1 + own.1 as usize + far.1 as usize;
+            let part = self.own_part[self.frame[k] as usize] as usize;
+            for mi in 0..m {
+                let q = units_of(self.amount[s * m + mi], unit[mi]);
+                let base = self.at[k] + mi * stride;
+                self.pool[base] += q;
+                if own.1 > 0 {
+                    // A far block: row i's own entry in its part of the row's side.
+                    self.pool[base + 1 + part] += q;
+                }
+            }
+            self.slot_of[k] = NONE;
+        }
+        for (s, &(p, k, index)) in self.lands.iter().enumerate() {
+            let k = k as usize;
+            let (own, far) = (self.own[k], self.far[k]);
+            let stride = 1 + own.1 as usize + far.1 as usize;
+            for mi in 0..m {
+                self.pool[self.at[k] + mi * stride + 1 + own.1 as usize + index as usize] += units_of(self.land_amount[s * m + mi], unit[mi]);
+            }
+            self.land_of[p as usize] = NONE;
+        }
+        self.slots.clear();
+        self.amount.clear();
+        self.lands.clear();
+        self.land_amount.clear();
+    }
 }
 
-impl Landings {
-    fn new(m: usize, n: usize) -> Landings {
-        Landings { acc: vec![0.0; m * n], seen: vec![false; n], touched: vec![] }
+/// The part of side node `b` holding leaf `leaf` (under `b`): its ancestor `share_depth` levels
+/// below `b`, or the leaf itself when that is higher up.
+#[inline]
+fn part_of(tree: &Tree, depth: &[u32], b: u32, leaf: u32, share_depth: u32) -> u32 {
+    let mut part = leaf;
+    let floor = depth[b as usize].saturating_add(share_depth);
+    while depth[part as usize] > floor {
+        part = tree.parent[part as usize];
     }
-    fn add(&mut self, j: usize, blk: u32, mi: usize, amount: f64) {
-        if !self.seen[j] {
-            self.seen[j] = true;
-            self.touched.push((j as u32, blk));
-        }
-        let n = self.seen.len();
-        self.acc[mi * n + j] += amount;
-    }
+    part
 }
 
 /// Row `i`'s shortcut: a zone inside a uniform node, whose pair with the row lies in a far
@@ -488,23 +704,18 @@ impl Landings {
 /// chord, took 19 % fewer steps but 31 % more time on cornell-fog at 0.05 m.)
 struct RowCut<'a> {
     tree: &'a Tree,
+    depth: &'a [u32],
     u: &'a Uniform,
     grid: &'a ZoneGrid,
-    /// The row's blocks by their other side: `2 block + side`.
-    map: &'a NodeMap<u32>,
-    /// The row's deposits per block: slot of `2 block + side`, then `[slot * m + matrix]`.
-    slot: &'a mut NodeMap<usize>,
-    acc: &'a mut Vec<(u32, f64)>,
+    mem: &'a MemberIndex<'a>,
+    /// The row's blocks and deposits.
+    rb: &'a mut RowBlocks,
     /// The row's weight per matrix (m^2): deposits are fractions of it.
     weight: &'a [f64],
     share_depth: u32,
-    /// The row's landings on the parts, added to the landing sums after the row.
-    land: &'a mut Landings,
-    m: usize,
-    /// The span last given: its slot, block (`2 block + side`) and first zone (an element).
+    /// The span last given: its block slot and landing slot.
     current: usize,
-    blk: u32,
-    zone: usize,
+    landing: usize,
 }
 
 impl Shortcut for RowCut<'_> {
@@ -516,17 +727,13 @@ impl Shortcut for RowCut<'_> {
             return None;
         }
         // The far block holding (row, zone).
-        let (b, blk) = block_of(tree, self.map, zone)?;
+        let (b, k) = self.rb.block_of(tree, zone)?;
         if b == leaf {
             return None; // a near pair: cell by cell
         }
-        // The zone's part of that side: its ancestor share_depth levels below the side.
-        let mut part = leaf;
-        while u.depth[part as usize] > u.depth[b as usize].saturating_add(self.share_depth) {
-            part = tree.parent[part as usize];
-        }
+        let part = part_of(tree, self.depth, b, leaf, self.share_depth);
         // The smaller of the part and the uniform node (both above the zone's leaf).
-        let node = if u.depth[part as usize] >= u.depth[top as usize] { part } else { top } as usize;
+        let node = if self.depth[part as usize] >= self.depth[top as usize] { part } else { top } as usize;
         if node == leaf as usize || !u.uniform[node] {
             return None;
         }
@@ -536,21 +743,54 @@ impl Shortcut for RowCut<'_> {
         if t_out <= t {
             return None;
         }
-        let m = self.m;
-        let acc = &mut *self.acc;
-        self.current = *self.slot.entry(blk).or_insert_with(|| {
-            acc.extend((0..m).map(|_| (blk, 0.0)));
-            acc.len() / m - 1
-        });
-        (self.blk, self.zone) = (blk, zone);
+        self.current = self.rb.slot(k);
+        self.landing = self.rb.land(part, k, tree, self.mem);
         Some(Span { t_out, lo: u.lo[node], hi: u.hi[node] })
     }
 
     #[inline]
     fn deposit(&mut self, mi: usize, amount: f64) {
         let amount = self.weight[mi] * amount;
-        self.acc[self.current * self.m + mi].1 += amount;
-        self.land.add(self.zone, self.blk, mi, amount);
+        let m = self.rb.m;
+        self.rb.amount[self.current * m + mi] += amount;
+        self.rb.land_amount[self.landing * m + mi] += amount;
+    }
+}
+
+/// Integer sums that the workers add to atomically, zero to begin with. Their memory is asked to
+/// be backed by huge pages: the landings hit the part entries (1.7 GB at 72,000 elements) at
+/// random, and with 4 KiB pages nearly every such addition also missed the address translation
+/// cache (the estimate took 10 % longer at 10,000 elements).
+struct Tally(Vec<u64>);
+
+// The atomics are the integers' own memory.
+const _: () = assert!(std::mem::size_of::<AtomicU64>() == 8 && std::mem::align_of::<AtomicU64>() == std::mem::align_of::<u64>());
+
+impl Tally {
+    fn new(len: usize) -> Tally {
+        let v = vec![0u64; len];
+        #[cfg(target_os = "linux")]
+        {
+            const HUGE: usize = 2 << 20;
+            let (start, end) = (v.as_ptr() as usize, v.as_ptr() as usize + len * 8);
+            let (lo, hi) = (start.div_ceil(HUGE) * HUGE, end / HUGE * HUGE);
+            if hi > lo {
+                // SAFETY: the range lies inside the vector's allocation; the advice changes how
+                // the kernel backs the pages, not their contents. It is a hint: its failure
+                // leaves small pages.
+                unsafe { libc::madvise(lo as *mut libc::c_void, hi - lo, libc::MADV_HUGEPAGE) };
+            }
+        }
+        Tally(v)
+    }
+    fn cells(&mut self) -> &[AtomicU64] {
+        // SAFETY: AtomicU64 has the size and alignment of u64 (asserted above); the integers are
+        // borrowed exclusively for the slice's life, so they are reached only as atomics.
+        unsafe { std::slice::from_raw_parts(self.0.as_mut_ptr().cast::<AtomicU64>(), self.0.len()) }
+    }
+    /// The sums as f64 (exact below 2^53), in place.
+    fn into_values(self) -> Vec<f64> {
+        self.0.into_iter().map(|x| x as f64).collect()
     }
 }
 
@@ -582,71 +822,49 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
     let (m, n) = (t.m, t.n);
     let l = h.blocks.len();
     let unit = units(e, &crate::band_matrices(e).1);
-    let inc = zonal_core::hierarchy::Incidence::new(h.tree.len(), &h.blocks);
-    let sums: Vec<AtomicU64> = (0..m * l * 2).map(|_| AtomicU64::new(0)).collect();
+    let inc = Incidence::new(h.tree.len(), &h.blocks);
+    let mut sums_tally = Tally::new(m * l * 2);
+    let sums = sums_tally.cells();
     let unplaced = AtomicU64::new(0);
     let tree = &h.tree;
-    let mem = zonal_core::hierarchy::MemberIndex::new(tree, &h.blocks, h.share_depth);
+    let mem = MemberIndex::new(tree, &h.blocks, h.share_depth);
     let ne = mem.entries();
     let uniform = if spans { Uniform::new(e, tree, &t.kt, m) } else { None };
-    let members: Vec<AtomicU64> = (0..m * ne * 2).map(|_| AtomicU64::new(0)).collect();
-    let add = |a: &AtomicU64, amount: f64, unit: f64| {
-        let q = (amount / unit).round();
-        if q > 0.0 {
-            a.fetch_add(q as u64, Ordering::Relaxed);
-        }
-    };
+    let mut members_tally = Tally::new(m * ne * 2);
+    let members = members_tally.cells();
+    let shared = Shared { sums, members, blocks: l, entries: ne };
+    let depth = node_depths(tree);
     struct Work {
         s: Scratch,
-        map: NodeMap<u32>,
-        /// The ancestors (root first) whose blocks are in `map`, and the buffer of the next.
+        rb: RowBlocks,
+        /// The ancestors of the row (root first), a buffer.
         chain: Vec<u32>,
-        next: Vec<u32>,
-        row: NodeMap<usize>,
-        acc: Vec<(u32, f64)>,
-        land: Landings,
+        out: Vec<(usize, RowOut)>,
     }
     // Per row: weights, escapes (per matrix), rays, grid steps, variance sum.
     type RowOut = (Vec<f64>, Vec<f64>, u64, u64, f64);
-    // Rows in leaf order, so that a worker's next row shares most of its ancestors: its map of
-    // blocks then changes only below the common ancestor (each node's blocks enter a worker's map
+    // Rows in leaf order, so that a worker's next row shares most of its ancestors: its blocks
+    // then change only below the common ancestor (each node's blocks enter a worker's chain
     // about once, not once per row under it).
     let mut seq: Vec<usize> = rows.clone().collect();
     seq.sort_by_key(|&i| mem.rank[i]);
-    let mut per_row: Vec<(usize, RowOut)> = seq
+    let outs: Vec<Vec<(usize, RowOut)>> = seq
         .into_par_iter()
-        .map_init(
-            || Work { s: Scratch::tracking(m, n), map: NodeMap::default(), chain: vec![], next: vec![], row: NodeMap::default(), acc: vec![], land: if uniform.is_some() { Landings::new(m, n) } else { Landings::new(0, 0) } },
-            |wk, i| {
-                // The blocks of row i: every ancestor's blocks, by their other side (entry
-                // 2 block + side: side 0 when the row is under the block's first node).
-                let mut chain = std::mem::take(&mut wk.next);
-                chain.clear();
+        .fold(
+            || Work { s: Scratch::tracking(m, n), rb: RowBlocks::new(tree.len(), m), chain: vec![], out: vec![] },
+            |mut wk, i| {
+                // The blocks of row i: every ancestor's blocks, by their other side.
+                wk.chain.clear();
                 let mut a = tree.leaf[i];
                 loop {
-                    chain.push(a);
+                    wk.chain.push(a);
                     if a == 0 {
                         break;
                     }
                     a = tree.parent[a as usize];
                 }
-                chain.reverse();
-                let common = wk.chain.iter().zip(&chain).take_while(|(x, y)| x == y).count();
-                for &a in &wk.chain[common..] {
-                    for q in inc.of(a as usize) {
-                        wk.map.remove(&inc.other[q]);
-                    }
-                }
-                for &a in &chain[common..] {
-                    for q in inc.of(a as usize) {
-                        let blk = inc.block[q];
-                        let side = (h.blocks[blk as usize][0] != a) as u32;
-                        wk.map.insert(inc.other[q], 2 * blk + side);
-                    }
-                }
-                wk.next = std::mem::replace(&mut wk.chain, chain);
-                wk.row.clear();
-                wk.acc.clear();
+                wk.chain.reverse();
+                wk.rb.enter(&wk.chain, h, &inc, &mem, &shared);
                 let s = &mut wk.s;
                 s.clear_tracked();
                 s.rays = 0;
@@ -654,62 +872,54 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
                 let w = row_weights(&t, i);
                 match (&e.grid, &uniform) {
                     (Some(grid), Some(uniform)) => {
-                        let mut cut = RowCut { tree, u: uniform, grid, map: &wk.map, slot: &mut wk.row, acc: &mut wk.acc, weight: &w, share_depth: h.share_depth, land: &mut wk.land, m, current: 0, blk: 0, zone: 0 };
+                        let mut cut = RowCut { tree, depth: &depth, u: uniform, grid, mem: &mem, rb: &mut wk.rb, weight: &w, share_depth: h.share_depth, current: 0, landing: 0 };
                         crate::rays::shoot_row(&t, st, i, s, &mut cut);
                     }
                     _ => crate::rays::shoot_row(&t, st, i, s, &mut crate::transport::NoShortcut),
                 }
+                let rb = &mut wk.rb;
                 let mut var = 0.0;
                 let mut lost = 0u64;
                 for &j in &s.touched {
-                    let Some((_, blk)) = block_of(tree, &wk.map, j as usize) else {
+                    let Some((b, k)) = rb.block_of(tree, j as usize) else {
                         lost += 1;
                         continue;
                     };
-                    let slot = *wk.row.entry(blk).or_insert_with(|| {
-                        wk.acc.extend((0..m).map(|_| (blk, 0.0)));
-                        wk.acc.len() / m - 1
-                    });
-                    // A far block: the deposit lands on member j of the other side.
-                    let landing = mem.entry(blk / 2, 1 - blk % 2, j as usize);
+                    let slot = rb.slot(k);
+                    // A far block: the deposit lands on j's part of the other side.
+                    let landing = if rb.is_far(k) {
+                        let part = part_of(tree, &depth, b, tree.leaf[j as usize], h.share_depth);
+                        Some(rb.land(part, k, tree, &mem))
+                    } else {
+                        None
+                    };
                     for mi in 0..m {
                         let f = s.acc[mi * n + j as usize];
-                        wk.acc[slot * m + mi].1 += w[mi] * f;
+                        rb.amount[slot * m + mi] += w[mi] * f;
                         if mi == 0 {
                             var += f * (1.0 - f);
                         }
                         if let Some(x) = landing {
-                            add(&members[(mi * ne + x) * 2 + 1], w[mi] * f, unit[mi]);
+                            rb.land_amount[x * m + mi] += w[mi] * f;
                         }
                     }
                 }
-                for (k, &(blk, amount)) in wk.acc.iter().enumerate() {
-                    let mi = k % m;
-                    add(&sums[mi * 2 * l + blk as usize], amount, unit[mi]);
-                    // A far block: row i's own deposit in the other side.
-                    if let Some(x) = mem.entry(blk / 2, blk % 2, i) {
-                        add(&members[(mi * ne + x) * 2], amount, unit[mi]);
-                    }
-                }
-                // The spans' landings on the parts of the other side.
-                for &(j, blk) in &wk.land.touched {
-                    let j = j as usize;
-                    wk.land.seen[j] = false;
-                    let Some(x) = mem.entry(blk / 2, 1 - blk % 2, j) else { continue };
-                    for mi in 0..m {
-                        add(&members[(mi * ne + x) * 2 + 1], std::mem::take(&mut wk.land.acc[mi * n + j]), unit[mi]);
-                    }
-                }
-                wk.land.touched.clear();
+                rb.end_row(&unit);
                 if lost > 0 {
                     unplaced.fetch_add(lost, Ordering::Relaxed);
                 }
                 let esc: Vec<f64> = (0..m).map(|mi| w[mi] * s.esc[mi]).collect();
                 progress(1);
-                (i, (w, esc, s.rays, s.steps, var / st.rays_per_element as f64))
+                wk.out.push((i, (w, esc, s.rays, s.steps, var / st.rays_per_element as f64)));
+                wk
             },
         )
+        .map(|mut wk| {
+            wk.rb.pop_to(0, &shared);
+            wk.out
+        })
         .collect();
+    let mut per_row: Vec<(usize, RowOut)> = outs.into_iter().flatten().collect();
     per_row.sort_unstable_by_key(|&(i, _)| i);
     let r = rows.len();
     let (mut weight, mut escape) = (vec![0.0; m * r], vec![0.0; m * r]);
@@ -723,10 +933,10 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
         steps += sp;
         var += v;
     }
-    let sums: Vec<f64> = sums.into_iter().map(|a| a.into_inner() as f64).collect();
+    let sums = sums_tally.into_values();
     let se = if r > 0 { Some((var / r as f64).sqrt()) } else { None };
     let stats = Stats { rays, grid_steps: steps, standard_error: se, seconds: t0.elapsed().as_secs_f64() };
-    let members: Vec<f64> = members.into_iter().map(|a| a.into_inner() as f64).collect();
+    let members = members_tally.into_values();
     let out = HierRows { patches: e.patch_count(), zones: e.zone_count(), matrices: m, band_matrix, rows, sums, unit, weight, escape, members, unplaced: unplaced.into_inner() };
     (out, stats)
 }
@@ -850,7 +1060,7 @@ pub fn block_g(h: &HierRows, tree: &Tree, blocks: &[[u32; 2]], mi: usize) -> Vec
 /// f64 [M, E] of shares) without another array of that size: entry x is written after entries
 /// 2x and 2x + 1 were read, in increasing x.
 pub fn shares_in_place(h: &mut HierRows, tree: &Tree, blocks: &[[u32; 2]], depth: u32) {
-    let mem = zonal_core::hierarchy::MemberIndex::new(tree, blocks, depth);
+    let mem = MemberIndex::new(tree, blocks, depth);
     let ne = mem.entries();
     let part = &mem.part;
     for mi in 0..h.matrices {
