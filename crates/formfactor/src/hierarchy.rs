@@ -348,8 +348,8 @@ const SPAN_TAU: f64 = 1e-9;
 /// (`tau (1 - exp(-Kt l))` over the whole chord, what the cells one by one sum to), so that in a
 /// homogeneous medium the rays' cost no longer grows with the number of cells they cross.
 struct Uniform {
-    lo: Vec<[u32; 3]>,
-    hi: Vec<[u32; 3]>,
+    /// Per node: the index box of its cells (lowest and highest cell along x, y, z).
+    bounds: Vec<([u32; 3], [u32; 3])>,
     /// Per node: whether it is uniform.
     uniform: Vec<bool>,
     /// Per element: the highest uniform node above its leaf (its leaf itself for a zone without
@@ -411,7 +411,8 @@ impl Uniform {
             }
         }
         let top = tree.leaf.iter().map(|&l| top_node[l as usize]).collect();
-        Some(Uniform { lo, hi, uniform, top })
+        let bounds = lo.into_iter().zip(hi).collect();
+        Some(Uniform { bounds, uniform, top })
     }
 }
 
@@ -426,6 +427,37 @@ fn node_depths(tree: &Tree) -> Vec<u32> {
         }
     }
     depth
+}
+
+/// What the rays' path reads of a node, in one record: its parent, its depth, and its position
+/// among the parts of each of its first [`HOT_PARTS`] ancestors (where it is one of their parts).
+#[derive(Clone, Copy)]
+struct Hot {
+    parent: u32,
+    depth: u32,
+    pos: [u8; HOT_PARTS],
+}
+
+/// Share depths up to which [`Hot`] holds part positions (at most 2^4 parts a side).
+const HOT_PARTS: usize = 4;
+
+fn hot_nodes(tree: &Tree, mem: &MemberIndex) -> Vec<Hot> {
+    let depth = node_depths(tree);
+    let d = (mem.depth as usize).min(HOT_PARTS);
+    (0..tree.len())
+        .map(|x| {
+            let mut pos = [0u8; HOT_PARTS];
+            let mut y = tree.parent[x];
+            for slot in pos.iter_mut().take(d) {
+                if y == NONE {
+                    break;
+                }
+                *slot = mem.part_position(tree, y, x as u32).min(255) as u8;
+                y = tree.parent[y as usize];
+            }
+            Hot { parent: tree.parent[x], depth: depth[x], pos }
+        })
+        .collect()
 }
 
 /// A worker's view of the blocks of its current row, and what its rows deposited in them, all in
@@ -599,14 +631,14 @@ impl RowBlocks {
     /// that is a side of the row's blocks (the blocks partition the pairs), with its local
     /// block, or `None`.
     #[inline]
-    fn block_of(&self, tree: &Tree, j: usize) -> Option<(u32, u32)> {
+    fn block_of(&self, tree: &Tree, hot: &[Hot], j: usize) -> Option<(u32, u32)> {
         let mut b = tree.leaf[j];
         loop {
             let k = self.owner[b as usize];
             if k != NONE {
                 return Some((b, k));
             }
-            b = tree.parent[b as usize];
+            b = hot[b as usize].parent;
             if b == NONE {
                 return None;
             }
@@ -635,14 +667,20 @@ impl RowBlocks {
 
     /// The landing slot of part node `p` (of local block `k`'s other side).
     #[inline]
-    fn land(&mut self, p: u32, k: u32, tree: &Tree, mem: &MemberIndex) -> usize {
+    fn land(&mut self, p: u32, k: u32, hot: &[Hot], tree: &Tree, mem: &MemberIndex) -> usize {
         let s = self.land_of[p as usize];
         if s != NONE {
             return s as usize;
         }
         let s = self.lands.len();
         self.land_of[p as usize] = s as u32;
-        let index = mem.part_position(tree, self.other[k as usize], p) as u32;
+        let b = self.other[k as usize];
+        let d = (hot[p as usize].depth - hot[b as usize].depth) as usize;
+        let index = match d {
+            0 => 0,
+            d if d <= HOT_PARTS && (mem.depth as usize) <= HOT_PARTS => hot[p as usize].pos[d - 1] as u32,
+            _ => mem.part_position(tree, b, p) as u32,
+        };
         self.lands.push((p, k, index));
         self.land_amount.extend(std::iter::repeat_n(0.0, self.m));
         s
@@ -687,11 +725,11 @@ impl RowBlocks {
 /// The part of side node `b` holding leaf `leaf` (under `b`): its ancestor `share_depth` levels
 /// below `b`, or the leaf itself when that is higher up.
 #[inline]
-fn part_of(tree: &Tree, depth: &[u32], b: u32, leaf: u32, share_depth: u32) -> u32 {
+fn part_of(hot: &[Hot], b: u32, leaf: u32, share_depth: u32) -> u32 {
     let mut part = leaf;
-    let floor = depth[b as usize].saturating_add(share_depth);
-    while depth[part as usize] > floor {
-        part = tree.parent[part as usize];
+    let floor = hot[b as usize].depth.saturating_add(share_depth);
+    while hot[part as usize].depth > floor {
+        part = hot[part as usize].parent;
     }
     part
 }
@@ -704,7 +742,7 @@ fn part_of(tree: &Tree, depth: &[u32], b: u32, leaf: u32, share_depth: u32) -> u
 /// chord, took 19 % fewer steps but 31 % more time on cornell-fog at 0.05 m.)
 struct RowCut<'a> {
     tree: &'a Tree,
-    depth: &'a [u32],
+    hot: &'a [Hot],
     u: &'a Uniform,
     grid: &'a ZoneGrid,
     mem: &'a MemberIndex<'a>,
@@ -727,25 +765,26 @@ impl Shortcut for RowCut<'_> {
             return None;
         }
         // The far block holding (row, zone).
-        let (b, k) = self.rb.block_of(tree, zone)?;
+        let (b, k) = self.rb.block_of(tree, self.hot, zone)?;
         if b == leaf {
             return None; // a near pair: cell by cell
         }
-        let part = part_of(tree, self.depth, b, leaf, self.share_depth);
+        let part = part_of(self.hot, b, leaf, self.share_depth);
         // The smaller of the part and the uniform node (both above the zone's leaf).
-        let node = if self.depth[part as usize] >= self.depth[top as usize] { part } else { top } as usize;
+        let node = if self.hot[part as usize].depth >= self.hot[top as usize].depth { part } else { top } as usize;
         if node == leaf as usize || !u.uniform[node] {
             return None;
         }
         let (o, c) = (DVec3::from(self.grid.origin), DVec3::from(self.grid.cell));
         let corner = |k: [u32; 3], add: u32| o + c * DVec3::new((k[0] + add) as f64, (k[1] + add) as f64, (k[2] + add) as f64);
-        let (_, t_out) = zonal_core::geom::ray_box(ray, corner(u.lo[node], 0), corner(u.hi[node], 1), t, t_end)?;
+        let (lo, hi) = u.bounds[node];
+        let (_, t_out) = zonal_core::geom::ray_box(ray, corner(lo, 0), corner(hi, 1), t, t_end)?;
         if t_out <= t {
             return None;
         }
         self.current = self.rb.slot(k);
-        self.landing = self.rb.land(part, k, tree, self.mem);
-        Some(Span { t_out, lo: u.lo[node], hi: u.hi[node] })
+        self.landing = self.rb.land(part, k, self.hot, tree, self.mem);
+        Some(Span { t_out, lo, hi })
     }
 
     #[inline]
@@ -833,7 +872,7 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
     let mut members_tally = Tally::new(m * ne * 2);
     let members = members_tally.cells();
     let shared = Shared { sums, members, blocks: l, entries: ne };
-    let depth = node_depths(tree);
+    let hot = hot_nodes(tree, &mem);
     struct Work {
         s: Scratch,
         rb: RowBlocks,
@@ -872,7 +911,7 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
                 let w = row_weights(&t, i);
                 match (&e.grid, &uniform) {
                     (Some(grid), Some(uniform)) => {
-                        let mut cut = RowCut { tree, depth: &depth, u: uniform, grid, mem: &mem, rb: &mut wk.rb, weight: &w, share_depth: h.share_depth, current: 0, landing: 0 };
+                        let mut cut = RowCut { tree, hot: &hot, u: uniform, grid, mem: &mem, rb: &mut wk.rb, weight: &w, share_depth: h.share_depth, current: 0, landing: 0 };
                         crate::rays::shoot_row(&t, st, i, s, &mut cut);
                     }
                     _ => crate::rays::shoot_row(&t, st, i, s, &mut crate::transport::NoShortcut),
@@ -881,15 +920,15 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
                 let mut var = 0.0;
                 let mut lost = 0u64;
                 for &j in &s.touched {
-                    let Some((b, k)) = rb.block_of(tree, j as usize) else {
+                    let Some((b, k)) = rb.block_of(tree, &hot, j as usize) else {
                         lost += 1;
                         continue;
                     };
                     let slot = rb.slot(k);
                     // A far block: the deposit lands on j's part of the other side.
                     let landing = if rb.is_far(k) {
-                        let part = part_of(tree, &depth, b, tree.leaf[j as usize], h.share_depth);
-                        Some(rb.land(part, k, tree, &mem))
+                        let part = part_of(&hot, b, tree.leaf[j as usize], h.share_depth);
+                        Some(rb.land(part, k, &hot, tree, &mem))
                     } else {
                         None
                     };
