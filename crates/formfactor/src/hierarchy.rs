@@ -463,9 +463,9 @@ fn hot_nodes(tree: &Tree, mem: &MemberIndex) -> Vec<Hot> {
 /// A worker's view of the blocks of its current row, and what its rows deposited in them, all in
 /// arrays over the tree's nodes and over the blocks of the row's ancestors (its *chain*): the
 /// rays' path does no hashing, and the sums are added to the shared ones only when a node leaves
-/// the chain, once per worker and block rather than once per row. (A hash map here cost about a
-/// quarter of the estimate at 72,000 elements; the atomic additions, one per row, block and part
-/// landed on, about a third.)
+/// the chain, once per worker and block rather than once per row. (At 72,000 elements a hash
+/// map here took about a quarter of the estimate's time, and the landings' atomic additions, one
+/// per row and part landed on, about a third.)
 ///
 /// The chain's blocks are numbered by *local* index `L`, ancestor by ancestor (a stack: a row's
 /// chain differs from the last row's only below their common ancestor). Each row's deposits are
@@ -797,9 +797,9 @@ impl Shortcut for RowCut<'_> {
 }
 
 /// Integer sums that the workers add to atomically, zero to begin with. Their memory is asked to
-/// be backed by huge pages: the landings hit the part entries (1.7 GB at 72,000 elements) at
-/// random, and with 4 KiB pages nearly every such addition also missed the address translation
-/// cache (the estimate took 10 % longer at 10,000 elements).
+/// be backed by huge pages: the part entries are gigabytes (1.7 GB at 72,000 elements) reached
+/// at scattered places, and with huge pages the estimate took 11 % less time at 10,000 elements
+/// (measured when every row still added its landings itself).
 struct Tally(Vec<u64>);
 
 // The atomics are the integers' own memory.
