@@ -443,7 +443,8 @@ const HOT_PARTS: usize = 4;
 
 fn hot_nodes(tree: &Tree, mem: &MemberIndex) -> Vec<Hot> {
     let depth = node_depths(tree);
-    let d = (mem.depth as usize).min(HOT_PARTS);
+    // Deeper shares (and files' one share per element) have more parts than a byte holds.
+    let d = if mem.depth as usize <= HOT_PARTS { mem.depth as usize } else { 0 };
     (0..tree.len())
         .map(|x| {
             let mut pos = [0u8; HOT_PARTS];
@@ -452,12 +453,25 @@ fn hot_nodes(tree: &Tree, mem: &MemberIndex) -> Vec<Hot> {
                 if y == NONE {
                     break;
                 }
-                *slot = mem.part_position(tree, y, x as u32).min(255) as u8;
+                *slot = mem.part_position(tree, y, x as u32) as u8;
                 y = tree.parent[y as usize];
             }
             Hot { parent: tree.parent[x], depth: depth[x], pos }
         })
         .collect()
+}
+
+/// The position of part node `p` among the parts of its ancestor `b` ([`Members::part_position`]),
+/// read from `p`'s [`Hot`] record where it holds it.
+///
+/// [`Members::part_position`]: zonal_core::hierarchy::Members::part_position
+#[inline]
+fn part_position(hot: &[Hot], tree: &Tree, mem: &MemberIndex, b: u32, p: u32) -> u32 {
+    match (hot[p as usize].depth - hot[b as usize].depth) as usize {
+        0 => 0,
+        d if d <= HOT_PARTS && mem.depth as usize <= HOT_PARTS => hot[p as usize].pos[d - 1] as u32,
+        _ => mem.part_position(tree, b, p) as u32,
+    }
 }
 
 /// A worker's view of the blocks of its current row, and what its rows deposited in them, all in
@@ -561,7 +575,7 @@ impl RowBlocks {
     /// Makes the chain a row's ancestors (root first, `chain`): the frames below the
     /// common ancestor with the last row are flushed into `shared` and dropped, the new ones
     /// pushed with their blocks.
-    fn enter(&mut self, chain: &[u32], h: &Hierarchy, inc: &Incidence, mem: &MemberIndex, shared: &Shared) {
+    fn enter(&mut self, chain: &[u32], h: &Hierarchy, hot: &[Hot], inc: &Incidence, mem: &MemberIndex, shared: &Shared) {
         let common = self.frames.iter().zip(chain).take_while(|(f, a)| f.0 == **a).count();
         self.pop_to(common, shared);
         for &a in &chain[common..] {
@@ -590,7 +604,7 @@ impl RowBlocks {
         let last = chain.len() - 1;
         for (f, &(a, _)) in self.frames.iter().enumerate() {
             let p = chain[f.saturating_add(h.share_depth as usize).min(last)];
-            self.own_part.push(mem.part_position(&h.tree, a, p) as u32);
+            self.own_part.push(part_position(hot, &h.tree, mem, a, p));
         }
     }
 
@@ -674,13 +688,7 @@ impl RowBlocks {
         }
         let s = self.lands.len();
         self.land_of[p as usize] = s as u32;
-        let b = self.other[k as usize];
-        let d = (hot[p as usize].depth - hot[b as usize].depth) as usize;
-        let index = match d {
-            0 => 0,
-            d if d <= HOT_PARTS && (mem.depth as usize) <= HOT_PARTS => hot[p as usize].pos[d - 1] as u32,
-            _ => mem.part_position(tree, b, p) as u32,
-        };
+        let index = part_position(hot, tree, mem, self.other[k as usize], p);
         self.lands.push((p, k, index));
         self.land_amount.extend(std::iter::repeat_n(0.0, self.m));
         s
@@ -903,7 +911,7 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
                     a = tree.parent[a as usize];
                 }
                 wk.chain.reverse();
-                wk.rb.enter(&wk.chain, h, &inc, &mem, &shared);
+                wk.rb.enter(&wk.chain, h, &hot, &inc, &mem, &shared);
                 let s = &mut wk.s;
                 s.clear_tracked();
                 s.rays = 0;
