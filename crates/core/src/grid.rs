@@ -108,7 +108,9 @@ impl ZoneGrid {
         let mut t_delta = [f64::INFINITY; 3];
         for a in 0..3 {
             let n = self.dims[a] as i64;
-            let f = ((p[a] - lo[a]) / cell[a]).floor() as i64;
+            // Truncation is the floor for every value the clamp keeps (negatives clamp to 0 either
+            // way), without a call to `floor` on targets without SSE4.1.
+            let f = ((p[a] - lo[a]) / cell[a]) as i64;
             idx[a] = f.clamp(0, n - 1);
             let d = ray.dir[a];
             if d > 0.0 {

@@ -352,9 +352,9 @@ struct Uniform {
     bounds: Vec<([u32; 3], [u32; 3])>,
     /// Per node: whether it is uniform.
     uniform: Vec<bool>,
-    /// Per element: the highest uniform node above its leaf (its leaf itself for a zone without
-    /// a larger uniform node; `NONE` for a patch).
-    top: Vec<u32>,
+    /// Per element: the highest uniform node above its leaf and that node's depth (`NONE` for a
+    /// patch and for a zone without a uniform node above its leaf).
+    top: Vec<[u32; 2]>,
 }
 
 impl Uniform {
@@ -410,7 +410,8 @@ impl Uniform {
                 top_node[a] = if up != NONE && uniform[up as usize] { top_node[up as usize] } else { a as u32 };
             }
         }
-        let top = tree.leaf.iter().map(|&l| top_node[l as usize]).collect();
+        let depth = node_depths(tree);
+        let top = tree.leaf.iter().map(|&l| top_node[l as usize]).map(|t| if t == NONE || tree.is_leaf(t as usize) { [NONE, 0] } else { [t, depth[t as usize]] }).collect();
         let bounds = lo.into_iter().zip(hi).collect();
         Some(Uniform { bounds, uniform, top })
     }
@@ -429,11 +430,10 @@ fn node_depths(tree: &Tree) -> Vec<u32> {
     depth
 }
 
-/// What the rays' path reads of a node, in one record: its parent, its depth, and its position
-/// among the parts of each of its first [`HOT_PARTS`] ancestors (where it is one of their parts).
+/// What the rays' path reads of a node, in one record: its depth, and its position among the
+/// parts of each of its first [`HOT_PARTS`] ancestors (where it is one of their parts).
 #[derive(Clone, Copy)]
 struct Hot {
-    parent: u32,
     depth: u32,
     pos: [u8; HOT_PARTS],
 }
@@ -456,7 +456,7 @@ fn hot_nodes(tree: &Tree, mem: &MemberIndex) -> Vec<Hot> {
                 *slot = mem.part_position(tree, y, x as u32) as u8;
                 y = tree.parent[y as usize];
             }
-            Hot { parent: tree.parent[x], depth: depth[x], pos }
+            Hot { depth: depth[x], pos }
         })
         .collect()
 }
@@ -490,6 +490,13 @@ struct RowBlocks {
     m: usize,
     /// Per node `b`: the local block whose other side is `b`, `NONE` when `b` is no such side.
     owner: Vec<u32>,
+    /// Per element `j`: the local block holding the row's pair with `j`, `j`'s part of that
+    /// block's other side (`j`'s leaf for a near block) and the part's depth, `NONE` where the
+    /// chain has no block for `j`.
+    /// Written when a block enters the chain and cleared when it leaves: the blocks of one node
+    /// are written once per worker, not once per row (rows in leaf order), and every deposit
+    /// finds its block and part in one load instead of a walk up from its leaf.
+    cut: Vec<[u32; 3]>,
     /// The chain, root first: its node and its first local block.
     frames: Vec<(u32, u32)>,
     /// Per frame: the row's own part index below the frame's node.
@@ -550,10 +557,11 @@ impl Shared<'_> {
 }
 
 impl RowBlocks {
-    fn new(nodes: usize, m: usize) -> RowBlocks {
+    fn new(nodes: usize, elements: usize, m: usize) -> RowBlocks {
         RowBlocks {
             m,
             owner: vec![NONE; nodes],
+            cut: vec![[NONE, NONE, 0]; elements],
             frames: vec![],
             own_part: vec![],
             code: vec![],
@@ -577,7 +585,7 @@ impl RowBlocks {
     /// pushed with their blocks.
     fn enter(&mut self, chain: &[u32], h: &Hierarchy, hot: &[Hot], inc: &Incidence, mem: &MemberIndex, shared: &Shared) {
         let common = self.frames.iter().zip(chain).take_while(|(f, a)| f.0 == **a).count();
-        self.pop_to(common, shared);
+        self.pop_to(common, shared, mem, hot);
         for &a in &chain[common..] {
             let f = self.frames.len() as u32;
             self.frames.push((a, self.code.len() as u32));
@@ -588,6 +596,7 @@ impl RowBlocks {
                 self.owner[b as usize] = self.code.len() as u32;
                 let range = |s: usize| mem.side(blk as usize, s).map_or((0, 0), |r| (r.start as u64, r.len() as u32));
                 let (own, far) = (range(side), range(1 - side));
+                self.mark(b, far, self.code.len() as u32, mem, hot);
                 self.code.push(2 * blk + side as u32);
                 self.other.push(b);
                 self.frame.push(f);
@@ -608,8 +617,27 @@ impl RowBlocks {
         }
     }
 
+    /// Writes local block `k` (other side `b`, its parts' entries `far`) into [`RowBlocks::cut`]
+    /// for every element under `b` (`k == NONE` clears them).
+    fn mark(&mut self, b: u32, far: (u64, u32), k: u32, mem: &MemberIndex, hot: &[Hot]) {
+        let put = |cut: &mut [[u32; 3]], p: u32| {
+            let (first, count) = mem.ranges[p as usize];
+            let entry = if k == NONE { [NONE, NONE, 0] } else { [k, p, hot[p as usize].depth] };
+            for &e in &mem.order[first as usize..(first + count) as usize] {
+                cut[e as usize] = entry;
+            }
+        };
+        if far.1 == 0 {
+            put(&mut self.cut, b);
+        } else {
+            for &p in &mem.part[far.0 as usize..far.0 as usize + far.1 as usize] {
+                put(&mut self.cut, p);
+            }
+        }
+    }
+
     /// Flushes and drops the frames from `keep` on.
-    fn pop_to(&mut self, keep: usize, shared: &Shared) {
+    fn pop_to(&mut self, keep: usize, shared: &Shared, mem: &MemberIndex, hot: &[Hot]) {
         if keep >= self.frames.len() {
             return;
         }
@@ -630,6 +658,7 @@ impl RowBlocks {
                 }
             }
             self.owner[self.other[k] as usize] = NONE;
+            self.mark(self.other[k], far, NONE, mem, hot);
         }
         self.pool.truncate(self.at[first]);
         for v in [&mut self.code, &mut self.other, &mut self.frame, &mut self.slot_of] {
@@ -639,24 +668,6 @@ impl RowBlocks {
         self.far.truncate(first);
         self.at.truncate(first);
         self.frames.truncate(keep);
-    }
-
-    /// The row's block holding its pair with element `j`: the one ancestor `b` of `j`'s leaf
-    /// that is a side of the row's blocks (the blocks partition the pairs), with its local
-    /// block, or `None`.
-    #[inline]
-    fn block_of(&self, tree: &Tree, hot: &[Hot], j: usize) -> Option<(u32, u32)> {
-        let mut b = tree.leaf[j];
-        loop {
-            let k = self.owner[b as usize];
-            if k != NONE {
-                return Some((b, k));
-            }
-            b = hot[b as usize].parent;
-            if b == NONE {
-                return None;
-            }
-        }
     }
 
     /// Whether local block `k` is far (has parts).
@@ -730,18 +741,6 @@ impl RowBlocks {
     }
 }
 
-/// The part of side node `b` holding leaf `leaf` (under `b`): its ancestor `share_depth` levels
-/// below `b`, or the leaf itself when that is higher up.
-#[inline]
-fn part_of(hot: &[Hot], b: u32, leaf: u32, share_depth: u32) -> u32 {
-    let mut part = leaf;
-    let floor = hot[b as usize].depth.saturating_add(share_depth);
-    while hot[part as usize].depth > floor {
-        part = hot[part as usize].parent;
-    }
-    part
-}
-
 /// Row `i`'s shortcut: a zone inside a uniform node, whose pair with the row lies in a far
 /// block, is crossed to the end of the smaller of that uniform node and the zone's part of the
 /// block's other side in one step; the absorption is added to the block (and to the row's own
@@ -758,7 +757,6 @@ struct RowCut<'a> {
     rb: &'a mut RowBlocks,
     /// The row's weight per matrix (m^2): deposits are fractions of it.
     weight: &'a [f64],
-    share_depth: u32,
     /// The span last given: its block slot and landing slot.
     current: usize,
     landing: usize,
@@ -767,20 +765,20 @@ struct RowCut<'a> {
 impl Shortcut for RowCut<'_> {
     fn span(&mut self, ray: &Ray, zone: usize, t: f64, t_end: f64) -> Option<Span> {
         let (tree, u) = (self.tree, self.u);
-        let leaf = tree.leaf[zone];
-        let top = u.top[zone];
-        if top == leaf || top == NONE {
+        let [top, top_depth] = u.top[zone];
+        if top == NONE {
             return None;
         }
-        // The far block holding (row, zone).
-        let (b, k) = self.rb.block_of(tree, self.hot, zone)?;
-        if b == leaf {
+        // The far block holding (row, zone), and the zone's part of its other side.
+        let [k, part, part_depth] = self.rb.cut[zone];
+        if k == NONE || !self.rb.is_far(k) {
             return None; // a near pair: cell by cell
         }
-        let part = part_of(self.hot, b, leaf, self.share_depth);
-        // The smaller of the part and the uniform node (both above the zone's leaf).
-        let node = if self.hot[part as usize].depth >= self.hot[top as usize].depth { part } else { top } as usize;
-        if node == leaf as usize || !u.uniform[node] {
+        // The smaller of the part and the uniform node (both above the zone's leaf; a node under
+        // a uniform one is uniform: its box is full, of the same Kt).
+        let node = if part_depth >= top_depth { part } else { top } as usize;
+        debug_assert!(u.uniform[node]);
+        if node == tree.leaf[zone] as usize {
             return None;
         }
         let (o, c) = (DVec3::from(self.grid.origin), DVec3::from(self.grid.cell));
@@ -898,7 +896,7 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
     let outs: Vec<Vec<(usize, RowOut)>> = seq
         .into_par_iter()
         .fold(
-            || Work { s: Scratch::tracking(m, n), rb: RowBlocks::new(tree.len(), m), chain: vec![], out: vec![] },
+            || Work { s: Scratch::tracking(m, n), rb: RowBlocks::new(tree.len(), n, m), chain: vec![], out: vec![] },
             |mut wk, i| {
                 // The blocks of row i: every ancestor's blocks, by their other side.
                 wk.chain.clear();
@@ -919,7 +917,7 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
                 let w = row_weights(&t, i);
                 match (&e.grid, &uniform) {
                     (Some(grid), Some(uniform)) => {
-                        let mut cut = RowCut { tree, hot: &hot, u: uniform, grid, mem: &mem, rb: &mut wk.rb, weight: &w, share_depth: h.share_depth, current: 0, landing: 0 };
+                        let mut cut = RowCut { tree, hot: &hot, u: uniform, grid, mem: &mem, rb: &mut wk.rb, weight: &w, current: 0, landing: 0 };
                         crate::rays::shoot_row(&t, st, i, s, &mut cut);
                     }
                     _ => crate::rays::shoot_row(&t, st, i, s, &mut crate::transport::NoShortcut),
@@ -928,18 +926,14 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
                 let mut var = 0.0;
                 let mut lost = 0u64;
                 for &j in &s.touched {
-                    let Some((b, k)) = rb.block_of(tree, &hot, j as usize) else {
+                    let [k, part, _] = rb.cut[j as usize];
+                    if k == NONE {
                         lost += 1;
                         continue;
-                    };
+                    }
                     let slot = rb.slot(k);
                     // A far block: the deposit lands on j's part of the other side.
-                    let landing = if rb.is_far(k) {
-                        let part = part_of(&hot, b, tree.leaf[j as usize], h.share_depth);
-                        Some(rb.land(part, k, &hot, tree, &mem))
-                    } else {
-                        None
-                    };
+                    let landing = if rb.is_far(k) { Some(rb.land(part, k, &hot, tree, &mem)) } else { None };
                     for mi in 0..m {
                         let f = s.acc[mi * n + j as usize];
                         rb.amount[slot * m + mi] += w[mi] * f;
@@ -962,7 +956,7 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
             },
         )
         .map(|mut wk| {
-            wk.rb.pop_to(0, &shared);
+            wk.rb.pop_to(0, &shared, &mem, &hot);
             wk.out
         })
         .collect();
