@@ -488,11 +488,11 @@ fn part_position(hot: &[Hot], tree: &Tree, mem: &MemberIndex, b: u32, p: u32) ->
 /// result is the same whatever the thread count, order or shards.
 struct RowBlocks {
     m: usize,
-    /// Per node `b`: the local block whose other side is `b`, `NONE` when `b` is no such side.
-    owner: Vec<u32>,
-    /// Per element `j`: the local block holding the row's pair with `j`, `j`'s part of that
-    /// block's other side (`j`'s leaf for a near block) and the part's depth, `NONE` where the
-    /// chain has no block for `j`.
+    /// Per element `j`: the local block holding the row's pair with `j` (with [`FAR`] set for a
+    /// far block; `NONE` where the chain has none), `j`'s part's position among the parts of the
+    /// block's other side, and the node a ray in zone `j` crosses in one step (the smaller of
+    /// that part and the uniform node above `j`, [`Uniform::top`]; `NONE` where there is none or
+    /// the block is near).
     /// Written when a block enters the chain and cleared when it leaves: the blocks of one node
     /// are written once per worker, not once per row (rows in leaf order), and every deposit
     /// finds its block and part in one load instead of a walk up from its leaf.
@@ -519,13 +519,17 @@ struct RowBlocks {
     /// deposits (weighted m^2).
     slots: Vec<u32>,
     amount: Vec<f64>,
-    /// Per part node: its landing slot, `NONE` before the row lands on it.
-    land_of: Vec<u32>,
-    /// Per landing slot: the part node, its local block, its index among the block's other
-    /// side's parts; per landing slot and matrix: what the row's rays deposited on it.
-    lands: Vec<(u32, u32, u32)>,
-    land_amount: Vec<f64>,
+    /// Per local block: where its landings start in `landed` (f64 per part of the other side
+    /// and matrix, `[start + position * m + matrix]`: what the row's rays deposited on each
+    /// part, weighted m^2, zero between rows).
+    land_at: Vec<usize>,
+    landed: Vec<f64>,
+    /// The row's landings so far (local block, position; repeats are harmless).
+    lands: Vec<(u32, u32)>,
 }
+
+/// The bit of a [`RowBlocks::cut`] entry's block that marks a far block.
+const FAR: u32 = 1 << 31;
 
 /// `amount` (weighted m^2) in integer units of `unit`.
 #[inline]
@@ -557,10 +561,9 @@ impl Shared<'_> {
 }
 
 impl RowBlocks {
-    fn new(nodes: usize, elements: usize, m: usize) -> RowBlocks {
+    fn new(elements: usize, m: usize) -> RowBlocks {
         RowBlocks {
             m,
-            owner: vec![NONE; nodes],
             cut: vec![[NONE, NONE, 0]; elements],
             frames: vec![],
             own_part: vec![],
@@ -574,18 +577,19 @@ impl RowBlocks {
             slot_of: vec![],
             slots: vec![],
             amount: vec![],
-            land_of: vec![NONE; nodes],
+            land_at: vec![],
+            landed: vec![],
             lands: vec![],
-            land_amount: vec![],
         }
     }
 
     /// Makes the chain a row's ancestors (root first, `chain`): the frames below the
     /// common ancestor with the last row are flushed into `shared` and dropped, the new ones
     /// pushed with their blocks.
-    fn enter(&mut self, chain: &[u32], h: &Hierarchy, hot: &[Hot], inc: &Incidence, mem: &MemberIndex, shared: &Shared) {
+    #[allow(clippy::too_many_arguments)]
+    fn enter(&mut self, chain: &[u32], h: &Hierarchy, hot: &[Hot], inc: &Incidence, mem: &MemberIndex, shared: &Shared, u: Option<&Uniform>) {
         let common = self.frames.iter().zip(chain).take_while(|(f, a)| f.0 == **a).count();
-        self.pop_to(common, shared, mem, hot);
+        self.pop_to(common, shared, mem, hot, u);
         for &a in &chain[common..] {
             let f = self.frames.len() as u32;
             self.frames.push((a, self.code.len() as u32));
@@ -593,10 +597,9 @@ impl RowBlocks {
                 let blk = inc.block[q];
                 let side = (h.blocks[blk as usize][0] != a) as usize;
                 let b = inc.other[q];
-                self.owner[b as usize] = self.code.len() as u32;
                 let range = |s: usize| mem.side(blk as usize, s).map_or((0, 0), |r| (r.start as u64, r.len() as u32));
                 let (own, far) = (range(side), range(1 - side));
-                self.mark(b, far, self.code.len() as u32, mem, hot);
+                self.mark(b, far, self.code.len() as u32, mem, hot, u);
                 self.code.push(2 * blk + side as u32);
                 self.other.push(b);
                 self.frame.push(f);
@@ -604,6 +607,8 @@ impl RowBlocks {
                 self.far.push(far);
                 self.at.push(self.pool.len());
                 self.pool.extend(std::iter::repeat_n(0, self.m * (1 + own.1 as usize + far.1 as usize)));
+                self.land_at.push(self.landed.len());
+                self.landed.extend(std::iter::repeat_n(0.0, self.m * far.1 as usize));
                 self.slot_of.push(NONE);
             }
         }
@@ -619,25 +624,43 @@ impl RowBlocks {
 
     /// Writes local block `k` (other side `b`, its parts' entries `far`) into [`RowBlocks::cut`]
     /// for every element under `b` (`k == NONE` clears them).
-    fn mark(&mut self, b: u32, far: (u64, u32), k: u32, mem: &MemberIndex, hot: &[Hot]) {
-        let put = |cut: &mut [[u32; 3]], p: u32| {
+    fn mark(&mut self, b: u32, far: (u64, u32), k: u32, mem: &MemberIndex, hot: &[Hot], u: Option<&Uniform>) {
+        let order = |p: u32| {
             let (first, count) = mem.ranges[p as usize];
-            let entry = if k == NONE { [NONE, NONE, 0] } else { [k, p, hot[p as usize].depth] };
-            for &e in &mem.order[first as usize..(first + count) as usize] {
-                cut[e as usize] = entry;
-            }
+            &mem.order[first as usize..(first + count) as usize]
         };
-        if far.1 == 0 {
-            put(&mut self.cut, b);
-        } else {
-            for &p in &mem.part[far.0 as usize..far.0 as usize + far.1 as usize] {
-                put(&mut self.cut, p);
+        if k == NONE || far.1 == 0 {
+            let k = if k == NONE { NONE } else { k };
+            for &e in order(b) {
+                self.cut[e as usize] = [k, NONE, NONE];
+            }
+            return;
+        }
+        let parts = &mem.part[far.0 as usize..far.0 as usize + far.1 as usize];
+        for (position, &p) in parts.iter().enumerate() {
+            let leaf = mem.ranges[p as usize].1 == 1;
+            for &e in order(p) {
+                // The span node: the smaller of the part and the uniform node above the zone
+                // (a node under a uniform one is uniform), none inside a single cell.
+                let node = match u.map(|u| u.top[e as usize]) {
+                    Some([t, depth]) if t != NONE => {
+                        if hot[p as usize].depth < depth {
+                            t
+                        } else if leaf {
+                            NONE
+                        } else {
+                            p
+                        }
+                    }
+                    _ => NONE,
+                };
+                self.cut[e as usize] = [k | FAR, position as u32, node];
             }
         }
     }
 
     /// Flushes and drops the frames from `keep` on.
-    fn pop_to(&mut self, keep: usize, shared: &Shared, mem: &MemberIndex, hot: &[Hot]) {
+    fn pop_to(&mut self, keep: usize, shared: &Shared, mem: &MemberIndex, hot: &[Hot], u: Option<&Uniform>) {
         if keep >= self.frames.len() {
             return;
         }
@@ -657,10 +680,11 @@ impl RowBlocks {
                     Shared::add(&shared.members[(mi * ne + far.0 as usize + p) * 2 + 1], self.pool[base + 1 + own.1 as usize + p]);
                 }
             }
-            self.owner[self.other[k] as usize] = NONE;
-            self.mark(self.other[k], far, NONE, mem, hot);
+            self.mark(self.other[k], far, NONE, mem, hot, u);
         }
         self.pool.truncate(self.at[first]);
+        self.landed.truncate(self.land_at[first]);
+        self.land_at.truncate(first);
         for v in [&mut self.code, &mut self.other, &mut self.frame, &mut self.slot_of] {
             v.truncate(first);
         }
@@ -670,11 +694,6 @@ impl RowBlocks {
         self.frames.truncate(keep);
     }
 
-    /// Whether local block `k` is far (has parts).
-    #[inline]
-    fn is_far(&self, k: u32) -> bool {
-        self.far[k as usize].1 > 0
-    }
 
     /// The row's slot of local block `k`.
     #[inline]
@@ -690,19 +709,12 @@ impl RowBlocks {
         s
     }
 
-    /// The landing slot of part node `p` (of local block `k`'s other side).
+    /// Where the row's landings on the part at `position` of local block `k`'s other side are
+    /// summed (`landed[..+ m]`).
     #[inline]
-    fn land(&mut self, p: u32, k: u32, hot: &[Hot], tree: &Tree, mem: &MemberIndex) -> usize {
-        let s = self.land_of[p as usize];
-        if s != NONE {
-            return s as usize;
-        }
-        let s = self.lands.len();
-        self.land_of[p as usize] = s as u32;
-        let index = part_position(hot, tree, mem, self.other[k as usize], p);
-        self.lands.push((p, k, index));
-        self.land_amount.extend(std::iter::repeat_n(0.0, self.m));
-        s
+    fn land(&mut self, k: u32, position: u32) -> usize {
+        self.lands.push((k, position));
+        self.land_at[k as usize] + position as usize * self.m
     }
 
     /// Rounds the row's deposits to integer units (per matrix, `unit`) into the chain's
@@ -725,19 +737,20 @@ impl RowBlocks {
             }
             self.slot_of[k] = NONE;
         }
-        for (s, &(p, k, index)) in self.lands.iter().enumerate() {
+        for &(k, position) in &self.lands {
             let k = k as usize;
             let (own, far) = (self.own[k], self.far[k]);
             let stride = 1 + own.1 as usize + far.1 as usize;
+            let at = self.land_at[k] + position as usize * m;
             for mi in 0..m {
-                self.pool[self.at[k] + mi * stride + 1 + own.1 as usize + index as usize] += units_of(self.land_amount[s * m + mi], unit[mi]);
+                // A repeat finds zero: the first took the sum.
+                let x = std::mem::take(&mut self.landed[at + mi]);
+                self.pool[self.at[k] + mi * stride + 1 + own.1 as usize + position as usize] += units_of(x, unit[mi]);
             }
-            self.land_of[p as usize] = NONE;
         }
         self.slots.clear();
         self.amount.clear();
         self.lands.clear();
-        self.land_amount.clear();
     }
 }
 
@@ -748,39 +761,28 @@ impl RowBlocks {
 /// to rounding. (Spans over several parts, split by the absorption along each part's piece of the
 /// chord, took 19 % fewer steps but 31 % more time on cornell-fog at 0.05 m.)
 struct RowCut<'a> {
-    tree: &'a Tree,
-    hot: &'a [Hot],
     u: &'a Uniform,
     grid: &'a ZoneGrid,
-    mem: &'a MemberIndex<'a>,
     /// The row's blocks and deposits.
     rb: &'a mut RowBlocks,
     /// The row's weight per matrix (m^2): deposits are fractions of it.
     weight: &'a [f64],
-    /// The span last given: its block slot and landing slot.
+    /// The span last given: its block slot and where its landing is summed.
     current: usize,
     landing: usize,
 }
 
 impl Shortcut for RowCut<'_> {
     fn span(&mut self, ray: &Ray, zone: usize, t: f64, t_end: f64) -> Option<Span> {
-        let (tree, u) = (self.tree, self.u);
-        let [top, top_depth] = u.top[zone];
-        if top == NONE {
+        let u = self.u;
+        // The far block holding (row, zone), the zone's part of its other side and the node to
+        // cross (none for a near block, or outside uniform medium).
+        let [k, position, node] = self.rb.cut[zone];
+        if node == NONE {
             return None;
         }
-        // The far block holding (row, zone), and the zone's part of its other side.
-        let [k, part, part_depth] = self.rb.cut[zone];
-        if k == NONE || !self.rb.is_far(k) {
-            return None; // a near pair: cell by cell
-        }
-        // The smaller of the part and the uniform node (both above the zone's leaf; a node under
-        // a uniform one is uniform: its box is full, of the same Kt).
-        let node = if part_depth >= top_depth { part } else { top } as usize;
-        debug_assert!(u.uniform[node]);
-        if node == tree.leaf[zone] as usize {
-            return None;
-        }
+        let node = node as usize;
+        debug_assert!(k & FAR != 0 && u.uniform[node]);
         let (o, c) = (DVec3::from(self.grid.origin), DVec3::from(self.grid.cell));
         let corner = |k: [u32; 3], add: u32| o + c * DVec3::new((k[0] + add) as f64, (k[1] + add) as f64, (k[2] + add) as f64);
         let (lo, hi) = u.bounds[node];
@@ -788,8 +790,8 @@ impl Shortcut for RowCut<'_> {
         if t_out <= t {
             return None;
         }
-        self.current = self.rb.slot(k);
-        self.landing = self.rb.land(part, k, self.hot, tree, self.mem);
+        self.current = self.rb.slot(k & !FAR);
+        self.landing = self.rb.land(k & !FAR, position);
         Some(Span { t_out, lo, hi })
     }
 
@@ -798,7 +800,7 @@ impl Shortcut for RowCut<'_> {
         let amount = self.weight[mi] * amount;
         let m = self.rb.m;
         self.rb.amount[self.current * m + mi] += amount;
-        self.rb.land_amount[self.landing * m + mi] += amount;
+        self.rb.landed[self.landing + mi] += amount;
     }
 }
 
@@ -896,7 +898,7 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
     let outs: Vec<Vec<(usize, RowOut)>> = seq
         .into_par_iter()
         .fold(
-            || Work { s: Scratch::tracking(m, n), rb: RowBlocks::new(tree.len(), n, m), chain: vec![], out: vec![] },
+            || Work { s: Scratch::tracking(m, n), rb: RowBlocks::new(n, m), chain: vec![], out: vec![] },
             |mut wk, i| {
                 // The blocks of row i: every ancestor's blocks, by their other side.
                 wk.chain.clear();
@@ -909,7 +911,7 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
                     a = tree.parent[a as usize];
                 }
                 wk.chain.reverse();
-                wk.rb.enter(&wk.chain, h, &hot, &inc, &mem, &shared);
+                wk.rb.enter(&wk.chain, h, &hot, &inc, &mem, &shared, uniform.as_ref());
                 let s = &mut wk.s;
                 s.clear_tracked();
                 s.rays = 0;
@@ -917,7 +919,7 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
                 let w = row_weights(&t, i);
                 match (&e.grid, &uniform) {
                     (Some(grid), Some(uniform)) => {
-                        let mut cut = RowCut { tree, hot: &hot, u: uniform, grid, mem: &mem, rb: &mut wk.rb, weight: &w, current: 0, landing: 0 };
+                        let mut cut = RowCut { u: uniform, grid, rb: &mut wk.rb, weight: &w, current: 0, landing: 0 };
                         crate::rays::shoot_row(&t, st, i, s, &mut cut);
                     }
                     _ => crate::rays::shoot_row(&t, st, i, s, &mut crate::transport::NoShortcut),
@@ -926,14 +928,14 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
                 let mut var = 0.0;
                 let mut lost = 0u64;
                 for &j in &s.touched {
-                    let [k, part, _] = rb.cut[j as usize];
+                    let [k, position, _] = rb.cut[j as usize];
                     if k == NONE {
                         lost += 1;
                         continue;
                     }
-                    let slot = rb.slot(k);
+                    let slot = rb.slot(k & !FAR);
                     // A far block: the deposit lands on j's part of the other side.
-                    let landing = if rb.is_far(k) { Some(rb.land(part, k, &hot, tree, &mem)) } else { None };
+                    let landing = if k & FAR != 0 { Some(rb.land(k & !FAR, position)) } else { None };
                     for mi in 0..m {
                         let f = s.acc[mi * n + j as usize];
                         rb.amount[slot * m + mi] += w[mi] * f;
@@ -941,7 +943,7 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
                             var += f * (1.0 - f);
                         }
                         if let Some(x) = landing {
-                            rb.land_amount[x * m + mi] += w[mi] * f;
+                            rb.landed[x + mi] += w[mi] * f;
                         }
                     }
                 }
@@ -956,7 +958,7 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
             },
         )
         .map(|mut wk| {
-            wk.rb.pop_to(0, &shared, &mem, &hot);
+            wk.rb.pop_to(0, &shared, &mem, &hot, uniform.as_ref());
             wk.out
         })
         .collect();
