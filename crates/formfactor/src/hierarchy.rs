@@ -694,7 +694,6 @@ impl RowBlocks {
         self.frames.truncate(keep);
     }
 
-
     /// The row's slot of local block `k`.
     #[inline]
     fn slot(&mut self, k: u32) -> usize {
