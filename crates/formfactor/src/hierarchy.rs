@@ -1163,14 +1163,13 @@ mod tests {
         (b.e, s, h)
     }
 
-    #[test]
-    fn spans_give_the_cells_sums_in_fewer_steps() {
-        let (e, s, h) = fog();
+    /// The spans' sums against the cells' one by one (`estimate_with(.., false)`): equal but for
+    /// rounding (every row's deposits are rounded to integer units once per row and block, and per
+    /// part landed on). Returns the grid steps of both.
+    fn spans_against_cells(e: &Elements, s: &Settings, h: &Hierarchy) -> (u64, u64) {
         let n = e.element_count();
-        let (with, st_with) = estimate_with(&e, &s, &h, 0..n, &|_| {}, true);
-        let (without, st_without) = estimate_with(&e, &s, &h, 0..n, &|_| {}, false);
-        assert!(Uniform::new(&e, &h.tree, &Transport::new(&e).0.kt, 1).is_some(), "the fog is one uniform medium: spans expected");
-        // Rounding only: every row's block deposits are rounded to integer units once per row.
+        let (with, st_with) = estimate_with(e, s, h, 0..n, &|_| {}, true);
+        let (without, st_without) = estimate_with(e, s, h, 0..n, &|_| {}, false);
         let total: f64 = without.sums.iter().sum();
         let diff: f64 = with.sums.iter().zip(&without.sums).map(|(a, b)| (a - b).abs()).sum();
         assert!(diff <= 1e-9 * total, "block sums differ by {diff} of {total}");
@@ -1180,6 +1179,58 @@ mod tests {
         }
         assert!(without.members.iter().skip(1).step_by(2).sum::<f64>() > 0.0);
         assert_eq!(with.weight, without.weight);
-        assert!(st_with.grid_steps < st_without.grid_steps, "{} steps with spans, {} without", st_with.grid_steps, st_without.grid_steps);
+        for (a, b) in with.escape.iter().zip(&without.escape) {
+            assert!((a - b).abs() <= 1e-12 * total, "escape {a} against {b}");
+        }
+        assert_eq!((with.unplaced, without.unplaced), (0, 0));
+        (st_with.grid_steps, st_without.grid_steps)
+    }
+
+    #[test]
+    fn spans_give_the_cells_sums_in_fewer_steps() {
+        let (e, s, h) = fog();
+        assert!(Uniform::new(&e, &h.tree, &Transport::new(&e).0.kt, 1).is_some(), "the fog is one uniform medium: spans expected");
+        let (with, without) = spans_against_cells(&e, &s, &h);
+        assert!(with < without, "{with} steps with spans, {without} without");
+    }
+
+    /// A medium of many densities with holes of vacuum (a smoke's kind) and one corner of one
+    /// density, in two band matrices: spans only inside the corner, cells one by one elsewhere,
+    /// the same sums.
+    #[test]
+    fn spans_give_the_cells_sums_in_uneven_media_with_vacuum() {
+        let mut b = Builder::new(2);
+        b.closed_box(1.0, 4);
+        let grid = ZoneGrid { origin: [0.0; 3], cell: [0.0625; 3], dims: [16, 16, 16] };
+        b.medium(grid, &[1.5, 0.5]);
+        let e = &mut b.e;
+        let corner = |[i, j, k]: [u32; 3]| i < 8 && j < 8 && k < 8;
+        let mut z = 0;
+        for c in 0..grid.cell_count() {
+            let ijk = grid.coords(c as u32);
+            let [i, j, k] = ijk;
+            if !corner(ijk) && (i + 2 * j + 3 * k) % 7 == 0 {
+                e.cell_zone[c] = zonal_core::VACUUM;
+                continue;
+            }
+            let f = if corner(ijk) { 1.0 } else { 0.3 + 0.2 * ((i * 5 + j * 3 + k) % 9) as f64 };
+            e.cell_zone[c] = z as u32;
+            e.zone_cell[z] = c as u32;
+            (e.zone_kt[2 * z], e.zone_kt[2 * z + 1]) = (1.5 * f, 0.5 * f);
+            z += 1;
+        }
+        e.zone_cell.truncate(z);
+        e.zone_kt.truncate(2 * z);
+        e.zone_albedo.truncate(2 * z);
+        e.zone_emission.truncate(2 * z);
+        e.zone_volume.truncate(z);
+        let s = Settings { rays_per_element: 16, ..Settings::default() };
+        let h = build(&b.e, &s, usize::MAX).expect("hierarchy");
+        let (t, _) = Transport::new(&b.e);
+        assert_eq!(t.m, 2, "two band matrices");
+        let u = Uniform::new(&b.e, &h.tree, &t.kt, t.m).expect("the corner is uniform");
+        assert!(u.top.iter().any(|t| t[0] == NONE) && u.top.iter().any(|t| t[0] != NONE));
+        let (with, without) = spans_against_cells(&b.e, &s, &h);
+        assert!(with < without, "{with} steps with spans, {without} without");
     }
 }
