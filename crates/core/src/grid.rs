@@ -93,12 +93,25 @@ impl ZoneGrid {
     ///
     /// The walk is the 3D-DDA: one step per cell boundary crossed, no `exp`, no allocation.
     pub fn walk(&self, ray: &Ray, t_min: f64, t_max: f64, mut visit: impl FnMut(GridSegment) -> bool) {
+        if let Some(mut w) = self.walker(ray, t_min, t_max) {
+            while let Some(seg) = w.next_segment() {
+                if !visit(seg) {
+                    return;
+                }
+            }
+        }
+    }
+
+    /// The 3D-DDA of [`ZoneGrid::walk`] as a cursor: [`GridWalk::next_segment`] gives the same
+    /// segments, and [`GridWalk::leave_box`] crosses an index box of cells in one step. `None`
+    /// where the ray misses the grid over `[t_min, t_max]`.
+    pub fn walker(&self, ray: &Ray, t_min: f64, t_max: f64) -> Option<GridWalk> {
         let lo = self.min();
         let hi = self.max();
         // Clip the ray against the grid's box (slab test).
-        let Some((mut t0, t1)) = crate::geom::ray_box(ray, lo, hi, t_min, t_max) else { return };
+        let (t0, t1) = crate::geom::ray_box(ray, lo, hi, t_min, t_max)?;
         if t1 <= t0 {
-            return;
+            return None;
         }
         let cell = DVec3::from(self.cell);
         let p = ray.at(t0);
@@ -106,12 +119,12 @@ impl ZoneGrid {
         let mut step = [0i64; 3];
         let mut t_next = [f64::INFINITY; 3];
         let mut t_delta = [f64::INFINITY; 3];
+        let dims = self.dims.map(i64::from);
         for a in 0..3 {
-            let n = self.dims[a] as i64;
             // Truncation is the floor for every value the clamp keeps (negatives clamp to 0 either
             // way), without a call to `floor` on targets without SSE4.1.
             let f = ((p[a] - lo[a]) / cell[a]) as i64;
-            idx[a] = f.clamp(0, n - 1);
+            idx[a] = f.clamp(0, dims[a] - 1);
             let d = ray.dir[a];
             if d > 0.0 {
                 step[a] = 1;
@@ -125,32 +138,121 @@ impl ZoneGrid {
                 t_delta[a] = -cell[a] / d;
             }
         }
+        Some(GridWalk { idx, step, t_next, t_delta, dims, t0, t1, pending: NO_AXIS })
+    }
+}
+
+/// `GridWalk::pending` when no step is owed.
+const NO_AXIS: usize = 3;
+/// `GridWalk::pending` once the walk has ended.
+const ENDED: usize = 4;
+
+/// One ray's 3D-DDA through a [`ZoneGrid`] (from [`ZoneGrid::walker`]).
+#[derive(Clone, Debug)]
+pub struct GridWalk {
+    /// The current cell's indices, the step along each axis (-1, 0, 1), the ray parameter of
+    /// the cell's next boundary along each axis and the parameter between boundaries.
+    idx: [i64; 3],
+    step: [i64; 3],
+    t_next: [f64; 3],
+    t_delta: [f64; 3],
+    dims: [i64; 3],
+    /// Where the next segment starts; where the walk ends.
+    t0: f64,
+    t1: f64,
+    /// The axis whose boundary the last segment ended on, stepped over when the next segment is
+    /// asked for (so that [`GridWalk::leave_box`] still sees the last segment's cell);
+    /// [`NO_AXIS`], or [`ENDED`].
+    pending: usize,
+}
+
+impl GridWalk {
+    /// The next cell crossed, with a segment of positive length; `None` at the end.
+    #[inline]
+    pub fn next_segment(&mut self) -> Option<GridSegment> {
         loop {
+            let a = self.pending;
+            if a == ENDED {
+                return None;
+            }
+            if a < 3 {
+                if self.t_next[a] >= self.t1 {
+                    self.pending = ENDED;
+                    return None;
+                }
+                self.idx[a] += self.step[a];
+                if self.idx[a] < 0 || self.idx[a] >= self.dims[a] {
+                    self.pending = ENDED;
+                    return None;
+                }
+                self.t_next[a] += self.t_delta[a];
+            }
             // Axis of the nearest boundary.
-            let a = if t_next[0] <= t_next[1] && t_next[0] <= t_next[2] {
+            let t = &self.t_next;
+            let a = if t[0] <= t[1] && t[0] <= t[2] {
                 0
-            } else if t_next[1] <= t_next[2] {
+            } else if t[1] <= t[2] {
                 1
             } else {
                 2
             };
-            let t_exit = t_next[a].min(t1);
-            if t_exit > t0 {
-                let c = self.linear(idx[0] as u32, idx[1] as u32, idx[2] as u32);
-                if !visit(GridSegment { cell: c, t0, t1: t_exit }) {
-                    return;
-                }
-                t0 = t_exit;
+            self.pending = a;
+            let t_exit = t[a].min(self.t1);
+            if t_exit > self.t0 {
+                let [i, j, k] = self.idx;
+                let cell = (i + self.dims[0] * (j + self.dims[1] * k)) as u32;
+                let seg = GridSegment { cell, t0: self.t0, t1: t_exit };
+                self.t0 = t_exit;
+                return Some(seg);
             }
-            if t_next[a] >= t1 {
-                return;
-            }
-            idx[a] += step[a];
-            if idx[a] < 0 || idx[a] >= self.dims[a] as i64 {
-                return;
-            }
-            t_next[a] += t_delta[a];
         }
+    }
+
+    /// Crosses the cells `lo..=hi` (indices along x, y, z; a box holding the last segment's
+    /// cell) in one step and returns where the ray leaves them (the walk's end where that comes
+    /// first). The next segment starts there, in the first cell past the box: the exit is the
+    /// DDA's own boundary `t_next + k t_delta`, so no cell of the box is met again by rounding.
+    #[allow(clippy::needless_range_loop)] // an axis indexes five arrays
+    pub fn leave_box(&mut self, lo: [u32; 3], hi: [u32; 3]) -> f64 {
+        debug_assert!(self.pending < 3, "leave_box follows a segment");
+        // Cells left to cross inside the box along each axis, and the first exit.
+        let mut left = [0i64; 3];
+        let (mut t_out, mut axis) = (self.t1, NO_AXIS);
+        for a in 0..3 {
+            left[a] = match self.step[a] {
+                1 => hi[a] as i64 - self.idx[a],
+                -1 => self.idx[a] - lo[a] as i64,
+                _ => continue,
+            };
+            debug_assert!(left[a] >= 0, "the box holds the current cell");
+            let t = self.t_next[a] + left[a] as f64 * self.t_delta[a];
+            if t < t_out {
+                (t_out, axis) = (t, a);
+            }
+        }
+        self.t0 = t_out;
+        if axis == NO_AXIS {
+            self.pending = ENDED;
+            return t_out;
+        }
+        for a in 0..3 {
+            if self.step[a] == 0 {
+                continue;
+            }
+            // Boundaries crossed before the exit: past the box along the exit axis, inside it
+            // along the others.
+            let j = if a == axis {
+                left[a] + 1
+            } else if self.t_next[a] < t_out {
+                (((t_out - self.t_next[a]) / self.t_delta[a]) as i64 + 1).min(left[a])
+            } else {
+                0
+            };
+            self.idx[a] += self.step[a] * j;
+            self.t_next[a] += j as f64 * self.t_delta[a];
+        }
+        self.pending = if self.idx[axis] < 0 || self.idx[axis] >= self.dims[axis] { ENDED } else { NO_AXIS };
+        t_out
     }
 }
 
@@ -213,5 +315,78 @@ mod tests {
         assert!((total - 0.3).abs() < 1e-12);
         let miss = Ray::new(DVec3::new(2.0, 2.0, 2.0), DVec3::X);
         g.walk(&miss, 0.0, f64::INFINITY, |_| panic!("no cell expected"));
+    }
+
+    /// `leave_box` against the cells one by one: over random rays (axis-parallel and diagonal
+    /// among them, starting inside and outside the grid, some stopping inside it) and random
+    /// boxes around a cell met, the walk with the jump gives the box's cells as one piece ending
+    /// where the last of them ends (to 1e-12), then the very segments the plain walk gives after
+    /// them.
+    #[test]
+    fn leave_box_crosses_the_cells_of_the_box_in_one_step() {
+        let g = ZoneGrid { origin: [-0.5, 0.25, 1.0], cell: [0.125, 0.25, 0.2], dims: [8, 5, 7] };
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (lo, hi) = (g.min(), g.max());
+        let mut jumps = 0;
+        for case in 0..3000 {
+            let o = DVec3::new(lo.x - 0.3 + (hi.x - lo.x + 0.6) * next(), lo.y - 0.3 + (hi.y - lo.y + 0.6) * next(), lo.z - 0.3 + (hi.z - lo.z + 0.6) * next());
+            let mut d = DVec3::new(next() - 0.5, next() - 0.5, next() - 0.5);
+            // Every fourth ray parallel to one or two axes.
+            if case % 4 == 0 {
+                d[case / 4 % 3] = 0.0;
+                if case % 8 == 0 {
+                    d[(case / 4 + 1) % 3] = 0.0;
+                }
+            }
+            if d.length() < 1e-3 {
+                continue;
+            }
+            let r = Ray::new(o, d.normalize());
+            let t_max = if case % 3 == 0 { 0.5 + 2.0 * next() } else { f64::INFINITY };
+            let mut plain = vec![];
+            g.walk(&r, 0.0, t_max, |s| {
+                plain.push(s);
+                true
+            });
+            if plain.is_empty() {
+                continue;
+            }
+            // A box around the cell of a random segment, reaching 0 to 3 cells further each way.
+            let at = (next() * plain.len() as f64) as usize;
+            let c = g.coords(plain[at].cell);
+            let mut reach = || (next() * 4.0) as u32;
+            let bl = [0, 1, 2].map(|a| c[a].saturating_sub(reach()));
+            let bh = [0, 1, 2].map(|a| (c[a] + reach()).min(g.dims[a] - 1));
+            let inside = |s: &GridSegment| (0..3).all(|a| bl[a] <= g.coords(s.cell)[a] && g.coords(s.cell)[a] <= bh[a]);
+            let mut w = g.walker(&r, 0.0, t_max).expect("the plain walk met cells");
+            for s in &plain[..=at] {
+                assert_eq!(w.next_segment().as_ref(), Some(s), "case {case}: the same walk up to the box");
+            }
+            let t_out = w.leave_box(bl, bh);
+            jumps += 1;
+            // The plain walk stays in the box (a box is convex) up to some segment, then leaves.
+            let last_in = at + plain[at..].iter().take_while(|s| inside(s)).count() - 1;
+            assert!((t_out - plain[last_in].t1).abs() < 1e-12, "case {case}: leaves at {t_out}, the cells end at {}", plain[last_in].t1);
+            let rest: Vec<GridSegment> = std::iter::from_fn(|| w.next_segment()).collect();
+            let after = &plain[last_in + 1..];
+            // Rounding may leave a sliver of a cell at the box's face: zero-length in the plain walk
+            // is dropped, so compare the cells and the ends.
+            assert_eq!(rest.len(), after.len(), "case {case}: {rest:?} against {after:?}");
+            for (a, b) in rest.iter().zip(after) {
+                assert_eq!(a.cell, b.cell, "case {case}");
+                assert!((a.t0 - b.t0).abs() < 1e-12 && (a.t1 - b.t1).abs() < 1e-12, "case {case}: {a:?} against {b:?}");
+            }
+            if let Some(first) = rest.first() {
+                assert_eq!(first.t0, t_out, "case {case}: the walk goes on where the box ends");
+                assert!(!inside(first), "case {case}: no cell of the box again");
+            }
+        }
+        assert!(jumps > 1000, "{jumps} jumps");
     }
 }

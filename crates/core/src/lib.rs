@@ -21,4 +21,4 @@ pub mod special;
 pub use elements::{group_bands, ElementRef, Elements, NO_VERTEX, VACUUM};
 pub use geom::Ray;
 pub use glam::{DVec3, Vec3};
-pub use grid::{GridSegment, ZoneGrid};
+pub use grid::{GridSegment, GridWalk, ZoneGrid};

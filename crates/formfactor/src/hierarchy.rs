@@ -15,13 +15,13 @@
 //!   they are the same whatever the thread count, the order or the row shards; a block's exchange
 //!   area is the mean of its two directions, `G_ab = (D_ab + D_ba) / 2`: symmetric by construction.
 
-use crate::transport::{row_weights, Scratch, Shortcut, Span, Transport};
+use crate::transport::{row_weights, Scratch, Shortcut, Transport};
 use crate::{Error, Settings, Stats};
 use rayon::prelude::*;
 use std::ops::Range;
 use std::sync::atomic::{AtomicU64, Ordering};
 use zonal_core::hierarchy::{Incidence, MemberIndex, Tree, NONE, SHARE_DEPTH};
-use zonal_core::{DVec3, Elements, Ray, ZoneGrid};
+use zonal_core::{DVec3, Elements};
 
 /// Sums are integers of `total weight / 2^52`, exact in f64 and in any order.
 pub const UNITS: f64 = 4503599627370496.0; // 2^52
@@ -761,7 +761,6 @@ impl RowBlocks {
 /// chord, took 19 % fewer steps but 31 % more time on cornell-fog at 0.05 m.)
 struct RowCut<'a> {
     u: &'a Uniform,
-    grid: &'a ZoneGrid,
     /// The row's blocks and deposits.
     rb: &'a mut RowBlocks,
     /// The row's weight per matrix (m^2): deposits are fractions of it.
@@ -772,26 +771,17 @@ struct RowCut<'a> {
 }
 
 impl Shortcut for RowCut<'_> {
-    fn span(&mut self, ray: &Ray, zone: usize, t: f64, t_end: f64) -> Option<Span> {
-        let u = self.u;
+    fn span(&mut self, zone: usize) -> Option<([u32; 3], [u32; 3])> {
         // The far block holding (row, zone), the zone's part of its other side and the node to
         // cross (none for a near block, or outside uniform medium).
         let [k, position, node] = self.rb.cut[zone];
         if node == NONE {
             return None;
         }
-        let node = node as usize;
-        debug_assert!(k & FAR != 0 && u.uniform[node]);
-        let (o, c) = (DVec3::from(self.grid.origin), DVec3::from(self.grid.cell));
-        let corner = |k: [u32; 3], add: u32| o + c * DVec3::new((k[0] + add) as f64, (k[1] + add) as f64, (k[2] + add) as f64);
-        let (lo, hi) = u.bounds[node];
-        let (_, t_out) = zonal_core::geom::ray_box(ray, corner(lo, 0), corner(hi, 1), t, t_end)?;
-        if t_out <= t {
-            return None;
-        }
+        debug_assert!(k & FAR != 0 && self.u.uniform[node as usize]);
         self.current = self.rb.slot(k & !FAR);
         self.landing = self.rb.land(k & !FAR, position);
-        Some(Span { t_out, lo, hi })
+        Some(self.u.bounds[node as usize])
     }
 
     #[inline]
@@ -917,8 +907,8 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
                 s.steps = 0;
                 let w = row_weights(&t, i);
                 match (&e.grid, &uniform) {
-                    (Some(grid), Some(uniform)) => {
-                        let mut cut = RowCut { u: uniform, grid, rb: &mut wk.rb, weight: &w, current: 0, landing: 0 };
+                    (Some(_), Some(uniform)) => {
+                        let mut cut = RowCut { u: uniform, rb: &mut wk.rb, weight: &w, current: 0, landing: 0 };
                         crate::rays::shoot_row(&t, st, i, s, &mut cut);
                     }
                     _ => crate::rays::shoot_row(&t, st, i, s, &mut crate::transport::NoShortcut),
@@ -1148,6 +1138,7 @@ pub fn shares_in_place(h: &mut HierRows, tree: &Tree, blocks: &[[u32; 2]], depth
 mod tests {
     use super::*;
     use crate::validation::Builder;
+    use zonal_core::ZoneGrid;
 
     /// A closed unit box of 4 x 4 patches a side filled with 16^3 zones of one Kt (with the
     /// rounding noise voxelized media carry), and its hierarchy.

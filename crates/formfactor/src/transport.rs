@@ -121,25 +121,18 @@ impl<'a> Transport<'a> {
         if let Some(grid) = &self.grid {
             let cell_zone = &self.e.cell_zone;
             let (tau, acc, steps, seen, touched) = (&mut s.tau, &mut s.acc, &mut s.steps, &mut s.seen, &mut s.touched);
-            let (mut t_start, mut skipped): (f64, Option<Span>) = (0.0, None);
-            loop {
-                let mut jumped: Option<Span> = None;
-                grid.walk(ray, t_start, t_end, |seg| {
+            if let Some(mut walk) = grid.walker(ray, 0.0, t_end) {
+                while let Some(seg) = walk.next_segment() {
                     let z = cell_zone[seg.cell as usize];
                     if z == VACUUM {
-                        return true;
-                    }
-                    if let Some(sp) = &skipped {
-                        // The cells of the span just crossed, met again by rounding at its end.
-                        if sp.contains(grid.coords(seg.cell)) {
-                            return true;
-                        }
+                        continue;
                     }
                     *steps += 1;
                     let z = z as usize;
-                    let span = cut.span(ray, p + z, seg.t0, t_end);
-                    let len = match &span {
-                        Some(sp) => sp.t_out - seg.t0,
+                    // A span: the walk leaves its box in one step (its cells are not met again).
+                    let span = cut.span(p + z);
+                    let len = match span {
+                        Some((lo, hi)) => walk.leave_box(lo, hi) - seg.t0,
                         None => seg.t1 - seg.t0,
                     };
                     if deposit_zones && span.is_none() {
@@ -168,18 +161,9 @@ impl<'a> Transport<'a> {
                         tau[mi] = rest;
                         alive |= rest > 0.0;
                     }
-                    if alive && span.is_some() {
-                        jumped = span;
-                        return false;
+                    if !alive {
+                        break;
                     }
-                    alive
-                });
-                match jumped {
-                    Some(sp) => {
-                        t_start = sp.t_out;
-                        skipped = Some(sp);
-                    }
-                    None => break,
                 }
             }
         }
@@ -200,28 +184,13 @@ impl<'a> Transport<'a> {
     }
 }
 
-/// A span of uniform medium a ray crosses in one step: up to ray parameter `t_out`, through the
-/// grid cells `lo..=hi` (their indices along x, y, z).
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct Span {
-    pub t_out: f64,
-    pub lo: [u32; 3],
-    pub hi: [u32; 3],
-}
-
-impl Span {
-    fn contains(&self, c: [u32; 3]) -> bool {
-        (0..3).all(|a| self.lo[a] <= c[a] && c[a] <= self.hi[a])
-    }
-}
-
 /// Where [`Transport::carry_with`] may cross uniform medium in one step, and where the
 /// absorption over such a span goes.
 pub(crate) trait Shortcut {
-    /// For a ray at parameter `t` in the cell of element `zone` (a zone's element index), with
-    /// its first surface hit at `t_end`: a span from `t` on whose cells all have that zone's Kt
-    /// in every matrix, or `None` to go cell by cell.
-    fn span(&mut self, ray: &Ray, zone: usize, t: f64, t_end: f64) -> Option<Span>;
+    /// For a ray in the cell of element `zone` (a zone's element index): the index box
+    /// (`lo..=hi` along x, y, z) of a span around that cell whose cells all have that zone's Kt
+    /// in every matrix, crossed in one step, or `None` to go cell by cell.
+    fn span(&mut self, zone: usize) -> Option<([u32; 3], [u32; 3])>;
     /// Weight absorbed in matrix `mi` over the span last given.
     fn deposit(&mut self, mi: usize, amount: f64);
 }
@@ -231,7 +200,7 @@ pub(crate) struct NoShortcut;
 
 impl Shortcut for NoShortcut {
     #[inline]
-    fn span(&mut self, _: &Ray, _: usize, _: f64, _: f64) -> Option<Span> {
+    fn span(&mut self, _: usize) -> Option<([u32; 3], [u32; 3])> {
         None
     }
     #[inline]
