@@ -212,19 +212,26 @@ impl GridWalk {
     /// cell) in one step and returns where the ray leaves them (the walk's end where that comes
     /// first). The next segment starts there, in the first cell past the box: the exit is the
     /// DDA's own boundary `t_next + k t_delta`, so no cell of the box is met again by rounding.
-    #[allow(clippy::needless_range_loop)] // an axis indexes five arrays
     pub fn leave_box(&mut self, lo: [u32; 3], hi: [u32; 3]) -> f64 {
+        let below = [0, 1, 2].map(|a| (self.idx[a] - lo[a] as i64) as u32);
+        let above = [0, 1, 2].map(|a| (hi[a] as i64 - self.idx[a]) as u32);
+        self.leave_reach(below, above)
+    }
+
+    /// [`GridWalk::leave_box`] for the box given by its reach from the last segment's cell:
+    /// `below[a]` cells below it and `above[a]` above it along each axis.
+    #[allow(clippy::needless_range_loop)] // an axis indexes five arrays
+    pub fn leave_reach(&mut self, below: [u32; 3], above: [u32; 3]) -> f64 {
         debug_assert!(self.pending < 3, "leave_box follows a segment");
         // Cells left to cross inside the box along each axis, and the first exit.
         let mut left = [0i64; 3];
         let (mut t_out, mut axis) = (self.t1, NO_AXIS);
         for a in 0..3 {
             left[a] = match self.step[a] {
-                1 => hi[a] as i64 - self.idx[a],
-                -1 => self.idx[a] - lo[a] as i64,
+                1 => above[a] as i64,
+                -1 => below[a] as i64,
                 _ => continue,
             };
-            debug_assert!(left[a] >= 0, "the box holds the current cell");
             let t = self.t_next[a] + left[a] as f64 * self.t_delta[a];
             if t < t_out {
                 (t_out, axis) = (t, a);

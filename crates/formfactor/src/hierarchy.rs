@@ -350,11 +350,11 @@ const SPAN_TAU: f64 = 1e-9;
 struct Uniform {
     /// Per node: the index box of its cells (lowest and highest cell along x, y, z).
     bounds: Vec<([u32; 3], [u32; 3])>,
-    /// Per node: whether it is uniform.
-    uniform: Vec<bool>,
     /// Per element: the highest uniform node above its leaf and that node's depth (`NONE` for a
     /// patch and for a zone without a uniform node above its leaf).
     top: Vec<[u32; 2]>,
+    /// Per element: its cell's indices along x, y, z (zero for a patch).
+    cell: Vec<[u32; 3]>,
 }
 
 impl Uniform {
@@ -412,8 +412,9 @@ impl Uniform {
         }
         let depth = node_depths(tree);
         let top = tree.leaf.iter().map(|&l| top_node[l as usize]).map(|t| if t == NONE || tree.is_leaf(t as usize) { [NONE, 0] } else { [t, depth[t as usize]] }).collect();
+        let cell = (0..e.element_count()).map(|el| if el < p { [0; 3] } else { grid.coords(e.zone_cell[el - p]) }).collect();
         let bounds = lo.into_iter().zip(hi).collect();
-        Some(Uniform { bounds, uniform, top })
+        Some(Uniform { bounds, top, cell })
     }
 }
 
@@ -490,13 +491,13 @@ struct RowBlocks {
     m: usize,
     /// Per element `j`: the local block holding the row's pair with `j` (with [`FAR`] set for a
     /// far block; `NONE` where the chain has none), `j`'s part's position among the parts of the
-    /// block's other side, and the node a ray in zone `j` crosses in one step (the smaller of
-    /// that part and the uniform node above `j`, [`Uniform::top`]; `NONE` where there is none or
-    /// the block is near).
+    /// block's other side, and the box a ray in zone `j` crosses in one step (the smaller of
+    /// that part and the uniform node above `j`, [`Uniform::top`]), as its reach from `j`'s cell
+    /// (none where there is no such node or the block is near). What a span reads, in one load.
     /// Written when a block enters the chain and cleared when it leaves: the blocks of one node
     /// are written once per worker, not once per row (rows in leaf order), and every deposit
     /// finds its block and part in one load instead of a walk up from its leaf.
-    cut: Vec<[u32; 3]>,
+    cut: Vec<Cut>,
     /// The chain, root first: its node and its first local block.
     frames: Vec<(u32, u32)>,
     /// Per frame: the row's own part index below the frame's node.
@@ -527,6 +528,21 @@ struct RowBlocks {
     /// The row's landings so far (local block, position; repeats are harmless).
     lands: Vec<(u32, u32)>,
 }
+
+/// A [`RowBlocks::cut`] entry (12 bytes): the local block (with [`FAR`]), the part's position,
+/// and the span's reach from the zone's cell, cells below along x, y, z then above, at most 255
+/// (a box inside a uniform node's and the part's box is a span too); all zero: no span.
+#[derive(Clone, Copy)]
+struct Cut {
+    block: u32,
+    position: u16,
+    reach: [u8; 6],
+}
+
+const NO_CUT: Cut = Cut { block: NONE, position: u16::MAX, reach: [0; 6] };
+
+// A part's position among the 2^SHARE_DEPTH parts of a side fits the entry.
+const _: () = assert!(1u32 << SHARE_DEPTH <= u16::MAX as u32);
 
 /// The bit of a [`RowBlocks::cut`] entry's block that marks a far block.
 const FAR: u32 = 1 << 31;
@@ -564,7 +580,7 @@ impl RowBlocks {
     fn new(elements: usize, m: usize) -> RowBlocks {
         RowBlocks {
             m,
-            cut: vec![[NONE, NONE, 0]; elements],
+            cut: vec![NO_CUT; elements],
             frames: vec![],
             own_part: vec![],
             code: vec![],
@@ -632,7 +648,7 @@ impl RowBlocks {
         if k == NONE || far.1 == 0 {
             let k = if k == NONE { NONE } else { k };
             for &e in order(b) {
-                self.cut[e as usize] = [k, NONE, NONE];
+                self.cut[e as usize] = Cut { block: k, ..NO_CUT };
             }
             return;
         }
@@ -654,7 +670,15 @@ impl RowBlocks {
                     }
                     _ => NONE,
                 };
-                self.cut[e as usize] = [k | FAR, position as u32, node];
+                let reach = match u {
+                    Some(u) if node != NONE => {
+                        let ((lo, hi), c) = (u.bounds[node as usize], u.cell[e as usize]);
+                        let r = |x: u32| x.min(255) as u8;
+                        [r(c[0] - lo[0]), r(c[1] - lo[1]), r(c[2] - lo[2]), r(hi[0] - c[0]), r(hi[1] - c[1]), r(hi[2] - c[2])]
+                    }
+                    _ => [0; 6],
+                };
+                self.cut[e as usize] = Cut { block: k | FAR, position: position as u16, reach };
             }
         }
     }
@@ -760,7 +784,6 @@ impl RowBlocks {
 /// to rounding. (Spans over several parts, split by the absorption along each part's piece of the
 /// chord, took 19 % fewer steps but 31 % more time on cornell-fog at 0.05 m.)
 struct RowCut<'a> {
-    u: &'a Uniform,
     /// The row's blocks and deposits.
     rb: &'a mut RowBlocks,
     /// The row's weight per matrix (m^2): deposits are fractions of it.
@@ -774,14 +797,14 @@ impl Shortcut for RowCut<'_> {
     fn span(&mut self, zone: usize) -> Option<([u32; 3], [u32; 3])> {
         // The far block holding (row, zone), the zone's part of its other side and the node to
         // cross (none for a near block, or outside uniform medium).
-        let [k, position, node] = self.rb.cut[zone];
-        if node == NONE {
+        let Cut { block: k, position, reach: r } = self.rb.cut[zone];
+        if r == [0; 6] {
             return None;
         }
-        debug_assert!(k & FAR != 0 && self.u.uniform[node as usize]);
+        debug_assert!(k & FAR != 0);
         self.current = self.rb.slot(k & !FAR);
-        self.landing = self.rb.land(k & !FAR, position);
-        Some(self.u.bounds[node as usize])
+        self.landing = self.rb.land(k & !FAR, position as u32);
+        Some(([r[0], r[1], r[2]].map(u32::from), [r[3], r[4], r[5]].map(u32::from)))
     }
 
     #[inline]
@@ -907,8 +930,8 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
                 s.steps = 0;
                 let w = row_weights(&t, i);
                 match (&e.grid, &uniform) {
-                    (Some(_), Some(uniform)) => {
-                        let mut cut = RowCut { u: uniform, rb: &mut wk.rb, weight: &w, current: 0, landing: 0 };
+                    (Some(_), Some(_)) => {
+                        let mut cut = RowCut { rb: &mut wk.rb, weight: &w, current: 0, landing: 0 };
                         crate::rays::shoot_row(&t, st, i, s, &mut cut);
                     }
                     _ => crate::rays::shoot_row(&t, st, i, s, &mut crate::transport::NoShortcut),
@@ -917,14 +940,14 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
                 let mut var = 0.0;
                 let mut lost = 0u64;
                 for &j in &s.touched {
-                    let [k, position, _] = rb.cut[j as usize];
+                    let Cut { block: k, position, .. } = rb.cut[j as usize];
                     if k == NONE {
                         lost += 1;
                         continue;
                     }
                     let slot = rb.slot(k & !FAR);
                     // A far block: the deposit lands on j's part of the other side.
-                    let landing = if k & FAR != 0 { Some(rb.land(k & !FAR, position)) } else { None };
+                    let landing = if k & FAR != 0 { Some(rb.land(k & !FAR, position as u32)) } else { None };
                     for mi in 0..m {
                         let f = s.acc[mi * n + j as usize];
                         rb.amount[slot * m + mi] += w[mi] * f;

@@ -132,7 +132,7 @@ impl<'a> Transport<'a> {
                     // A span: the walk leaves its box in one step (its cells are not met again).
                     let span = cut.span(p + z);
                     let len = match span {
-                        Some((lo, hi)) => walk.leave_box(lo, hi) - seg.t0,
+                        Some((below, above)) => walk.leave_reach(below, above) - seg.t0,
                         None => seg.t1 - seg.t0,
                     };
                     if deposit_zones && span.is_none() {
@@ -187,9 +187,9 @@ impl<'a> Transport<'a> {
 /// Where [`Transport::carry_with`] may cross uniform medium in one step, and where the
 /// absorption over such a span goes.
 pub(crate) trait Shortcut {
-    /// For a ray in the cell of element `zone` (a zone's element index): the index box
-    /// (`lo..=hi` along x, y, z) of a span around that cell whose cells all have that zone's Kt
-    /// in every matrix, crossed in one step, or `None` to go cell by cell.
+    /// For a ray in the cell of element `zone` (a zone's element index): a box of cells around
+    /// that cell, all of that zone's Kt in every matrix, to cross in one step, given by its reach
+    /// (cells below and above the zone's cell along x, y, z); `None` to go cell by cell.
     fn span(&mut self, zone: usize) -> Option<([u32; 3], [u32; 3])>;
     /// Weight absorbed in matrix `mi` over the span last given.
     fn deposit(&mut self, mi: usize, amount: f64);
