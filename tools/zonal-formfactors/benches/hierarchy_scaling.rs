@@ -25,7 +25,8 @@
 //!   ZONAL_BENCH_SIZES=0.0625,0.03125,0.015625` (patches 1, 0.5, 0.25 m).
 //! - `ZONAL_BENCH_BAND`: the band solved (default the scene's first).
 //! - `ZONAL_BENCH_RUNS`: runs of the factors and solve stages per size (default 1); times are
-//!   the median, peak RSS the largest.
+//!   the median, peak RSS the largest. The runs go round the sizes (every size's first run, then
+//!   every size's second), so that a drift of the machine's speed falls on all sizes alike.
 use anyhow::{bail, ensure, Context, Result};
 use serde::de::DeserializeOwned;
 use serde_json::{json, Value};
@@ -199,7 +200,29 @@ fn main() -> Result<()> {
 
     let tmp = tempfile::Builder::new().prefix("zonal-bench-hier-").tempdir().context("cannot create a temporary folder")?;
     let d = tmp.path();
-    let mut measured: Vec<Size> = vec![];
+    // Every size voxelized first; then the runs go round the sizes (run 1 of every size, then
+    // run 2, ...), so that a drift of the machine's speed falls on every size alike.
+    struct Case {
+        zone: f64,
+        patch: f64,
+        sc: PathBuf,
+        el: PathBuf,
+        ff: PathBuf,
+        so: PathBuf,
+    }
+    #[derive(Default)]
+    struct Runs {
+        ff_s: Vec<f64>,
+        ff_wall: Vec<f64>,
+        ff_cpu: Vec<f64>,
+        ff_rss: u64,
+        estimate_s: Vec<f64>,
+        solve_s: Vec<f64>,
+        solve_rss: u64,
+        last_ff: Option<StageReport<FormFactorsReport>>,
+        last_solve: Option<StageReport<SolveReport>>,
+    }
+    let mut cases = vec![];
     for (k, &zone) in sizes.iter().enumerate() {
         let ratio = zone / base_edge;
         let patch = base_patch * ratio;
@@ -215,37 +238,43 @@ fn main() -> Result<()> {
         std::fs::write(&sc, serde_json::to_string_pretty(&s)?)?;
         let (el, ff, so) = (d.join(format!("elements-{k}.zel")), d.join(format!("factors-{k}.zff")), d.join(format!("solution-{k}-{band}.zsol")));
         tools.run("zonal-voxelize", &["--scene", p(&sc)?, "-o", p(&el)?])?;
-        let (mut ff_s, mut ff_wall, mut ff_cpu, mut ff_rss, mut solve_s, mut solve_rss) = (vec![], vec![], vec![], 0u64, vec![], 0u64);
-        let mut last_ff = None;
-        let mut last_solve = None;
-        for _ in 0..runs {
+        cases.push(Case { zone, patch, sc, el, ff, so });
+    }
+    let mut runs_of: Vec<Runs> = cases.iter().map(|_| Runs::default()).collect();
+    for _ in 0..runs {
+        for (c, r) in cases.iter().zip(&mut runs_of) {
+            let (sc, el, ff, so) = (&c.sc, &c.el, &c.ff, &c.so);
             let cpu0 = children_cpu_seconds();
-            ff_wall.push(tools.run("zonal-formfactors", &["--scene", p(&sc)?, "--elements", p(&el)?, "-o", p(&ff)?, "--exchange", "hierarchical", "--force"])?);
-            ff_cpu.push(children_cpu_seconds() - cpu0);
-            let r: StageReport<FormFactorsReport> = read_report(&ff)?;
-            ff_s.push(r.seconds);
-            ff_rss = ff_rss.max(r.max_rss_bytes.unwrap_or(0));
-            last_ff = Some(r);
-            tools.run("zonal-solve", &["--scene", p(&sc)?, "--elements", p(&el)?, "--factors", p(&ff)?, "--band", &band, "-o", p(&so)?, "--force"])?;
-            let r: StageReport<SolveReport> = read_report(&so)?;
-            solve_s.push(r.seconds);
-            solve_rss = solve_rss.max(r.max_rss_bytes.unwrap_or(0));
-            last_solve = Some(r);
+            r.ff_wall.push(tools.run("zonal-formfactors", &["--scene", p(sc)?, "--elements", p(el)?, "-o", p(ff)?, "--exchange", "hierarchical", "--force"])?);
+            r.ff_cpu.push(children_cpu_seconds() - cpu0);
+            let f: StageReport<FormFactorsReport> = read_report(ff)?;
+            r.ff_s.push(f.seconds);
+            r.estimate_s.push(f.fields.estimate_seconds);
+            r.ff_rss = r.ff_rss.max(f.max_rss_bytes.unwrap_or(0));
+            r.last_ff = Some(f);
+            tools.run("zonal-solve", &["--scene", p(sc)?, "--elements", p(el)?, "--factors", p(ff)?, "--band", &band, "-o", p(so)?, "--force"])?;
+            let v: StageReport<SolveReport> = read_report(so)?;
+            r.solve_s.push(v.seconds);
+            r.solve_rss = r.solve_rss.max(v.max_rss_bytes.unwrap_or(0));
+            r.last_solve = Some(v);
         }
-        let (Some(f), Some(sv)) = (last_ff, last_solve) else { bail!("no run") };
-        let h = f.fields.hierarchy.as_ref().with_context(|| format!("{}: not hierarchical factors", ff.display()))?;
+    }
+    let mut measured: Vec<Size> = vec![];
+    for (c, r) in cases.iter().zip(runs_of) {
+        let (Some(f), Some(sv)) = (r.last_ff, r.last_solve) else { bail!("no run") };
+        let h = f.fields.hierarchy.as_ref().with_context(|| format!("{}: not hierarchical factors", c.ff.display()))?;
         let (patches, zones) = (f.fields.factors.patches, f.fields.factors.zones);
         let m = Size {
-            zone,
-            patch,
+            zone: c.zone,
+            patch: c.patch,
             n: patches + zones,
             patches,
             zones,
-            ff_s: zonal_cli::median(ff_s),
-            ff_wall_s: zonal_cli::median(ff_wall),
-            ff_cpu_s: zonal_cli::median(ff_cpu),
-            ff_rss: ff_rss as f64,
-            estimate_s: f.fields.estimate_seconds,
+            ff_s: zonal_cli::median(r.ff_s),
+            ff_wall_s: zonal_cli::median(r.ff_wall),
+            ff_cpu_s: zonal_cli::median(r.ff_cpu),
+            ff_rss: r.ff_rss as f64,
+            estimate_s: zonal_cli::median(r.estimate_s),
             build_s: h.hierarchy_build_seconds,
             rays: f.fields.rays,
             grid_steps: f.fields.grid_steps,
@@ -255,8 +284,8 @@ fn main() -> Result<()> {
             near_blocks: h.near_blocks,
             member_entries: h.member_entries,
             depth: h.depth,
-            solve_s: zonal_cli::median(solve_s),
-            solve_rss: solve_rss as f64,
+            solve_s: zonal_cli::median(r.solve_s),
+            solve_rss: r.solve_rss as f64,
             solve_iterations: sv.fields.iterations,
         };
         line("size", &scene_name, json!({"zone_size": r4(m.zone), "patch_size": r4(m.patch), "n": m.n, "patches": m.patches, "zones": m.zones,
