@@ -646,7 +646,6 @@ impl RowBlocks {
             &mem.order[first as usize..(first + count) as usize]
         };
         if k == NONE || far.1 == 0 {
-            let k = if k == NONE { NONE } else { k };
             for &e in order(b) {
                 self.cut[e as usize] = Cut { block: k, ..NO_CUT };
             }
@@ -795,7 +794,7 @@ struct RowCut<'a> {
 
 impl Shortcut for RowCut<'_> {
     fn span(&mut self, zone: usize) -> Option<([u32; 3], [u32; 3])> {
-        // The far block holding (row, zone), the zone's part of its other side and the node to
+        // The far block holding (row, zone), the zone's part of its other side and the box to
         // cross (none for a near block, or outside uniform medium).
         let Cut { block: k, position, reach: r } = self.rb.cut[zone];
         if r == [0; 6] {
@@ -929,12 +928,11 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
                 s.rays = 0;
                 s.steps = 0;
                 let w = row_weights(&t, i);
-                match (&e.grid, &uniform) {
-                    (Some(_), Some(_)) => {
-                        let mut cut = RowCut { rb: &mut wk.rb, weight: &w, current: 0, landing: 0 };
-                        crate::rays::shoot_row(&t, st, i, s, &mut cut);
-                    }
-                    _ => crate::rays::shoot_row(&t, st, i, s, &mut crate::transport::NoShortcut),
+                if uniform.is_some() {
+                    let mut cut = RowCut { rb: &mut wk.rb, weight: &w, current: 0, landing: 0 };
+                    crate::rays::shoot_row(&t, st, i, s, &mut cut);
+                } else {
+                    crate::rays::shoot_row(&t, st, i, s, &mut crate::transport::NoShortcut);
                 }
                 let rb = &mut wk.rb;
                 let mut var = 0.0;
