@@ -221,21 +221,24 @@ impl GridWalk {
     /// [`GridWalk::leave_box`] for the box given by its reach from the last segment's cell:
     /// `below[a]` cells below it and `above[a]` above it along each axis.
     #[allow(clippy::needless_range_loop)] // an axis indexes five arrays
+    #[inline]
     pub fn leave_reach(&mut self, below: [u32; 3], above: [u32; 3]) -> f64 {
         debug_assert!(self.pending < 3, "leave_box follows a segment");
+        // Written without branches on the ray's data (the exit axis is a coin toss from one span
+        // to the next): an axis the ray does not move along has `t_next` and `t_delta` infinite,
+        // so it is never the exit and crosses no boundary.
         // Cells left to cross inside the box along each axis, and the first exit.
         let mut left = [0i64; 3];
+        let mut t = [f64::INFINITY; 3];
+        for a in 0..3 {
+            left[a] = if self.step[a] > 0 { above[a] } else { below[a] } as i64;
+            t[a] = if self.step[a] != 0 { self.t_next[a] + left[a] as f64 * self.t_delta[a] } else { f64::INFINITY };
+        }
         let (mut t_out, mut axis) = (self.t1, NO_AXIS);
         for a in 0..3 {
-            left[a] = match self.step[a] {
-                1 => above[a] as i64,
-                -1 => below[a] as i64,
-                _ => continue,
-            };
-            let t = self.t_next[a] + left[a] as f64 * self.t_delta[a];
-            if t < t_out {
-                (t_out, axis) = (t, a);
-            }
+            let nearer = t[a] < t_out;
+            t_out = if nearer { t[a] } else { t_out };
+            axis = if nearer { a } else { axis };
         }
         self.t0 = t_out;
         if axis == NO_AXIS {
@@ -243,20 +246,15 @@ impl GridWalk {
             return t_out;
         }
         for a in 0..3 {
-            if self.step[a] == 0 {
-                continue;
-            }
             // Boundaries crossed before the exit: past the box along the exit axis, inside it
-            // along the others.
-            let j = if a == axis {
-                left[a] + 1
-            } else if self.t_next[a] < t_out {
-                (((t_out - self.t_next[a]) / self.t_delta[a]) as i64 + 1).min(left[a])
-            } else {
-                0
-            };
+            // along the others (none along an axis the ray does not move along: its `t_next` is
+            // infinite, and the quotient's NaN truncates to 0).
+            let crossed = (((t_out - self.t_next[a]) / self.t_delta[a]) as i64 + 1).min(left[a]);
+            let inside = if self.t_next[a] < t_out { crossed } else { 0 };
+            let j = if a == axis { left[a] + 1 } else { inside };
             self.idx[a] += self.step[a] * j;
-            self.t_next[a] += j as f64 * self.t_delta[a];
+            let moved = self.t_next[a] + j as f64 * self.t_delta[a];
+            self.t_next[a] = if j != 0 { moved } else { self.t_next[a] };
         }
         self.pending = if self.idx[axis] < 0 || self.idx[axis] >= self.dims[axis] { ENDED } else { NO_AXIS };
         t_out
