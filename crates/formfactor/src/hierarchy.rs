@@ -229,6 +229,9 @@ fn admissible(a: &Node, b: &Node, ratio: f64, tolerance: f64, eps: f64) -> bool 
 pub fn build(e: &Elements, s: &Settings, max_blocks: usize) -> Result<Hierarchy, Error> {
     let n = e.element_count();
     let p = e.patch_count();
+    if n > MAX_ELEMENTS {
+        return Err(Error::Settings(format!("{n} elements, but the hierarchical estimate takes at most {MAX_ELEMENTS}: make discretisation.patch_size or zone_size larger")));
+    }
     if n == 0 {
         let tree = Tree::new(0, vec![], vec![]).map_err(Error::Elements)?;
         return Ok(Hierarchy { tree, blocks: vec![], near_blocks: 0, depth: 0, share_depth: SHARE_DEPTH });
@@ -489,7 +492,7 @@ fn part_position(hot: &[Hot], tree: &Tree, mem: &MemberIndex, b: u32, p: u32) ->
 /// result is the same whatever the thread count, order or shards.
 struct RowBlocks {
     m: usize,
-    /// Per element `j`: the local block holding the row's pair with `j` (with [`FAR`] set for a
+    /// Per element `j`: the local block holding the row's pair with `j` (with its far bit set for a
     /// far block; `NONE` where the chain has none), `j`'s part's position among the parts of the
     /// block's other side, and the box a ray in zone `j` crosses in one step (the smaller of
     /// that part and the uniform node above `j`, [`Uniform::top`]), as its reach from `j`'s cell
@@ -529,23 +532,83 @@ struct RowBlocks {
     lands: Vec<(u32, u32)>,
 }
 
-/// A [`RowBlocks::cut`] entry (12 bytes): the local block (with [`FAR`]), the part's position,
-/// and the span's reach from the zone's cell, cells below along x, y, z then above, at most 255
-/// (a box inside a uniform node's and the part's box is a span too); all zero: no span.
-#[derive(Clone, Copy)]
-struct Cut {
-    block: u32,
-    position: u16,
-    reach: [u8; 6],
+/// A [`RowBlocks::cut`] entry, 8 bytes (the table is read at every cell step, so its size is
+/// what of it stays in a core's cache): the local block ([`BLOCK_BITS`] bits, [`NO_BLOCK`] for
+/// none), a bit for a far block, the part's position (3 bits) and the span's reach from the
+/// zone's cell (6 bits each: cells below along x, y, z, then above; all zero for no span).
+/// A reach is clamped at [`REACH_MAX`] cells: a box inside a uniform node's and the part's box
+/// is a span too, so a longer span is crossed as several.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Cut(u64);
+
+/// Bits of a [`Cut`]'s local block. The local blocks of a row's chain are the blocks of its
+/// ancestors, whose other sides partition the elements, so there are fewer than the elements
+/// ([`MAX_ELEMENTS`]).
+const BLOCK_BITS: u32 = 24;
+/// A [`Cut`] without a block.
+const NO_BLOCK: u32 = (1 << BLOCK_BITS) - 1;
+/// The elements a hierarchical estimate takes: every local block fits a [`Cut`].
+pub const MAX_ELEMENTS: usize = NO_BLOCK as usize;
+const FAR_BIT: u64 = 1 << BLOCK_BITS;
+const POSITION_SHIFT: u32 = BLOCK_BITS + 1;
+const REACH_SHIFT: u32 = POSITION_SHIFT + 3;
+/// The longest reach a [`Cut`] holds, in cells.
+const REACH_MAX: u32 = 63;
+
+// A part's position among the 2^SHARE_DEPTH parts of a side fits its 3 bits; six reaches fill
+// the rest of the 64.
+const _: () = assert!(SHARE_DEPTH <= 3 && REACH_SHIFT + 6 * 6 == 64 && REACH_MAX == (1 << 6) - 1);
+
+impl Cut {
+    const NONE: Cut = Cut(NO_BLOCK as u64);
+
+    /// Local block `k` (`NONE`: none) of a near block, or of a far one without parts.
+    #[inline]
+    fn near(k: u32) -> Cut {
+        debug_assert!(k == NONE || k < NO_BLOCK);
+        Cut(k.min(NO_BLOCK) as u64)
+    }
+
+    /// Far local block `k`, the part at `position`, a span reaching `below` and `above` cells
+    /// from the zone's cell (clamped at [`REACH_MAX`]; all zero: none).
+    #[inline]
+    fn far(k: u32, position: u32, below: [u32; 3], above: [u32; 3]) -> Cut {
+        debug_assert!(k < NO_BLOCK && position < 8);
+        let mut bits = k as u64 | FAR_BIT | (position as u64) << POSITION_SHIFT;
+        for (a, r) in below.into_iter().chain(above).enumerate() {
+            bits |= (r.min(REACH_MAX) as u64) << (REACH_SHIFT + 6 * a as u32);
+        }
+        Cut(bits)
+    }
+
+    /// The local block (`None`: none).
+    #[inline]
+    fn block(self) -> Option<u32> {
+        let k = (self.0 & NO_BLOCK as u64) as u32;
+        (k != NO_BLOCK).then_some(k)
+    }
+
+    #[inline]
+    fn is_far(self) -> bool {
+        self.0 & FAR_BIT != 0
+    }
+
+    #[inline]
+    fn position(self) -> u32 {
+        (self.0 >> POSITION_SHIFT) as u32 & 7
+    }
+
+    /// The span's reach below and above the zone's cell, `None` for no span.
+    #[inline]
+    fn span(self) -> Option<([u32; 3], [u32; 3])> {
+        let r = self.0 >> REACH_SHIFT;
+        if r == 0 {
+            return None;
+        }
+        let at = |a: u32| (r >> (6 * a)) as u32 & REACH_MAX;
+        Some(([at(0), at(1), at(2)], [at(3), at(4), at(5)]))
+    }
 }
-
-const NO_CUT: Cut = Cut { block: NONE, position: u16::MAX, reach: [0; 6] };
-
-// A part's position among the 2^SHARE_DEPTH parts of a side fits the entry.
-const _: () = assert!(1u32 << SHARE_DEPTH <= u16::MAX as u32);
-
-/// The bit of a [`RowBlocks::cut`] entry's block that marks a far block.
-const FAR: u32 = 1 << 31;
 
 /// `amount` (weighted m^2) in integer units of `unit`.
 #[inline]
@@ -580,7 +643,7 @@ impl RowBlocks {
     fn new(elements: usize, m: usize) -> RowBlocks {
         RowBlocks {
             m,
-            cut: vec![NO_CUT; elements],
+            cut: vec![Cut::NONE; elements],
             frames: vec![],
             own_part: vec![],
             code: vec![],
@@ -610,10 +673,14 @@ impl RowBlocks {
             let f = self.frames.len() as u32;
             self.frames.push((a, self.code.len() as u32));
             for q in inc.of(a as usize) {
-                let blk = inc.block[q];
-                let side = (h.blocks[blk as usize][0] != a) as usize;
-                let b = inc.other[q];
-                let range = |s: usize| mem.side(blk as usize, s).map_or((0, 0), |r| (r.start as u64, r.len() as u32));
+                let (blk, b) = (inc.block[q], inc.other[q]);
+                // A block's nodes are in order (check_blocks), so its nodes and this node's side
+                // come without a load from the blocks (a random place in an array of 8 bytes a
+                // block).
+                let nodes = [a.min(b), a.max(b)];
+                debug_assert_eq!(h.blocks[blk as usize], nodes);
+                let side = (a > b) as usize;
+                let range = |s: usize| mem.members.side_of(blk as usize, s, nodes).map_or((0, 0), |r| (r.start as u64, r.len() as u32));
                 let (own, far) = (range(side), range(1 - side));
                 self.mark(b, far, self.code.len() as u32, mem, hot, u);
                 self.code.push(2 * blk + side as u32);
@@ -647,7 +714,7 @@ impl RowBlocks {
         };
         if k == NONE || far.1 == 0 {
             for &e in order(b) {
-                self.cut[e as usize] = Cut { block: k, ..NO_CUT };
+                self.cut[e as usize] = Cut::near(k);
             }
             return;
         }
@@ -669,15 +736,14 @@ impl RowBlocks {
                     }
                     _ => NONE,
                 };
-                let reach = match u {
+                let (below, above) = match u {
                     Some(u) if node != NONE => {
                         let ((lo, hi), c) = (u.bounds[node as usize], u.cell[e as usize]);
-                        let r = |x: u32| x.min(255) as u8;
-                        [r(c[0] - lo[0]), r(c[1] - lo[1]), r(c[2] - lo[2]), r(hi[0] - c[0]), r(hi[1] - c[1]), r(hi[2] - c[2])]
+                        ([c[0] - lo[0], c[1] - lo[1], c[2] - lo[2]], [hi[0] - c[0], hi[1] - c[1], hi[2] - c[2]])
                     }
-                    _ => [0; 6],
+                    _ => ([0; 3], [0; 3]),
                 };
-                self.cut[e as usize] = Cut { block: k | FAR, position: position as u16, reach };
+                self.cut[e as usize] = Cut::far(k, position as u32, below, above);
             }
         }
     }
@@ -796,14 +862,14 @@ impl Shortcut for RowCut<'_> {
     fn span(&mut self, zone: usize) -> Option<([u32; 3], [u32; 3])> {
         // The far block holding (row, zone), the zone's part of its other side and the box to
         // cross (none for a near block, or outside uniform medium).
-        let Cut { block: k, position, reach: r } = self.rb.cut[zone];
-        if r == [0; 6] {
-            return None;
-        }
-        debug_assert!(k & FAR != 0);
-        self.current = self.rb.slot(k & !FAR);
-        self.landing = self.rb.land(k & !FAR, position as u32);
-        Some(([r[0], r[1], r[2]].map(u32::from), [r[3], r[4], r[5]].map(u32::from)))
+        let cut = self.rb.cut[zone];
+        let reach = cut.span()?;
+        // Only far blocks have spans (with a block: the cells one by one otherwise).
+        debug_assert!(cut.is_far() && cut.block().is_some());
+        let k = cut.block()?;
+        self.current = self.rb.slot(k);
+        self.landing = self.rb.land(k, cut.position());
+        Some(reach)
     }
 
     #[inline]
@@ -938,14 +1004,14 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
                 let mut var = 0.0;
                 let mut lost = 0u64;
                 for &j in &s.touched {
-                    let Cut { block: k, position, .. } = rb.cut[j as usize];
-                    if k == NONE {
+                    let cut = rb.cut[j as usize];
+                    let Some(k) = cut.block() else {
                         lost += 1;
                         continue;
-                    }
-                    let slot = rb.slot(k & !FAR);
+                    };
+                    let slot = rb.slot(k);
                     // A far block: the deposit lands on j's part of the other side.
-                    let landing = if k & FAR != 0 { Some(rb.land(k & !FAR, position as u32)) } else { None };
+                    let landing = if cut.is_far() { Some(rb.land(k, cut.position())) } else { None };
                     for mi in 0..m {
                         let f = s.acc[mi * n + j as usize];
                         rb.amount[slot * m + mi] += w[mi] * f;
@@ -1196,6 +1262,27 @@ mod tests {
         }
         assert_eq!((with.unplaced, without.unplaced), (0, 0));
         (st_with.grid_steps, st_without.grid_steps)
+    }
+
+    #[test]
+    fn cut_entries_keep_block_part_and_reach() {
+        assert_eq!(std::mem::size_of::<Cut>(), 8);
+        assert_eq!(Cut::NONE.block(), None);
+        assert_eq!(Cut::near(NONE), Cut::NONE);
+        let near = Cut::near(NO_BLOCK - 1);
+        assert_eq!((near.block(), near.is_far(), near.span()), (Some(NO_BLOCK - 1), false, None));
+        for (k, position) in [(0, 0), (1, 7), (NO_BLOCK - 1, 5), (123_456, 3)] {
+            let (below, above) = ([0, 17, 63], [62, 1, 0]);
+            let c = Cut::far(k, position, below, above);
+            assert_eq!((c.block(), c.is_far(), c.position(), c.span()), (Some(k), true, position, Some((below, above))));
+            // No reach: no span, but the block and part stay.
+            let c = Cut::far(k, position, [0; 3], [0; 3]);
+            assert_eq!((c.block(), c.is_far(), c.position(), c.span()), (Some(k), true, position, None));
+        }
+        // Longer reaches are clamped (a smaller box is a span too), each axis on its own.
+        let c = Cut::far(9, 2, [64, 300, 5], [u32::MAX, 63, 70]);
+        assert_eq!(c.span(), Some(([63, 63, 5], [63, 63, 63])));
+        assert_eq!((c.block(), c.position()), (Some(9), 2));
     }
 
     #[test]
