@@ -244,6 +244,34 @@ pub struct Members {
     total: u64,
 }
 
+/// Per node `x` and level `k <= depth`: how many parts `x` has `k` levels down (empty for
+/// [`SHARE_LEAVES`]).
+fn parts_table(tree: &Tree, depth: u32) -> Vec<u32> {
+    if depth == SHARE_LEAVES {
+        return vec![];
+    }
+    let d = depth as usize + 1;
+    let mut parts = vec![1u32; tree.len() * d];
+    for a in (0..tree.len()).rev() {
+        let [c0, c1] = tree.child[a];
+        if c0 != NONE {
+            for k in 1..d {
+                parts[a * d + k] = parts[c0 as usize * d + k - 1] + parts[c1 as usize * d + k - 1];
+            }
+        }
+    }
+    parts
+}
+
+/// The number of parts of side `a` ([`parts_table`], the tree's ranges).
+fn side_len(parts: &[u32], ranges: &[(u32, u32)], depth: u32, a: u32) -> usize {
+    if depth == SHARE_LEAVES {
+        ranges[a as usize].1 as usize
+    } else {
+        parts[a as usize * (depth as usize + 1) + depth as usize] as usize
+    }
+}
+
 impl Members {
     /// The layout of `blocks` over `tree` with parts `depth` levels below each side.
     pub fn new(tree: &Tree, blocks: &[[u32; 2]], depth: u32) -> Members {
@@ -253,19 +281,7 @@ impl Members {
             rank[e] = ranges[l as usize].0;
             order[rank[e] as usize] = e as u32;
         }
-        let mut parts = vec![];
-        if depth != SHARE_LEAVES {
-            let d = depth as usize + 1;
-            parts = vec![1u32; tree.len() * d];
-            for a in (0..tree.len()).rev() {
-                let [c0, c1] = tree.child[a];
-                if c0 != NONE {
-                    for k in 1..d {
-                        parts[a * d + k] = parts[c0 as usize * d + k - 1] + parts[c1 as usize * d + k - 1];
-                    }
-                }
-            }
-        }
+        let parts = parts_table(tree, depth);
         let mut m = Members { offset: Vec::with_capacity(blocks.len()), ranges, rank, order, depth, part: vec![], parts, total: 0 };
         let mut total = 0u64;
         for &[a, b] in blocks {
@@ -278,14 +294,22 @@ impl Members {
         }
         m.total = total;
         let mut part = Vec::with_capacity(total as usize);
+        let mut stack = vec![];
         for &[a, b] in blocks {
             if !(tree.is_leaf(a as usize) && tree.is_leaf(b as usize)) {
-                m.push_parts(tree, a, &mut part);
-                m.push_parts(tree, b, &mut part);
+                m.push_parts(tree, a, &mut part, &mut stack);
+                m.push_parts(tree, b, &mut part, &mut stack);
             }
         }
         m.part = part;
         m
+    }
+    /// The entries E that [`Members::new`] lays out for `blocks`, without laying them out (the
+    /// memory check before the estimate).
+    pub fn entries_for(tree: &Tree, blocks: &[[u32; 2]], depth: u32) -> u64 {
+        let (parts, ranges) = (parts_table(tree, depth), tree.ranges());
+        let side_len = |a: u32| side_len(&parts, &ranges, depth, a) as u64;
+        blocks.iter().filter(|&&[a, b]| !(tree.is_leaf(a as usize) && tree.is_leaf(b as usize))).map(|&[a, b]| side_len(a) + side_len(b)).sum()
     }
     /// Entries E.
     pub fn entries(&self) -> usize {
@@ -293,15 +317,12 @@ impl Members {
     }
     /// The number of parts of side `a`.
     fn side_len(&self, a: u32) -> usize {
-        if self.depth == SHARE_LEAVES {
-            self.ranges[a as usize].1 as usize
-        } else {
-            self.parts[a as usize * (self.depth as usize + 1) + self.depth as usize] as usize
-        }
+        side_len(&self.parts, &self.ranges, self.depth, a)
     }
-    /// Appends the parts of side `a` of `tree` in preorder.
-    fn push_parts(&self, tree: &Tree, a: u32, out: &mut Vec<u32>) {
-        let mut stack = vec![(a, 0u32)];
+    /// Appends the parts of side `a` of `tree` in preorder (`stack`: a buffer).
+    fn push_parts(&self, tree: &Tree, a: u32, out: &mut Vec<u32>, stack: &mut Vec<(u32, u32)>) {
+        stack.clear();
+        stack.push((a, 0));
         while let Some((x, k)) = stack.pop() {
             let [c0, c1] = tree.child[x as usize];
             if c0 == NONE || k == self.depth {
@@ -643,8 +664,14 @@ mod tests {
         for (depth, want) in [(0u32, vec![0u32]), (1, vec![1, 4]), (2, vec![2, 3, 5, 6]), (7, vec![2, 3, 5, 6])] {
             let m = MemberIndex::new(&t, &[[1, 4]], depth);
             let mut root = vec![];
-            m.push_parts(&t, 0, &mut root);
+            m.push_parts(&t, 0, &mut root, &mut vec![]);
             assert_eq!(root, want, "depth {depth}");
+            // The count without the layout: a near block has none, a far one both sides' parts.
+            for d in [depth, SHARE_LEAVES] {
+                for blocks in [vec![[1, 4]], vec![[1, 4], [2, 4], [2, 3], [2, 2]]] {
+                    assert_eq!(Members::entries_for(&t, &blocks, d), Members::new(&t, &blocks, d).entries() as u64, "depth {d}");
+                }
+            }
             for e in 0..4 {
                 let side = (e >= 2) as u32;
                 let x = m.entry(0, side, e).unwrap();

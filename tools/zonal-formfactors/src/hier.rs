@@ -115,7 +115,7 @@ pub fn run(a: &RunArgs, scene: &zonal_scene::LoadedScene, ef: &zonal_format::ele
     // Before the sums are allocated: blocks (pairs, incidence, two sums per matrix) and the
     // far blocks' members (two sums per matrix while estimating, then one share).
     let m = zonal_formfactor::band_matrices(e).1.len() as u64;
-    let entries = zonal_core::hierarchy::Members::new(&hier.tree, &hier.blocks, hier.share_depth).entries() as u64;
+    let entries = zonal_core::hierarchy::Members::entries_for(&hier.tree, &hier.blocks, hier.share_depth);
     let need = zonal_core::memory::product(&[hier.blocks.len() as u64, bytes_per_block(m as usize)]).saturating_add(zonal_core::memory::product(&[entries, 24, m]));
     if let Err(over) = budget.check(need, format!("the hierarchy's {} blocks and {entries} far-block members", hier.blocks.len())) {
         bail!("{}: {} patches and {} zones: {over}: raise discretisation.formfactors.link_ratio (now {}) or link_tolerance (now {}) for fewer, larger blocks, make zone_size or patch_size larger, or raise {}", scene.path.display(), e.patch_count(), e.zone_count(), s.link_ratio, s.link_tolerance, zonal_cli::MEMORY_LIMIT_VAR);
