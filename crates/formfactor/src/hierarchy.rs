@@ -20,7 +20,7 @@ use crate::{Error, Settings, Stats};
 use rayon::prelude::*;
 use std::ops::Range;
 use std::sync::atomic::{AtomicU64, Ordering};
-use zonal_core::hierarchy::{Incidence, MemberIndex, Tree, NONE, SHARE_DEPTH};
+use zonal_core::hierarchy::{Incidence, MemberIndex, Members, Tree, NONE, SHARE_DEPTH};
 use zonal_core::{DVec3, Elements};
 
 /// Sums are integers of `total weight / 2^52`, exact in f64 and in any order.
@@ -1177,8 +1177,9 @@ pub fn block_g(h: &HierRows, tree: &Tree, blocks: &[[u32; 2]], mi: usize) -> Vec
 ///
 /// The shares of every matrix are written over `h.members` (f64 [M, E, 2] of sums becomes
 /// f64 [M, E] of shares) without another array of that size: entry x is written after entries
-/// 2x and 2x + 1 were read, in increasing x.
-pub fn shares_in_place(h: &mut HierRows, tree: &Tree, blocks: &[[u32; 2]], depth: u32) {
+/// 2x and 2x + 1 were read, in increasing x. Returns the member layout it used (for the caller
+/// that needs it next, instead of a second one).
+pub fn shares_in_place(h: &mut HierRows, tree: &Tree, blocks: &[[u32; 2]], depth: u32) -> Members {
     let mem = MemberIndex::new(tree, blocks, depth);
     let ne = mem.entries();
     let part = &mem.part;
@@ -1219,6 +1220,7 @@ pub fn shares_in_place(h: &mut HierRows, tree: &Tree, blocks: &[[u32; 2]], depth
     }
     h.members.truncate(h.matrices * ne);
     h.members.shrink_to_fit();
+    mem.members
 }
 
 #[cfg(test)]

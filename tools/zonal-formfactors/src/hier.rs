@@ -169,8 +169,8 @@ fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], mu
             values.extend((0..l).filter(|&k| keep[k]).map(|k| gm[k]));
         }
         // The shares of the far blocks, in place of their sums; then those of the blocks kept.
-        hierarchy::shares_in_place(&mut f, &hier.tree, &hier.blocks, hier.share_depth);
-        let old = zonal_core::hierarchy::Members::new(&hier.tree, &hier.blocks, hier.share_depth);
+        // (Its member layout serves what follows: a second one costs seconds at 10^5 elements.)
+        let old = hierarchy::shares_in_place(&mut f, &hier.tree, &hier.blocks, hier.share_depth);
         let all_far_kept = (0..l).all(|k| keep[k] || old.offset[k] == u64::MAX);
         let shares = if all_far_kept {
             std::mem::take(&mut f.members)
