@@ -272,6 +272,12 @@ fn side_len(parts: &[u32], ranges: &[(u32, u32)], depth: u32, a: u32) -> usize {
     }
 }
 
+/// The entries of block `[a, b]`: both sides' parts for a far block, `None` for two leaves.
+fn block_entries(tree: &Tree, parts: &[u32], ranges: &[(u32, u32)], depth: u32, [a, b]: [u32; 2]) -> Option<u64> {
+    let near = tree.is_leaf(a as usize) && tree.is_leaf(b as usize);
+    (!near).then(|| (side_len(parts, ranges, depth, a) + side_len(parts, ranges, depth, b)) as u64)
+}
+
 impl Members {
     /// The layout of `blocks` over `tree` with parts `depth` levels below each side.
     pub fn new(tree: &Tree, blocks: &[[u32; 2]], depth: u32) -> Members {
@@ -284,19 +290,20 @@ impl Members {
         let parts = parts_table(tree, depth);
         let mut m = Members { offset: Vec::with_capacity(blocks.len()), ranges, rank, order, depth, part: vec![], parts, total: 0 };
         let mut total = 0u64;
-        for &[a, b] in blocks {
-            if tree.is_leaf(a as usize) && tree.is_leaf(b as usize) {
-                m.offset.push(u64::MAX);
-            } else {
-                m.offset.push(total);
-                total += (m.side_len(a) + m.side_len(b)) as u64;
+        for &block in blocks {
+            match block_entries(tree, &m.parts, &m.ranges, depth, block) {
+                Some(count) => {
+                    m.offset.push(total);
+                    total += count;
+                }
+                None => m.offset.push(u64::MAX),
             }
         }
         m.total = total;
         let mut part = Vec::with_capacity(total as usize);
         let mut stack = vec![];
-        for &[a, b] in blocks {
-            if !(tree.is_leaf(a as usize) && tree.is_leaf(b as usize)) {
+        for (&[a, b], &off) in blocks.iter().zip(&m.offset) {
+            if off != u64::MAX {
                 m.push_parts(tree, a, &mut part, &mut stack);
                 m.push_parts(tree, b, &mut part, &mut stack);
             }
@@ -308,8 +315,7 @@ impl Members {
     /// memory check before the estimate).
     pub fn entries_for(tree: &Tree, blocks: &[[u32; 2]], depth: u32) -> u64 {
         let (parts, ranges) = (parts_table(tree, depth), tree.ranges());
-        let side_len = |a: u32| side_len(&parts, &ranges, depth, a) as u64;
-        blocks.iter().filter(|&&[a, b]| !(tree.is_leaf(a as usize) && tree.is_leaf(b as usize))).map(|&[a, b]| side_len(a) + side_len(b)).sum()
+        blocks.iter().filter_map(|&block| block_entries(tree, &parts, &ranges, depth, block)).sum()
     }
     /// Entries E.
     pub fn entries(&self) -> usize {

@@ -864,7 +864,8 @@ impl Shortcut for RowCut<'_> {
         // cross (none for a near block, or outside uniform medium).
         let cut = self.rb.cut[zone];
         let reach = cut.span()?;
-        // Only far blocks have spans (with a block: the cells one by one otherwise).
+        // Only far blocks have spans, and they have a block (without one, the cells are walked
+        // one by one).
         debug_assert!(cut.is_far() && cut.block().is_some());
         let k = cut.block()?;
         self.current = self.rb.slot(k);
