@@ -414,7 +414,13 @@ pub struct MemberIndex<'a> {
 impl<'a> MemberIndex<'a> {
     /// The layout of `blocks` over `tree`, parts `depth` levels down.
     pub fn new(tree: &'a Tree, blocks: &'a [[u32; 2]], depth: u32) -> Self {
-        MemberIndex { members: Members::new(tree, blocks, depth), tree, blocks }
+        MemberIndex::with(Members::new(tree, blocks, depth), tree, blocks)
+    }
+    /// `members`, the layout of `blocks` over `tree` (built by [`Members::new`] with them), for
+    /// lookups.
+    pub fn with(members: Members, tree: &'a Tree, blocks: &'a [[u32; 2]]) -> Self {
+        debug_assert_eq!(members.offset.len(), blocks.len(), "a layout of other blocks");
+        MemberIndex { members, tree, blocks }
     }
     /// Entries E.
     pub fn entries(&self) -> usize {

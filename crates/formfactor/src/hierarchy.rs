@@ -935,13 +935,15 @@ pub fn units(e: &Elements, kts: &[Vec<f64>]) -> Vec<f64> {
 }
 
 /// Estimates rows `rows` into the blocks of `h` (see the module documentation). `progress` is
-/// called with the number of rows finished since its last call.
-pub fn estimate(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>, progress: &(dyn Fn(u64) + Sync)) -> (HierRows, Stats) {
+/// called with the number of rows finished since its last call. Returns the member layout it
+/// summed the parts by, for [`shares_in_place`] (instead of a second one: seconds at 10^5
+/// elements).
+pub fn estimate(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>, progress: &(dyn Fn(u64) + Sync)) -> (HierRows, Stats, Members) {
     estimate_with(e, st, h, rows, progress, true)
 }
 
 /// [`estimate`], crossing spans of uniform medium in one step only when `spans`.
-fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>, progress: &(dyn Fn(u64) + Sync), spans: bool) -> (HierRows, Stats) {
+fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>, progress: &(dyn Fn(u64) + Sync), spans: bool) -> (HierRows, Stats, Members) {
     let t0 = std::time::Instant::now();
     let (t, band_matrix) = Transport::new(e);
     let (m, n) = (t.m, t.n);
@@ -1058,7 +1060,7 @@ fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Range<usize>,
     let stats = Stats { rays, grid_steps: steps, standard_error: se, seconds: t0.elapsed().as_secs_f64() };
     let members = members_tally.into_values();
     let out = HierRows { patches: e.patch_count(), zones: e.zone_count(), matrices: m, band_matrix, rows, sums, unit, weight, escape, members, unplaced: unplaced.into_inner() };
-    (out, stats)
+    (out, stats, mem.members)
 }
 
 /// Joins hierarchical shards (any order) that cover every row once: the sums add (exact integers),
@@ -1178,10 +1180,11 @@ pub fn block_g(h: &HierRows, tree: &Tree, blocks: &[[u32; 2]], mi: usize) -> Vec
 ///
 /// The shares of every matrix are written over `h.members` (f64 [M, E, 2] of sums becomes
 /// f64 [M, E] of shares) without another array of that size: entry x is written after entries
-/// 2x and 2x + 1 were read, in increasing x. Returns the member layout it used (for the caller
-/// that needs it next, instead of a second one).
-pub fn shares_in_place(h: &mut HierRows, tree: &Tree, blocks: &[[u32; 2]], depth: u32) -> Members {
-    let mem = MemberIndex::new(tree, blocks, depth);
+/// 2x and 2x + 1 were read, in increasing x. `layout` is the member layout of `blocks` over
+/// `tree` (what [`estimate`] returns, or [`Members::new`]); it is given back for the caller that
+/// needs it next.
+pub fn shares_in_place(h: &mut HierRows, tree: &Tree, blocks: &[[u32; 2]], layout: Members) -> Members {
+    let mem = MemberIndex::with(layout, tree, blocks);
     let ne = mem.entries();
     let part = &mem.part;
     for mi in 0..h.matrices {
@@ -1249,8 +1252,8 @@ mod tests {
     /// part landed on). Returns the grid steps of both.
     fn spans_against_cells(e: &Elements, s: &Settings, h: &Hierarchy) -> (u64, u64) {
         let n = e.element_count();
-        let (with, st_with) = estimate_with(e, s, h, 0..n, &|_| {}, true);
-        let (without, st_without) = estimate_with(e, s, h, 0..n, &|_| {}, false);
+        let (with, st_with, _) = estimate_with(e, s, h, 0..n, &|_| {}, true);
+        let (without, st_without, _) = estimate_with(e, s, h, 0..n, &|_| {}, false);
         let total: f64 = without.sums.iter().sum();
         let diff: f64 = with.sums.iter().zip(&without.sums).map(|(a, b)| (a - b).abs()).sum();
         assert!(diff <= 1e-9 * total, "block sums differ by {diff} of {total}");

@@ -123,13 +123,15 @@ pub fn run(a: &RunArgs, scene: &zonal_scene::LoadedScene, ef: &zonal_format::ele
     let dense = zonal_formfactor::predicted_bytes(e, &(0..n));
     log::info!("{}: {n} elements, {} blocks ({} near), depth {}, built in {build_seconds:.2} s ({why})", scene.path.display(), hier.blocks.len(), hier.near_blocks, hier.depth);
     let pb = zonal_cli::progress(rows.len() as u64, "factors", a.quiet);
-    let (f, stats) = hierarchy::estimate(e, s, &hier, rows.clone(), &|k| pb.inc(k));
+    let (f, stats, layout) = hierarchy::estimate(e, s, &hier, rows.clone(), &|k| pb.inc(k));
     pb.finish_and_clear();
     if f.unplaced > 0 {
         bail!("{}: {} deposits found no block: the hierarchy is not a partition of the pairs (a bug; please report it with the scene)", scene.path.display(), f.unplaced);
     }
     let mut report = Report::new(TOOL);
-    let est = Estimate { stats, rows: rows.clone(), build_seconds, merged_shards: None };
+    // A shard stores sums, not shares: no use for the layout.
+    let layout = (!shard).then_some(layout);
+    let est = Estimate { stats, rows: rows.clone(), build_seconds, merged_shards: None, layout };
     zonal_cli::say_ineffective(&mut report, &scene.path, zonal_scene::ineffective::for_formfactors(&scene.scene, Method::Rays));
     if e.zone_count() == 0 {
         report.left_out("volume factors (SiVk, VkVm)", "the scene has no medium");
@@ -147,11 +149,13 @@ struct Estimate {
     rows: std::ops::Range<usize>,
     build_seconds: f64,
     merged_shards: Option<u64>,
+    /// The estimate's member layout, for the shares (`None`: built there).
+    layout: Option<zonal_core::hierarchy::Members>,
 }
 
 /// Writes the file (a complete one without its empty blocks) and the report.
 #[allow(clippy::too_many_arguments)] // one argument per piece of the file and its report
-fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], mut hier: Hierarchy, mut f: HierRows, s: &Settings, shard: bool, dense: u64, mut report: Report, est: Estimate, t0: std::time::Instant) -> Result<()> {
+fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], mut hier: Hierarchy, mut f: HierRows, s: &Settings, shard: bool, dense: u64, mut report: Report, mut est: Estimate, t0: std::time::Instant) -> Result<()> {
     let m = f.matrices;
     let all_blocks = hier.blocks.len();
     // What the file stores per block and per far-block member: a shard its integer sums, a
@@ -169,8 +173,9 @@ fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], mu
             values.extend((0..l).filter(|&k| keep[k]).map(|k| gm[k]));
         }
         // The shares of the far blocks, in place of their sums; then those of the blocks kept.
-        // (Its member layout serves what follows: a second one costs seconds at 10^5 elements.)
-        let old = hierarchy::shares_in_place(&mut f, &hier.tree, &hier.blocks, hier.share_depth);
+        // (The estimate's member layout serves both: another costs seconds at 10^5 elements.)
+        let layout = est.layout.take().unwrap_or_else(|| zonal_core::hierarchy::Members::new(&hier.tree, &hier.blocks, hier.share_depth));
+        let old = hierarchy::shares_in_place(&mut f, &hier.tree, &hier.blocks, layout);
         let all_far_kept = (0..l).all(|k| keep[k] || old.offset[k] == u64::MAX);
         let shares = if all_far_kept {
             std::mem::take(&mut f.members)
@@ -335,7 +340,7 @@ pub fn merge(out: &Path, shards: &[PathBuf], t0: std::time::Instant) -> Result<(
     let s = settings_from_json(&settings).ok_or_else(|| anyhow!("{}: the shard records no hierarchical settings this zonal-formfactors wrote (info.settings {settings})", shards[0].display()))?;
     let report = Report::new(TOOL);
     let n = f.rows.end;
-    let est = Estimate { stats: zonal_formfactor::Stats::default(), rows: 0..n, build_seconds: 0.0, merged_shards: Some(shards.len() as u64) };
+    let est = Estimate { stats: zonal_formfactor::Stats::default(), rows: 0..n, build_seconds: 0.0, merged_shards: Some(shards.len() as u64), layout: None };
     let h = hash(&info0.elements_geometry_hash, &s, 0..n);
     // The dense size for the report, from the counts alone.
     let dense = zonal_core::memory::product(&[f.matrices as u64, n as u64, n as u64, 4]);
