@@ -446,12 +446,34 @@ impl std::ops::Deref for MemberIndex<'_> {
     }
 }
 
-/// `(G 1)_i` of blocks with exchange areas `g`, far-block shares `share` (f64 [E]) in parts
-/// `depth` levels down, elements of weights `weight`: near blocks add `G_ab` to both sides (once
-/// to a self pair), a far block `G_ab s_p w_i / W_p` to each element `i` of each part `p`.
-pub fn row_sums(tree: &Tree, blocks: &[[u32; 2]], g: &[f64], share: &[f64], weight: &[f64], depth: u32) -> Result<Vec<f64>, String> {
-    let op = BlockOperator::new(tree.clone(), blocks.to_vec(), g.to_vec(), share.to_vec(), weight.to_vec(), depth)?;
-    Ok(op.row_sum)
+/// `(G 1)_i` of blocks with exchange areas `g`, far-block shares `share` (f64 [E]) in the parts
+/// of `members` (the layout of `blocks` over `tree`), elements of weights `weight`: near blocks
+/// add `G_ab` to both sides (once to a self pair), a far block `G_ab s_p w_i / W_p` to each
+/// element `i` of each part `p`. Borrows all of them (no copy of the blocks and shares, which
+/// are gigabytes at 10^5 elements).
+pub fn row_sums(tree: &Tree, blocks: &[[u32; 2]], g: &[f64], share: &[f64], weight: &[f64], members: &Members) -> Result<Vec<f64>, String> {
+    if weight.len() != tree.leaf.len() || members.offset.len() != blocks.len() {
+        return Err(format!("{} weights for {} elements, a layout of {} blocks for {}", weight.len(), tree.leaf.len(), members.offset.len(), blocks.len()));
+    }
+    if g.len() != blocks.len() || share.len() != members.entries() {
+        return Err(format!("{} exchange areas for {} blocks, {} shares for {} far-block parts", g.len(), blocks.len(), share.len(), members.entries()));
+    }
+    let node_weight = tree.sums(|e| weight[e]);
+    let view = BlockView { tree, blocks, g, share, members, weight, node_weight: &node_weight };
+    let mut rs = vec![0.0; weight.len()];
+    view.apply(&vec![1.0; weight.len()], &mut rs);
+    Ok(rs)
+}
+
+/// What [`BlockOperator::apply`] reads, borrowed (also by [`row_sums`]).
+struct BlockView<'a> {
+    tree: &'a Tree,
+    blocks: &'a [[u32; 2]],
+    g: &'a [f64],
+    share: &'a [f64],
+    members: &'a Members,
+    weight: &'a [f64],
+    node_weight: &'a [f64],
 }
 
 /// The operator `x -> G x` of one matrix's blocks.
@@ -519,9 +541,29 @@ impl BlockOperator {
 
     /// `y = G x` over all elements.
     pub fn apply(&self, x: &[f64], y: &mut [f64]) {
-        let n = self.n();
-        let t = &self.tree;
-        let wn = &self.node_weight;
+        let view = BlockView { tree: &self.tree, blocks: &self.blocks, g: &self.g, share: &self.share, members: &self.members, weight: &self.weight, node_weight: &self.node_weight };
+        view.apply(x, y);
+    }
+
+    /// `y_i = sum_j G_ij (x_i - x_j)`, formed on `x - c` for a constant `c` taken from x (the
+    /// difference is unchanged by a constant), so that a nearly uniform x (the stiff cases)
+    /// loses no digits: `y = rowsum (x - c) - G (x - c)`.
+    pub fn apply_diff(&self, x: &[f64], y: &mut [f64]) {
+        let c = x.first().copied().unwrap_or(0.0);
+        let d: Vec<f64> = x.iter().map(|v| v - c).collect();
+        self.apply(&d, y);
+        for i in 0..y.len() {
+            y[i] = self.row_sum[i] * d[i] - y[i];
+        }
+    }
+}
+
+impl BlockView<'_> {
+    /// `y = G x` over all elements.
+    fn apply(&self, x: &[f64], y: &mut [f64]) {
+        let n = self.weight.len();
+        let t = self.tree;
+        let wn = self.node_weight;
         // Up: every node's weighted mean of x, `sum w x / W`.
         let mut mean = t.sums(|e| self.weight[e] * x[e]);
         for (v, &w) in mean.iter_mut().zip(wn) {
@@ -566,18 +608,6 @@ impl BlockOperator {
                 let e = t.element[a] as usize;
                 y[e] += self.weight[e] * recv[a];
             }
-        }
-    }
-
-    /// `y_i = sum_j G_ij (x_i - x_j)`, formed on `x - c` for a constant `c` taken from x (the
-    /// difference is unchanged by a constant), so that a nearly uniform x (the stiff cases)
-    /// loses no digits: `y = rowsum (x - c) - G (x - c)`.
-    pub fn apply_diff(&self, x: &[f64], y: &mut [f64]) {
-        let c = x.first().copied().unwrap_or(0.0);
-        let d: Vec<f64> = x.iter().map(|v| v - c).collect();
-        self.apply(&d, y);
-        for i in 0..y.len() {
-            y[i] = self.row_sum[i] * d[i] - y[i];
         }
     }
 }
@@ -661,8 +691,13 @@ mod tests {
                 assert!((op.row_sum[i] - rs).abs() < 1e-14);
             }
             assert_eq!(op.self_term, vec![0.1, 0.2, 0.3, 0.4]);
-            let rs = row_sums(&op.tree, &op.blocks, &op.g, &op.share, &op.weight, depth).unwrap();
+            let rs = row_sums(&op.tree, &op.blocks, &op.g, &op.share, &op.weight, &op.members).unwrap();
             assert!(rs.iter().zip(&op.row_sum).all(|(a, b)| (a - b).abs() < 1e-14));
+            // Arrays of the wrong length, or the layout of other blocks, are refused.
+            assert!(row_sums(&op.tree, &op.blocks, &op.g[1..], &op.share, &op.weight, &op.members).is_err());
+            assert!(row_sums(&op.tree, &op.blocks, &op.g, &op.share[1..], &op.weight, &op.members).is_err());
+            assert!(row_sums(&op.tree, &op.blocks, &op.g, &op.share, &op.weight[1..], &op.members).is_err());
+            assert!(row_sums(&op.tree, &op.blocks[1..], &op.g[1..], &op.share, &op.weight, &op.members).is_err());
             // A uniform x gives an exactly zero difference form.
             op.apply_diff(&[7.25; 4], &mut yd);
             assert!(yd.iter().all(|&v| v.abs() < 1e-14), "{yd:?}");

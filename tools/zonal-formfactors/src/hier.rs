@@ -160,8 +160,9 @@ fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], mu
     let all_blocks = hier.blocks.len();
     // What the file stores per block and per far-block member: a shard its integer sums, a
     // complete file the combined G per block [M, L] and the members' shares [M, E].
-    let (values, members) = if shard {
-        (std::mem::take(&mut f.sums), std::mem::take(&mut f.members))
+    let n = f.patches + f.zones;
+    let (values, members, defect) = if shard {
+        (std::mem::take(&mut f.sums), std::mem::take(&mut f.members), None)
     } else {
         // Blocks that received nothing (parts of one plane, pairs that see nothing) are dropped.
         let l = hier.blocks.len();
@@ -176,6 +177,9 @@ fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], mu
         // (The estimate's member layout serves both: another costs seconds at 10^5 elements.)
         let layout = est.layout.take().unwrap_or_else(|| zonal_core::hierarchy::Members::new(&hier.tree, &hier.blocks, hier.share_depth));
         let old = hierarchy::shares_in_place(&mut f, &hier.tree, &hier.blocks, layout);
+        // The sharing's defect on every block, before the empty ones are dropped: they have
+        // G = 0 in every matrix and add nothing to a row (the same sums, on the layout at hand).
+        let defect = sharing_defect(&hier, &old, &g, &f.members, &f.weight, &f.escape, m, n);
         let all_far_kept = (0..l).all(|k| keep[k] || old.offset[k] == u64::MAX);
         let shares = if all_far_kept {
             std::mem::take(&mut f.members)
@@ -198,14 +202,12 @@ fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], mu
         let mut it = keep.iter();
         hier.blocks.retain(|_| *it.next().unwrap_or(&false));
         report.left_out(format!("{} blocks that exchange nothing", l - kept), "no ray joined their clusters (parts of one plane, or hidden from each other)");
-        (values, shares)
+        (values, shares, Some(defect))
     };
     let l = hier.blocks.len();
-    let n = f.patches + f.zones;
     let per_block = if shard { 8 + 16 * m } else { 8 + 8 * m };
     let entries = members.len() / (m.max(1) * if shard { 2 } else { 1 });
     let bytes = (hier.tree.len() * 12 + l * per_block + 16 * m * f.rows.len() + members.len() * 8) as u64;
-    let defect = (!shard).then(|| sharing_defect(&hier, &values, &members, &f.weight, &f.escape, m, n));
     let (max, mean, rms) = defect.unwrap_or((0.0, 0.0, 0.0));
     let st = &est.stats;
     report.fields(&FormFactorsReport {
@@ -266,12 +268,14 @@ fn finish(out: &Path, geometry_hash: &str, hash: InputHash, bands: &[String], mu
 
 /// The estimated error of sharing the blocks (complete files): over rows with weight > 0, how far
 /// `sum_j G_ij + escape_i` is from `weight_i` (0 for dense rows of the same rays), as
-/// `(max, mean, rms)` of the relative defect over every matrix.
-fn sharing_defect(hier: &Hierarchy, g: &[f64], shares: &[f64], weight: &[f64], escape: &[f64], m: usize, n: usize) -> (f64, f64, f64) {
-    let (l, ne) = (hier.blocks.len(), shares.len() / m.max(1));
+/// `(max, mean, rms)` of the relative defect over every matrix. `g` per matrix and block,
+/// `shares` [M, E] in the parts of `layout`.
+#[allow(clippy::too_many_arguments)] // the blocks, their values and the rows' weights
+fn sharing_defect(hier: &Hierarchy, layout: &zonal_core::hierarchy::Members, g: &[Vec<f64>], shares: &[f64], weight: &[f64], escape: &[f64], m: usize, n: usize) -> (f64, f64, f64) {
+    let ne = shares.len() / m.max(1);
     let (mut sq, mut sum, mut count, mut max) = (0.0, 0.0, 0usize, 0.0f64);
     for mi in 0..m {
-        let Ok(rs) = zonal_core::hierarchy::row_sums(&hier.tree, &hier.blocks, &g[mi * l..(mi + 1) * l], &shares[mi * ne..(mi + 1) * ne], &weight[mi * n..(mi + 1) * n], hier.share_depth) else { return (f64::NAN, f64::NAN, f64::NAN) };
+        let Ok(rs) = zonal_core::hierarchy::row_sums(&hier.tree, &hier.blocks, &g[mi], &shares[mi * ne..(mi + 1) * ne], &weight[mi * n..(mi + 1) * n], layout) else { return (f64::NAN, f64::NAN, f64::NAN) };
         for i in 0..n {
             let wi = weight[mi * n + i];
             if wi > 0.0 {
