@@ -303,7 +303,8 @@ pub fn build(e: &Elements, s: &Settings, max_blocks: usize) -> Result<Hierarchy,
             stack.extend([(c1, b), (c0, b)]);
         }
     }
-    blocks.sort_unstable();
+    // Unique pairs: any sort gives the one order (in parallel: 36 M blocks at 72,000 elements).
+    blocks.par_sort_unstable();
     let child = nodes.iter().map(|x| x.child).collect();
     let element = nodes.iter().map(|x| x.element).collect();
     let tree = Tree::new(n, child, element).map_err(|w| Error::Elements(format!("cluster tree: {w}")))?;
