@@ -452,17 +452,32 @@ impl std::ops::Deref for MemberIndex<'_> {
 /// element `i` of each part `p`. Borrows all of them (no copy of the blocks and shares, which
 /// are gigabytes at 10^5 elements).
 pub fn row_sums(tree: &Tree, blocks: &[[u32; 2]], g: &[f64], share: &[f64], weight: &[f64], members: &Members) -> Result<Vec<f64>, String> {
-    if weight.len() != tree.leaf.len() || members.offset.len() != blocks.len() {
-        return Err(format!("{} weights for {} elements, a layout of {} blocks for {}", weight.len(), tree.leaf.len(), members.offset.len(), blocks.len()));
-    }
-    if g.len() != blocks.len() || share.len() != members.entries() {
-        return Err(format!("{} exchange areas for {} blocks, {} shares for {} far-block parts", g.len(), blocks.len(), share.len(), members.entries()));
-    }
+    check_weights(tree, weight)?;
+    check_values(blocks, g, share, members)?;
     let node_weight = tree.sums(|e| weight[e]);
     let view = BlockView { tree, blocks, g, share, members, weight, node_weight: &node_weight };
     let mut rs = vec![0.0; weight.len()];
     view.apply(&vec![1.0; weight.len()], &mut rs);
     Ok(rs)
+}
+
+/// One weight per element of `tree`.
+fn check_weights(tree: &Tree, weight: &[f64]) -> Result<(), String> {
+    if weight.len() != tree.leaf.len() {
+        return Err(format!("{} weights for {} elements", weight.len(), tree.leaf.len()));
+    }
+    Ok(())
+}
+
+/// `members` laid out for `blocks`, one exchange area per block and one share per part.
+fn check_values(blocks: &[[u32; 2]], g: &[f64], share: &[f64], members: &Members) -> Result<(), String> {
+    if members.offset.len() != blocks.len() {
+        return Err(format!("a member layout of {} blocks for {}", members.offset.len(), blocks.len()));
+    }
+    if g.len() != blocks.len() || share.len() != members.entries() {
+        return Err(format!("{} exchange areas for {} blocks, {} shares for {} far-block parts", g.len(), blocks.len(), share.len(), members.entries()));
+    }
+    Ok(())
 }
 
 /// What [`BlockOperator::apply`] reads, borrowed (also by [`row_sums`]).
@@ -512,13 +527,9 @@ impl BlockOperator {
     /// `depth` levels down over `tree`, for elements of weights `weight`. Refuses arrays of the
     /// wrong length.
     pub fn new(tree: Tree, blocks: Vec<[u32; 2]>, g: Vec<f64>, share: Vec<f64>, weight: Vec<f64>, depth: u32) -> Result<BlockOperator, String> {
-        if weight.len() != tree.leaf.len() {
-            return Err(format!("{} weights for {} elements", weight.len(), tree.leaf.len()));
-        }
+        check_weights(&tree, &weight)?;
         let members = Members::new(&tree, &blocks, depth);
-        if g.len() != blocks.len() || share.len() != members.entries() {
-            return Err(format!("{} exchange areas for {} blocks, {} shares for {} far-block parts", g.len(), blocks.len(), share.len(), members.entries()));
-        }
+        check_values(&blocks, &g, &share, &members)?;
         let mut self_term = vec![0.0; weight.len()];
         for (l, &[a, b]) in blocks.iter().enumerate() {
             if a == b {
