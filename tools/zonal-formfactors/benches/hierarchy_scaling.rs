@@ -6,7 +6,8 @@
 //! fitted as `log y = a + p log N` by least squares over the sizes, and its exponent p is printed
 //! next to the exponent N log N itself has over the same N (`p_nlogn`, the slope of
 //! `log(N log N)` against `log N` fitted the same way): `PASS` when `p <= p_nlogn + 0.05`, else
-//! `over`. The parts those are made of (the estimate's and the tree's seconds, DDA steps per
+//! `over`. Steps per ray and seconds per element are also fitted as `a + b ln N` (a line there
+//! is N log N, whatever the sign of `a`; printed with its largest residual, unjudged). The parts those are made of (the estimate's and the tree's seconds, DDA steps per
 //! ray, blocks and member entries apart, the factors stage's CPU seconds, which another job on
 //! the machine disturbs less than wall time) are fitted too, unjudged. Prints one table, one
 //! JSON line per size and one per fitted quantity; asserts nothing (a benchmark, not a test).
@@ -86,6 +87,18 @@ fn slope(x: &[f64], y: &[f64]) -> f64 {
     let sxy: f64 = x.iter().zip(y).map(|(a, b)| (a - mx) * (b - my)).sum();
     let sxx: f64 = x.iter().map(|a| (a - mx) * (a - mx)).sum();
     sxy / sxx
+}
+
+/// The least-squares `y = a + b ln n`: `(a, b, the largest |residual| / y)`. A cost of
+/// `N (a + b ln N)` is O(N log N) whatever the sign of `a`, yet with `a < 0` its power-law fit over
+/// a decade of N reads above N log N's own (`p_nlogn`); this fit tells the two apart.
+fn log_law(n: &[f64], y: &[f64]) -> (f64, f64, f64) {
+    let lx: Vec<f64> = n.iter().map(|v| v.ln()).collect();
+    let b = slope(&lx, y);
+    let k = n.len() as f64;
+    let a = (y.iter().sum::<f64>() - b * lx.iter().sum::<f64>()) / k;
+    let worst = lx.iter().zip(y).map(|(x, v)| ((a + b * x - v) / v).abs()).fold(0.0, f64::max);
+    (a, b, worst)
 }
 
 /// The exponent p of `log y = a + p log n`, least squares (NaN where a y is not positive).
@@ -356,6 +369,23 @@ fn main() -> Result<()> {
             "over"
         };
         println!("{name:<28} {pv:>7.3} {p_nlogn:>9.3}  {verdict}");
+    }
+    // Per element and per ray against ln N: a line there is N log N (unjudged: with three sizes
+    // its one residual is the curvature, and the machine's noise is a few per cent).
+    let per_element = |f: &dyn Fn(&Size) -> f64| measured.iter().map(|m| f(m) / m.n as f64).collect::<Vec<f64>>();
+    let laws: Vec<(&str, Vec<f64>)> = vec![
+        ("grid_steps_per_ray", col(&|m| m.grid_steps as f64 / m.rays as f64)),
+        ("formfactors_seconds_per_element", per_element(&|m| m.ff_s)),
+        ("estimate_seconds_per_element", per_element(&|m| m.estimate_s)),
+    ];
+    println!("log law y = a + b ln N (a line in ln N: N log N for a cost N y); N0 = exp(-a / b), where the line is 0");
+    println!("{:<32} {:>11} {:>11} {:>10} {:>13}", "quantity", "a", "b", "N0", "max residual");
+    for (name, y) in &laws {
+        let (a, b, worst) = log_law(&n, y);
+        let n0 = (-a / b).exp();
+        println!("{name:<32} {a:>11.4e} {b:>11.4e} {n0:>10.0} {:>12.2}%", 100.0 * worst);
+        line("log_law", &scene_name, json!({"quantity": name, "a": r4(a), "b": r4(b), "n0": r4(n0), "max_relative_residual": r4(worst),
+            "n": measured.iter().map(|m| m.n).collect::<Vec<_>>(), "values": y.iter().map(|&v| r4(v)).collect::<Vec<_>>()}));
     }
     for (name, y, judged) in &quantities {
         let pv = exponent(&n, y);
