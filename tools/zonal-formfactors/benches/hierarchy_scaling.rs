@@ -7,8 +7,9 @@
 //! next to the exponent N log N itself has over the same N (`p_nlogn`, the slope of
 //! `log(N log N)` against `log N` fitted the same way): `PASS` when `p <= p_nlogn + 0.05`, else
 //! `over`. Steps per ray and seconds per element are also fitted as `a + b ln N` (a line there
-//! is N log N, whatever the sign of `a`; printed with its largest residual, unjudged). The parts those are made of (the estimate's and the tree's seconds, DDA steps per
-//! ray, blocks and member entries apart, the factors stage's CPU seconds, which another job on
+//! is N log N, whatever the sign of `a`; printed with its largest residual, unjudged). The parts
+//! those are made of (the estimate's and the tree's seconds, DDA steps per ray, blocks and member
+//! entries apart, the factors stage's CPU seconds, which another job on
 //! the machine disturbs less than wall time) are fitted too, unjudged. Prints one table, one
 //! JSON line per size and one per fitted quantity; asserts nothing (a benchmark, not a test).
 //!
@@ -316,6 +317,7 @@ fn main() -> Result<()> {
     let nlogn: Vec<f64> = n.iter().map(|v| v * v.ln()).collect();
     let p_nlogn = exponent(&n, &nlogn);
     let col = |f: &dyn Fn(&Size) -> f64| measured.iter().map(f).collect::<Vec<f64>>();
+    let steps_per_ray = col(&|m| m.grid_steps as f64 / m.rays as f64);
     // (name, values, judged against N log N)
     let quantities: Vec<(&str, Vec<f64>, bool)> = vec![
         ("formfactors_seconds", col(&|m| m.ff_s), true),
@@ -328,7 +330,7 @@ fn main() -> Result<()> {
         ("estimate_seconds", col(&|m| m.estimate_s), false),
         ("hierarchy_build_seconds", col(&|m| m.build_s), false),
         ("grid_steps", col(&|m| m.grid_steps as f64), false),
-        ("grid_steps_per_ray", col(&|m| m.grid_steps as f64 / m.rays as f64), false),
+        ("grid_steps_per_ray", steps_per_ray.clone(), false),
         ("blocks", col(&|m| m.blocks as f64), false),
         ("member_entries", col(&|m| m.member_entries as f64), false),
         ("solve_max_rss_bytes", col(&|m| m.solve_rss), false),
@@ -374,7 +376,7 @@ fn main() -> Result<()> {
     // its one residual is the curvature, and the machine's noise is a few per cent).
     let per_element = |f: &dyn Fn(&Size) -> f64| measured.iter().map(|m| f(m) / m.n as f64).collect::<Vec<f64>>();
     let laws: Vec<(&str, Vec<f64>)> = vec![
-        ("grid_steps_per_ray", col(&|m| m.grid_steps as f64 / m.rays as f64)),
+        ("grid_steps_per_ray", steps_per_ray),
         ("formfactors_seconds_per_element", per_element(&|m| m.ff_s)),
         ("estimate_seconds_per_element", per_element(&|m| m.estimate_s)),
     ];
