@@ -36,6 +36,11 @@ fn blender_run(exe: &Path, dir: &Path, blend: Option<&Path>, script: &str, args:
         None => c.arg("--factory-startup"),
     };
     c.args(["-P", root().join(script).to_str().unwrap(), "--"]).args(args).current_dir(dir);
+    // Blender makes a session directory under $TMPDIR (a fluid bake's cache too) and does not
+    // always remove it: keep it inside the test's own directory, which is removed with it.
+    let tmp = dir.join(".blender-tmp");
+    std::fs::create_dir_all(&tmp).expect("Blender's temporary directory");
+    c.env("TMPDIR", &tmp);
     c.output().unwrap_or_else(|e| panic!("cannot start blender: {e}"))
 }
 

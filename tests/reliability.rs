@@ -168,19 +168,22 @@ fn stage_of(rel: &str) -> usize {
     }
 }
 
-/// The uninterrupted run, shared by the tests of one process.
+/// The uninterrupted run, shared by the tests of one process. It lives under Cargo's
+/// `CARGO_TARGET_TMPDIR` (a static is never dropped, so a `TempDir` here was never removed):
+/// each run starts it afresh, and `cargo clean` removes it.
 fn reference() -> &'static Path {
-    static R: std::sync::OnceLock<tempfile::TempDir> = std::sync::OnceLock::new();
+    static R: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
     R.get_or_init(|| {
-        let t = tempdir("reliability-reference");
-        write_scene(t.path(), None);
-        make_ok(t.path(), &t.path().join("out"));
+        let t = Path::new(env!("CARGO_TARGET_TMPDIR")).join("reliability-reference");
+        let _ = std::fs::remove_dir_all(&t);
+        std::fs::create_dir_all(&t).expect("the reference run's directory");
+        write_scene(&t, None);
+        make_ok(&t, &t.join("out"));
         // Deterministic: a second uninterrupted run gives the same bytes.
-        make_ok(t.path(), &t.path().join("out2"));
-        compare(&t.path().join("out2"), &t.path().join("out")).unwrap_or_else(|e| panic!("two uninterrupted runs differ: {e}"));
+        make_ok(&t, &t.join("out2"));
+        compare(&t.join("out2"), &t.join("out")).unwrap_or_else(|e| panic!("two uninterrupted runs differ: {e}"));
         t
     })
-    .path()
 }
 
 /// Sets up `dir` for killing stage `s`: the scene, and in `dir/out` the reference outputs of the
