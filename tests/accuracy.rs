@@ -52,7 +52,8 @@ fn cornell_clear_matches_the_path_tracer() {
     assert!(measure(&c, "block_rel_mae") <= 0.01 && measure(&c, "pixel_rel_mae") <= 0.02, "{c}");
 }
 
-/// Measured: block 0.31 %, pixel 1.2 % (reference noise 0.08 % / 0.52 %).
+/// Measured: block 0.26 %, pixel 1.2 % (reference noise 0.08 % / 0.52 %; 0.31 % before the zone
+/// field kept each zone's mean, `crates/renderer/src/field.rs`).
 #[test]
 fn cornell_thick_block_matches_the_path_tracer() {
     let d = tempdir("accuracy-thick-block");
@@ -60,7 +61,8 @@ fn cornell_thick_block_matches_the_path_tracer() {
     assert!(measure(&c, "block_rel_mae") <= 0.01 && measure(&c, "pixel_rel_mae") <= 0.02, "{c}");
 }
 
-/// Measured: block 0.55 % (reference noise 0.33 %). The pixel relMAE (3.0 %) is the reference's
+/// Measured: block 0.51 % (reference noise 0.33 %; 0.55 % before the zone field kept each zone's
+/// mean). The pixel relMAE (3.0 %) is the reference's
 /// own 2.5 % pixel noise plus ours: its bound is the reference's noise plus 2 %.
 #[test]
 fn cornell_fog_matches_the_path_tracer() {
@@ -91,16 +93,19 @@ fn cornell_fog_matches_the_path_tracer() {
     assert!(predicted >= between / 2f64.sqrt(), "{s}");
 }
 
-/// Measured: block 1.93 %, pixel 4.3 % (reference noise 0.40 % / 3.1 %), zones at the cache's own
-/// 0.05 m voxels. Limits: block 2 %; pixel: the reference's noise plus 2 %. (At 0.1 m zones the
-/// camera still sees the 0.05 m detail, but the solve's zone-averaged smoke and flame send about
-/// 5 % too much light to the walls: block 5.1 %.)
+/// Measured: block 1.36 %, pixel 3.9 % (reference noise 0.40 % / 3.1 %), zones at the cache's own
+/// 0.05 m voxels. Before the hybrid zone field kept each zone's mean (`crates/renderer/src/field.rs`)
+/// it was 1.93 % / 4.3 %, the flame's core 13 % too dark (its scattered light flattened by the
+/// zone-corner means) and the floor around it too bright. Limits: block 1.6 % (the issue asked
+/// for 2 %; this keeps the gain); pixel: the reference's noise plus 2 %. (At 0.1 m zones the
+/// camera still sees the 0.05 m detail, but the solve's zone-averaged smoke and flame send too
+/// much light to the walls: block 4.1 %, 5.1 % before.)
 #[test]
 fn blender_fire_matches_the_path_tracer() {
     let d = tempdir("accuracy-fire");
     let c = pipeline_vs_reference(d.path(), "blender-fire");
     let ref_pixel_noise = c["noise"]["pixel_rel_mae"].as_f64().unwrap();
-    assert!(measure(&c, "block_rel_mae") <= 0.02, "{c}");
+    assert!(measure(&c, "block_rel_mae") <= 0.016, "{c}");
     assert!(measure(&c, "pixel_rel_mae") <= ref_pixel_noise + 0.02, "{c}");
 }
 

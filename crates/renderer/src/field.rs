@@ -18,6 +18,18 @@
 //! values, which eq. 33 integrates in closed form ([`crate::integrate`]). A field that is linear
 //! in the zone centres is reproduced exactly wherever all eight cells around each corner of the
 //! cell are zones (the grid interior).
+//!
+//! **Zones (hybrid).** The corner means flatten a peak: a zone brighter than its neighbours (the
+//! core of a flame, the fog right around a light) gets a trilinear field whose mean over the cell
+//! is the mean of its eight corners, below its own value, and its neighbours are raised. The
+//! hybrid mode adds to each zone's field the constant [`Field::zone_offset`] (its value minus the
+//! mean of its corners), so that the field's mean over every zone is the solve's value again
+//! (clamped at 0; a linear field has offset 0 and stays exact). The field is then continuous
+//! inside a zone but may step at its faces. Measured (main cameras, block relMAE against the
+//! references): blender-fire 1.93 -> 1.36 %, cornell-fog 0.55 -> 0.51 %, cornell-thick-block
+//! 0.31 -> 0.26 %. The same constant per patch was tried on the surfaces and not kept: it brings
+//! back every patch's own Monte Carlo noise as steps between patches (cornell-clear 0.23 ->
+//! 0.30 %).
 
 use crate::RenderError;
 use zonal_core::{DVec3, Elements, ZoneGrid, NO_VERTEX, VACUUM};
@@ -48,6 +60,9 @@ pub struct Field {
     pub zone_b: Vec<f64>,
     /// Per grid corner (`(nx+1) (ny+1) (nz+1)`, x fastest) and band: mean B of the zones around it.
     pub grid_corner_b: Vec<f64>,
+    /// Hybrid mode only (else empty), per zone and band: the zone's value minus the mean of its
+    /// trilinear field over the cell (the mean of its eight corner values), added inside it.
+    pub zone_offset: Vec<f64>,
 }
 
 impl Field {
@@ -86,7 +101,8 @@ impl Field {
                 (patch_corners(e, &patch_b, patch_weight.unwrap_or(&e.patch_area), hybrid), grid_corners(e, &zone_b, hybrid))
             }
         };
-        Ok(Field { bands: nb, mode, patch_b, patch_corner_b, grid: e.grid, cell_zone: e.cell_zone.clone(), zone_kt: e.zone_kt.clone(), zone_b, grid_corner_b })
+        let zone_offset = if mode == RenderMode::Hybrid { zone_offsets(e, &zone_b, &grid_corner_b) } else { vec![] };
+        Ok(Field { bands: nb, mode, patch_b, patch_corner_b, grid: e.grid, cell_zone: e.cell_zone.clone(), zone_kt: e.zone_kt.clone(), zone_b, grid_corner_b, zone_offset })
     }
 
     /// Writes B at a surface point of `patch` with corner `weights` into `out` (one per band).
@@ -110,7 +126,8 @@ impl Field {
         }
     }
 
-    /// Writes the trilinear B at point `p` of grid cell `cell` into `out` (smooth mode).
+    /// Writes the trilinear B at point `p` of grid cell `cell` into `out` (smooth mode; in hybrid
+    /// mode plus the zone's offset, at least 0).
     #[inline]
     pub fn zone_b_at(&self, grid: &ZoneGrid, cell: u32, p: DVec3, out: &mut [f64]) {
         let nb = self.bands;
@@ -132,7 +149,42 @@ impl Field {
                 }
             }
         }
+        if !self.zone_offset.is_empty() {
+            let z = self.cell_zone[cell as usize];
+            if z != VACUUM {
+                let z = z as usize;
+                for (o, &d) in out.iter_mut().zip(&self.zone_offset[z * nb..(z + 1) * nb]) {
+                    *o = (*o + d).max(0.0);
+                }
+            }
+        }
     }
+}
+
+/// Per zone and band (hybrid mode): `B_z` minus the mean of its cell's eight corner values (the
+/// mean of the trilinear field over the cell). Added inside the zone it makes the field's mean
+/// over the zone the solve's value again; the corner means alone flatten peaks (the core of a
+/// flame) and fill dips.
+fn zone_offsets(e: &Elements, zone_b: &[f64], corner_b: &[f64]) -> Vec<f64> {
+    let nb = e.band_count();
+    let Some(g) = e.grid else { return vec![] };
+    let (cx, cy) = (g.dims[0] as usize + 1, g.dims[1] as usize + 1);
+    let mut out = vec![0.0; e.zone_count() * nb];
+    for k in 0..e.zone_count() {
+        let [i, j, l] = g.coords(e.zone_cell[k]).map(|c| c as usize);
+        for b in 0..nb {
+            let mut sum = 0.0;
+            for dz in 0..2 {
+                for dy in 0..2 {
+                    for dx in 0..2 {
+                        sum += corner_b[((i + dx) + cx * ((j + dy) + cy * (l + dz))) * nb + b];
+                    }
+                }
+            }
+            out[k * nb + b] = zone_b[k * nb + b] - sum / 8.0;
+        }
+    }
+    out
 }
 
 /// Per patch corner and band: the area-weighted mean B over the patches that share the corner's
@@ -576,6 +628,44 @@ mod extrapolation_tests {
             }
         }
         assert!(worst_smooth > 0.1, "{worst_smooth}");
+    }
+
+    /// Hybrid mode: the field's mean over every zone is the solve's value, also at a peak (one
+    /// zone of 10 among zones of 1, as the core of a flame), where the corner means alone flatten
+    /// it to 2.125 and raise its neighbours to 1.5625. The mean over a cell is taken with 2 x 2 x 2
+    /// Gauss-Legendre points (exact for a trilinear field plus a constant).
+    #[test]
+    fn zone_means_are_the_solved_values_in_hybrid_mode() {
+        let e = crate::synthetic::box_medium([5, 4, 6], [0.1, -0.2, 0.3], [0.2, 0.25, 0.15], 1.0, 1);
+        let g = e.grid.unwrap();
+        let np = e.patch_count();
+        let peak = e.zone_cell.iter().position(|&c| g.coords(c) == [2, 2, 3]).unwrap();
+        let mut rad = vec![1.0; np + e.zone_count()];
+        rad[np + peak] = 10.0;
+        let f = Field::new(&e, &[rad.clone()], RenderMode::Hybrid).unwrap();
+        let smooth = Field::new(&e, &[rad.clone()], RenderMode::Smooth).unwrap();
+        let q = [0.5 - 0.5 / 3f64.sqrt(), 0.5 + 0.5 / 3f64.sqrt()];
+        let mean = |f: &Field, cell: u32| {
+            let (mut sum, mut out) = (0.0, [0.0]);
+            for &x in &q {
+                for &y in &q {
+                    for &z in &q {
+                        f.zone_b_at(&g, cell, g.cell_min(cell) + DVec3::new(x, y, z) * DVec3::from(g.cell), &mut out);
+                        assert!(out[0] > 0.0);
+                        sum += out[0] / 8.0;
+                    }
+                }
+            }
+            sum
+        };
+        for (k, &cell) in e.zone_cell.iter().enumerate() {
+            let (want, got) = (rad[np + k], mean(&f, cell));
+            assert!((got - want).abs() < 1e-12 * want, "zone {k}: mean {got} vs {want}");
+        }
+        let c = e.zone_cell[peak];
+        assert!((mean(&smooth, c) - 2.125).abs() < 1e-12, "{}", mean(&smooth, c));
+        let beside = e.zone_cell.iter().position(|&c| g.coords(c) == [3, 2, 3]).unwrap();
+        assert!((mean(&smooth, e.zone_cell[beside]) - 1.5625).abs() < 1e-12);
     }
 
     /// Hybrid mode: a linear field sampled at the patch centroids is reproduced at every vertex,

@@ -17,7 +17,8 @@
 //!
 //! with `Kt`, `Ks = Om Kt`, `Ka E = (1 - Om) Kt E` from the scene's media at their own resolution
 //! ([`zonal_media::fine::FineMedium`]) and `H^rest` trilinear in the zone grid (zone-corner means,
-//! as `smooth`) and interpolated from patch vertices on surfaces. A constant `H^rest` with no
+//! as `smooth`, plus a constant per zone that keeps the zone's mean: [`Field::zone_offset`]) and
+//! interpolated from patch vertices on surfaces. A constant `H^rest` with no
 //! emitters renders as `(e + R H^rest) / pi = B / pi`.
 //!
 //! **Sampling.** `E_d` at a surface hit: `light_samples` points per camera sample, chosen by
@@ -230,7 +231,7 @@ pub struct Hybrid {
     pub lights: Lights,
     /// The media at their own resolution.
     pub medium: FineMedium,
-    /// `H^rest` as a smooth field (patch corner means with openness, zone corner means).
+    /// `H^rest` as a smooth field (patch corner means with openness, zone corner means and offsets).
     pub rest: Field,
     /// Per patch: reflectance per band.
     pub reflectance: Vec<f64>,
@@ -374,32 +375,33 @@ impl Hybrid {
             let (tau, ha, hb, od) = (&mut s.tau, &mut s.ha, &mut s.hb, &mut s.od);
             let (seg_t, seg_od, seg_kt, seg_alb) = (&mut s.seg_t, &mut s.seg_od, &mut s.seg_kt, &mut s.seg_alb);
             od.fill(0.0);
-            let mut carried_at = f64::NAN;
+            let mut carried_at = (f64::NAN, u32::MAX);
             let carried = &mut carried_at;
             self.medium.walk(ray, 0.0, t_s, |m| {
                 seg_t.push([m.t0, m.t1]);
                 seg_od.extend_from_slice(od);
                 seg_kt.extend_from_slice(m.kt);
                 seg_alb.extend_from_slice(m.albedo);
-                // Sub-segments in the zone cells, where H^rest is trilinear.
-                // The trilinear field is continuous across cell faces, so the exit value of one
-                // piece is the entry value of the next one that starts there (`carried`).
+                // Sub-segments in the zone cells, where H^rest is trilinear plus the zone's offset
+                // (`Field::zone_offset`). That field is continuous inside a cell, so the exit value
+                // of one piece is the entry value of the next one that starts there in the same
+                // cell (`carried`: where, and in which cell).
                 let mut piece = |t0: f64, t1: f64, cell: Option<u32>| {
                     match cell {
                         Some(c) => {
                             let g = rest.grid.as_ref().expect("cells come from the grid");
-                            if *carried == t0 {
+                            if *carried == (t0, c) {
                                 std::mem::swap(ha, hb);
                             } else {
                                 rest.zone_b_at(g, c, ray.at(t0), ha);
                             }
                             rest.zone_b_at(g, c, ray.at(t1), hb);
-                            *carried = t1;
+                            *carried = (t1, c);
                         }
                         None => {
                             ha.fill(0.0);
                             hb.fill(0.0);
-                            *carried = f64::NAN;
+                            *carried = (f64::NAN, u32::MAX);
                         }
                     }
                     let d = t1 - t0;

@@ -196,7 +196,8 @@ fn read_inputs(scene: &LoadedScene, args: &RenderArgs) -> Result<Inputs, RenderE
 /// The hash of everything every frame depends on except its camera.
 fn run_hash(inputs: &Inputs, scene: &LoadedScene) -> InputHash {
     let r = &scene.scene.discretisation.render;
-    let mut h = Hasher::new("zonal-render run v1");
+    // v2: the hybrid zone field keeps each zone's mean (images of media scenes changed).
+    let mut h = Hasher::new("zonal-render run v2");
     h.hash(&inputs.elements_hash);
     for s in &inputs.solution_hashes {
         h.hash(s);
