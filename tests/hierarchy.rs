@@ -33,8 +33,10 @@ fn rel_rms(a: &[f64], b: &[f64], range: std::ops::Range<usize>) -> f64 {
     (d / s.max(f64::MIN_POSITIVE)).sqrt()
 }
 
-/// Factors (`exchange`), the solve of every band and the main camera's image, in `dir/<exchange>`.
-fn pipeline(dir: &Path, scene: &str, exchange: &str) -> (Vec<Vec<f64>>, usize) {
+/// Factors (`exchange`), the solve of every band and the main camera's image, in `dir/<exchange>`:
+/// per band the radiosities, the patch count, and per band the direct flux the patches that do not
+/// emit receive from the emitters, `sum A_i H^(1)_i` (W).
+fn pipeline(dir: &Path, scene: &str, exchange: &str) -> (Vec<Vec<f64>>, usize, Vec<f64>) {
     let d = dir.join(exchange);
     std::fs::create_dir_all(&d).unwrap();
     run_ok(&d, "zonal-voxelize", &["--scene", scene, "-o", "e.zel", "--quiet"]);
@@ -42,24 +44,34 @@ fn pipeline(dir: &Path, scene: &str, exchange: &str) -> (Vec<Vec<f64>>, usize) {
     let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(scene).unwrap()).unwrap();
     let mut b = vec![];
     let mut patches = 0;
+    let mut direct = vec![];
+    let e = zonal_format::elements::read(&d.join("e.zel"), None).unwrap().elements;
+    let nb = e.band_count();
+    let dark: Vec<f64> = (0..e.patch_count()).map(|i| if e.patch_emission[i * nb..(i + 1) * nb].iter().all(|&v| v == 0.0) { e.patch_area[i] } else { 0.0 }).collect();
     for band in v["bands"].as_array().unwrap().iter().map(|b| b["name"].as_str().unwrap()) {
         let out = format!("solution-{band}.zsol");
         run_ok(&d, "zonal-solve", &["--scene", scene, "--elements", "e.zel", "--factors", "f.zff", "--band", band, "-o", &out, "--quiet"]);
         let s = zonal_format::solution::read(&d.join(&out), None).unwrap();
         patches = s.info.patches as usize;
+        direct.push(dark.iter().zip(&s.incident_direct).map(|(a, h)| a * h).sum());
         b.push(s.radiosity.clone());
     }
     let cams = serde_json::json!({"name": "main", "frames": [v["cameras"][0].clone()]});
     std::fs::write(d.join("main.json"), cams.to_string()).unwrap();
     run_ok(&d, "zonal-render", &["--scene", scene, "--elements", "e.zel", "--solutions", ".", "--images", "images", "--report", "images/r.json", "--cameras", "main.json", "--quiet"]);
-    (b, patches)
+    (b, patches, direct)
 }
 
 /// Hierarchical against dense: every band's patch and zone radiosities within `limit` relative
-/// RMS, the image within 0.5 % block relMAE; returns the worst radiosity difference.
+/// RMS, the direct flux the patches receive within `limit` too, the image within 0.5 % block
+/// relMAE; returns the worst radiosity difference.
 fn matches_dense(dir: &Path, scene: &str, limit: f64) -> f64 {
-    let (dense, p) = pipeline(dir, scene, "dense");
-    let (hier, _) = pipeline(dir, scene, "hierarchical");
+    let (dense, p, direct_dense) = pipeline(dir, scene, "dense");
+    let (hier, _, direct_hier) = pipeline(dir, scene, "hierarchical");
+    for (k, (h, d)) in direct_hier.iter().zip(&direct_dense).enumerate() {
+        eprintln!("{scene} band {k}: direct flux on the patches {:+.3} % from dense", 100.0 * (h / d - 1.0));
+        assert!((h / d - 1.0).abs() <= limit, "band {k}: direct flux on the patches {h} W against {d} W dense");
+    }
     let fr = read_json(&dir.join("hierarchical/f.zff.report.json"));
     assert_eq!(fr["exchange"], "hierarchical", "{fr}");
     assert!(Factors::open(&dir.join("dense/f.zff"), None).unwrap().hierarchy.is_none());
@@ -80,8 +92,8 @@ fn matches_dense(dir: &Path, scene: &str, limit: f64) -> f64 {
 }
 
 /// cornell-fog at its own settings (0.05 m, 512 rays, 10,016 elements). Measured: patches
-/// 0.10-0.12 %, zones 0.26 % (dense itself is 0.37 % / 2.6 % from dense at 4096 rays); image
-/// 0.016 % block relMAE.
+/// 0.015-0.021 %, zones 0.28 % (dense itself is 0.37 % / 2.6 % from dense at 4096 rays); image
+/// 0.049 % block relMAE; direct flux -0.06 %.
 #[test]
 fn hierarchical_matches_dense_on_cornell_fog() {
     let t = tempdir("hier-fog");
@@ -89,8 +101,23 @@ fn hierarchical_matches_dense_on_cornell_fog() {
     matches_dense(t.path(), &s, 0.01);
 }
 
+/// cornell-fog at 0.04 m (18,775 elements), where a cluster held the light and the ceiling
+/// patches hidden behind it, and within that part the light's exchange went out by area: the
+/// floor's direct light was 16 % low, the image 1.4 % block relMAE from the path tracer at
+/// 0.035 m. Emitting patches now get clusters of their own. Measured: patches 0.11 %, zones
+/// 0.63 %, direct flux +0.1 %.
+#[test]
+fn hierarchical_matches_dense_on_cornell_fog_at_0_04_m() {
+    let t = tempdir("hier-fog-004");
+    let s = scene_variant(t.path(), "cornell-fog", |v| {
+        v["discretisation"]["patch_size"] = 0.04.into();
+        v["discretisation"]["zone_size"] = 0.04.into();
+    });
+    matches_dense(t.path(), &s, 0.01);
+}
+
 /// blender-fire at 0.1 m zones (the size dense was limited to before), 512 rays. Measured:
-/// patches 0.27-0.30 %, zones 0.33-0.41 %; image 0.067 % block relMAE.
+/// patches 0.16 %, zones 0.43 % (band 0); image 0.089 % block relMAE; direct flux +0.09 %.
 #[test]
 fn hierarchical_matches_dense_on_blender_fire_at_0_1_m() {
     let t = tempdir("hier-fire");

@@ -2,8 +2,9 @@
 //! the blocks that partition the element pairs, and the estimate of every block's exchange area
 //! with the `rays` estimator's own rays.
 //!
-//! - [`build`]: the tree and the blocks. Patches and zones are split apart first, patches whose
-//!   normals spread wider than `cluster_cone_deg` by their normals, then every set at the median
+//! - [`build`]: the tree and the blocks. Patches and zones are split apart first, emitting
+//!   patches from the others, patches whose normals spread wider than `cluster_cone_deg` by
+//!   their normals, then every set at the median
 //!   of the longest axis of its centres (a k-d tree; over a cubic zone grid, an octree's levels
 //!   in three steps). Two nodes form one block when both are *homogeneous* (zones only, or
 //!   patches within the cone) and the larger one's diameter is at most `link_ratio` times the gap
@@ -75,6 +76,8 @@ struct Ctx<'a> {
     capacity: Vec<f64>,
     kt_max: Vec<f64>,
     cone_cos: f64,
+    /// Per element: an emitting patch (any band).
+    emits: Vec<bool>,
     /// Plane tolerance (m).
     eps: f64,
     nodes: Vec<Node>,
@@ -89,6 +92,13 @@ impl Ctx<'_> {
             return Class::Zones;
         }
         if patches < items.len() {
+            return Class::Mixed;
+        }
+        // Emitting patches never share a part with others: within a part a block's exchange is
+        // split by area, so a light mixed with the ceiling patches hidden behind it would hand
+        // them a share of its light (cornell-fog at 0.04 m: the floor's direct light 16 % low).
+        let emitters = items.iter().filter(|&&i| self.emits[i as usize]).count();
+        if emitters > 0 && emitters < items.len() {
             return Class::Mixed;
         }
         let nrm = |i: u32| DVec3::from(self.e.patch_normal[i as usize]);
@@ -145,6 +155,12 @@ impl Ctx<'_> {
             // Patches apart from zones first.
             items.sort_unstable_by_key(|&i| (i >= p, i));
             let k = items.iter().filter(|&&i| i < p).count();
+            if k > 0 && k < n {
+                return k;
+            }
+            // Emitting patches apart from the others.
+            items.sort_unstable_by_key(|&i| (!self.emits[i as usize], i));
+            let k = items.iter().filter(|&&i| self.emits[i as usize]).count();
             if k > 0 && k < n {
                 return k;
             }
@@ -266,7 +282,8 @@ pub fn build(e: &Elements, s: &Settings, max_blocks: usize) -> Result<Hierarchy,
         capacity.push(kt * e.zone_volume[k]);
         kt_max.push(kt);
     }
-    let mut ctx = Ctx { e, center, lo, hi, capacity, kt_max, cone_cos: s.cluster_cone_deg.to_radians().cos(), eps, nodes: Vec::with_capacity(2 * n - 1), depth: 0 };
+    let emits: Vec<bool> = (0..n).map(|i| i < p && e.patch_emission[i * nb..(i + 1) * nb].iter().any(|&v| v > 0.0)).collect();
+    let mut ctx = Ctx { e, center, lo, hi, capacity, kt_max, cone_cos: s.cluster_cone_deg.to_radians().cos(), emits, eps, nodes: Vec::with_capacity(2 * n - 1), depth: 0 };
     let mut items: Vec<u32> = (0..n as u32).collect();
     ctx.node(&mut items, 0);
     let nodes = ctx.nodes;
@@ -1269,6 +1286,47 @@ mod tests {
         }
         assert_eq!((with.unplaced, without.unplaced), (0, 0));
         (st_with.grid_steps, st_without.grid_steps)
+    }
+
+    /// A light (4 emitting patches in the middle of the top face of a closed box of 8 x 8 patches
+    /// a side): no side of a far block mixes emitting and other patches, and the light is one
+    /// subtree of its own.
+    #[test]
+    fn emitting_patches_never_share_a_far_block_side() {
+        let mut b = Builder::new(1);
+        b.closed_box(1.0, 8);
+        let light: Vec<bool> = b.e.patch_centroid.iter().map(|c| c[1] > 0.99 && (0.25..0.5).contains(&c[0]) && (0.25..0.5).contains(&c[2])).collect();
+        assert_eq!(light.iter().filter(|&&l| l).count(), 4);
+        for (i, &l) in light.iter().enumerate() {
+            b.e.patch_emission[i] = if l { 10.0 } else { 0.0 };
+        }
+        let h = build(&b.e, &Settings { rays_per_element: 16, ..Settings::default() }, usize::MAX).expect("hierarchy");
+        let t = &h.tree;
+        let under = |a: u32| {
+            let (mut stack, mut out) = (vec![a], vec![]);
+            while let Some(x) = stack.pop() {
+                match t.child[x as usize] {
+                    [NONE, NONE] => out.push(t.element[x as usize] as usize),
+                    c => stack.extend(c),
+                }
+            }
+            out
+        };
+        let mut far = 0;
+        for &[a, c] in &h.blocks {
+            let leaf = |x: u32| t.child[x as usize][0] == NONE;
+            if leaf(a) && leaf(c) {
+                continue;
+            }
+            far += 1;
+            for side in [a, c] {
+                let m = under(side);
+                let lit = m.iter().filter(|&&i| light[i]).count();
+                assert!(lit == 0 || lit == m.len(), "a far block's side holds {lit} emitting patches of {}", m.len());
+            }
+        }
+        assert!(far > 0);
+        assert!((0..t.child.len() as u32).any(|a| { let m = under(a); m.len() == 4 && m.iter().all(|&i| light[i]) }), "the light is no subtree");
     }
 
     #[test]
