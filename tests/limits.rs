@@ -46,11 +46,12 @@ fn a_million_patches_are_refused_by_the_factors_stage_with_the_ways_out() {
     // 1.26 M patches are made (a few hundred MB) ...
     let o = tool("zonal-voxelize", &["--scene", &scene, "-o", zel.to_str().unwrap(), "--quiet"], &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    // ... but `auto` stores them hierarchically: 20.9 M blocks and 92 M part entries, 3.04 GB
+    // ... but `auto` stores them hierarchically: 17.7 M blocks and 80 M part entries, 2.64 GB
+    // (3.04 GB before the light's 10,000 patches got clusters of their own)
     // (it runs under the machine's budget, for hours); under a 2 GB budget they are refused before
     // any is allocated, with the ways out ...
     let o = tool("zonal-formfactors", &["--scene", &scene, "--elements", zel.to_str().unwrap(), "-o", zff.to_str().unwrap()], &[("ZONAL_MEMORY_LIMIT", "2G")]);
-    refused(&o, &["scene.json", "1260000 patches and 0 zones", "3.04 GB", "link_ratio", "patch_size larger", "ZONAL_MEMORY_LIMIT=2G"]);
+    refused(&o, &["scene.json", "1260000 patches and 0 zones", "2.64 GB", "link_ratio", "patch_size larger", "ZONAL_MEMORY_LIMIT=2G"]);
     assert!(!zff.exists());
     // ... and their 6.35 TB of dense factors are refused, naming the scene, the size and the ways out.
     let o = tool("zonal-formfactors", &["--scene", &scene, "--elements", zel.to_str().unwrap(), "-o", zff.to_str().unwrap(), "--exchange", "dense"], &[]);
