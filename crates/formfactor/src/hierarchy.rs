@@ -4,9 +4,8 @@
 //!
 //! - [`build`]: the tree and the blocks. Patches and zones are split apart first, emitting
 //!   patches from the others, patches whose normals spread wider than `cluster_cone_deg` by
-//!   their normals, then every set at the median
-//!   of the longest axis of its centres (a k-d tree; over a cubic zone grid, an octree's levels
-//!   in three steps). Two nodes form one block when both are *homogeneous* (zones only, or
+//!   their normals, then every set at the median of the longest axis of its centres (a k-d
+//!   tree; over a cubic zone grid, an octree's levels in three steps). Two nodes form one block when both are *homogeneous* (zones only, or
 //!   patches within the cone) and the larger one's diameter is at most `link_ratio` times the gap
 //!   between their boxes, or when both are parts of one plane (they exchange nothing); two leaves
 //!   always do (the near field, exact pairs).
