@@ -317,8 +317,10 @@ fn bpy_python() -> Option<PathBuf> {
     let mut tries: Vec<PathBuf> = std::env::var_os("ZONAL_BPY_PYTHON").map(PathBuf::from).into_iter().collect();
     tries.push(root().join("target/bpy-venv/bin/python"));
     tries.push(PathBuf::from("python3"));
+    // bpy makes a session directory under $TMPDIR on import and leaves it: give it one that goes.
+    let probe = tempdir("bpy-probe");
     for p in tries {
-        if Command::new(&p).args(["-c", "import bpy"]).output().is_ok_and(|o| o.status.success()) {
+        if Command::new(&p).args(["-c", "import bpy"]).env("TMPDIR", probe.path()).output().is_ok_and(|o| o.status.success()) {
             return Some(p);
         }
     }
@@ -344,7 +346,7 @@ fn the_camera_export_runs_under_pypi_bpy_too() {
         let blend = dir.join("shot/shot.blend");
         blender_ok(&exe, &dir, Some(&blend), EXPORT, &["--out", "b34/scene.json"]);
         for (script, args) in [(EXPORT, ["--out", "bpy/scene.json"]), (TRUTH, ["--out", "truth5.json"])] {
-            let o = Command::new(&py).arg(root().join(script)).args(["--", "--blend", blend.to_str().unwrap()]).args(args).current_dir(&dir).output().unwrap();
+            let o = Command::new(&py).arg(root().join(script)).args(["--", "--blend", blend.to_str().unwrap()]).args(args).current_dir(&dir).env("TMPDIR", dir.join(".blender-tmp")).output().unwrap();
             assert!(o.status.success(), "bpy {script} failed:\n{}", String::from_utf8_lossy(&o.stderr));
         }
         let a = read_json(&dir.join("b34/Camera.json"))["frames"].as_array().unwrap().clone();
