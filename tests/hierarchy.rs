@@ -46,8 +46,7 @@ fn pipeline(dir: &Path, scene: &str, exchange: &str) -> (Vec<Vec<f64>>, usize, V
     let mut patches = 0;
     let mut direct = vec![];
     let e = zonal_format::elements::read(&d.join("e.zel"), None).unwrap().elements;
-    let nb = e.band_count();
-    let dark: Vec<f64> = (0..e.patch_count()).map(|i| if e.patch_emission[i * nb..(i + 1) * nb].iter().all(|&v| v == 0.0) { e.patch_area[i] } else { 0.0 }).collect();
+    let dark: Vec<f64> = (0..e.patch_count()).map(|i| if e.patch_emits(i) { 0.0 } else { e.patch_area[i] }).collect();
     for band in v["bands"].as_array().unwrap().iter().map(|b| b["name"].as_str().unwrap()) {
         let out = format!("solution-{band}.zsol");
         run_ok(&d, "zonal-solve", &["--scene", scene, "--elements", "e.zel", "--factors", "f.zff", "--band", band, "-o", &out, "--quiet"]);

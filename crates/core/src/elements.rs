@@ -85,6 +85,11 @@ impl Elements {
             ElementRef::Zone((e - p) as u32)
         }
     }
+    /// True when patch `i` emits in some band.
+    pub fn patch_emits(&self, i: usize) -> bool {
+        let nb = self.band_count();
+        self.patch_emission[i * nb..(i + 1) * nb].iter().any(|&v| v > 0.0)
+    }
     /// Kt of zone `k` in band `b`.
     pub fn kt(&self, k: usize, b: usize) -> f64 {
         self.zone_kt[k * self.band_count() + b]

@@ -5,10 +5,10 @@
 //! - [`build`]: the tree and the blocks. Patches and zones are split apart first, emitting
 //!   patches from the others, patches whose normals spread wider than `cluster_cone_deg` by
 //!   their normals, then every set at the median of the longest axis of its centres (a k-d
-//!   tree; over a cubic zone grid, an octree's levels in three steps). Two nodes form one block when both are *homogeneous* (zones only, or
-//!   patches within the cone) and the larger one's diameter is at most `link_ratio` times the gap
-//!   between their boxes, or when both are parts of one plane (they exchange nothing); two leaves
-//!   always do (the near field, exact pairs).
+//!   tree; over a cubic zone grid, an octree's levels in three steps). Two nodes form one block
+//!   when both are *homogeneous* (zones only, or patches within the cone) and the larger one's
+//!   diameter is at most `link_ratio` times the gap between their boxes, or when both are parts
+//!   of one plane (they exchange nothing); two leaves always do (the near field, exact pairs).
 //! - [`estimate`]: the rays of every row, exactly as the dense estimator shoots them (same seed,
 //!   same points, same deposits), each deposit added to the block that holds its pair. Sums are
 //!   kept as integers of a fixed unit (`2^-52` of the matrix's total weight) added atomically, so
@@ -281,7 +281,7 @@ pub fn build(e: &Elements, s: &Settings, max_blocks: usize) -> Result<Hierarchy,
         capacity.push(kt * e.zone_volume[k]);
         kt_max.push(kt);
     }
-    let emits: Vec<bool> = (0..n).map(|i| i < p && e.patch_emission[i * nb..(i + 1) * nb].iter().any(|&v| v > 0.0)).collect();
+    let emits: Vec<bool> = (0..n).map(|i| i < p && e.patch_emits(i)).collect();
     let mut ctx = Ctx { e, center, lo, hi, capacity, kt_max, cone_cos: s.cluster_cone_deg.to_radians().cos(), emits, eps, nodes: Vec::with_capacity(2 * n - 1), depth: 0 };
     let mut items: Vec<u32> = (0..n as u32).collect();
     ctx.node(&mut items, 0);

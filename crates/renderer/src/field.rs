@@ -131,24 +131,7 @@ impl Field {
     #[inline]
     pub fn zone_b_at(&self, grid: &ZoneGrid, cell: u32, p: DVec3, out: &mut [f64]) {
         let nb = self.bands;
-        let c = grid.coords(cell);
-        let f = ((p - grid.cell_min(cell)) / DVec3::from(grid.cell)).clamp(DVec3::ZERO, DVec3::ONE);
-        let (cx, cy) = (grid.dims[0] as usize + 1, grid.dims[1] as usize + 1);
-        let base = c[0] as usize + cx * (c[1] as usize + cy * c[2] as usize);
-        out.fill(0.0);
-        for dz in 0..2 {
-            let wz = if dz == 1 { f.z } else { 1.0 - f.z };
-            for dy in 0..2 {
-                let wy = if dy == 1 { f.y } else { 1.0 - f.y };
-                for dx in 0..2 {
-                    let w = wz * wy * if dx == 1 { f.x } else { 1.0 - f.x };
-                    let i = (base + dx + cx * (dy + cy * dz)) * nb;
-                    for (o, &v) in out.iter_mut().zip(&self.grid_corner_b[i..i + nb]) {
-                        *o += w * v;
-                    }
-                }
-            }
-        }
+        trilinear(grid, &self.grid_corner_b, cell, p, out);
         if !self.zone_offset.is_empty() {
             let z = self.cell_zone[cell as usize];
             if z != VACUUM {
@@ -161,27 +144,44 @@ impl Field {
     }
 }
 
-/// Per zone and band (hybrid mode): `B_z` minus the mean of its cell's eight corner values (the
-/// mean of the trilinear field over the cell). Added inside the zone it makes the field's mean
-/// over the zone the solve's value again; the corner means alone flatten peaks (the core of a
-/// flame) and fill dips.
+/// The trilinear interpolation of the per-corner values `corner_b` (band-fastest) at point `p` of
+/// grid cell `cell` into `out` (one value per band).
+#[inline]
+fn trilinear(grid: &ZoneGrid, corner_b: &[f64], cell: u32, p: DVec3, out: &mut [f64]) {
+    let nb = out.len();
+    let c = grid.coords(cell);
+    let f = ((p - grid.cell_min(cell)) / DVec3::from(grid.cell)).clamp(DVec3::ZERO, DVec3::ONE);
+    let (cx, cy) = (grid.dims[0] as usize + 1, grid.dims[1] as usize + 1);
+    let base = c[0] as usize + cx * (c[1] as usize + cy * c[2] as usize);
+    out.fill(0.0);
+    for dz in 0..2 {
+        let wz = if dz == 1 { f.z } else { 1.0 - f.z };
+        for dy in 0..2 {
+            let wy = if dy == 1 { f.y } else { 1.0 - f.y };
+            for dx in 0..2 {
+                let w = wz * wy * if dx == 1 { f.x } else { 1.0 - f.x };
+                let i = (base + dx + cx * (dy + cy * dz)) * nb;
+                for (o, &v) in out.iter_mut().zip(&corner_b[i..i + nb]) {
+                    *o += w * v;
+                }
+            }
+        }
+    }
+}
+
+/// Per zone and band (hybrid mode): `B_z` minus the mean of the trilinear field over its cell,
+/// which is the field's value at the cell centre (the mean of the eight corners). Added inside the
+/// zone it makes the field's mean over the zone the solve's value again; the corner means alone
+/// flatten peaks (the core of a flame) and fill dips.
 fn zone_offsets(e: &Elements, zone_b: &[f64], corner_b: &[f64]) -> Vec<f64> {
     let nb = e.band_count();
     let Some(g) = e.grid else { return vec![] };
-    let (cx, cy) = (g.dims[0] as usize + 1, g.dims[1] as usize + 1);
     let mut out = vec![0.0; e.zone_count() * nb];
-    for k in 0..e.zone_count() {
-        let [i, j, l] = g.coords(e.zone_cell[k]).map(|c| c as usize);
-        for b in 0..nb {
-            let mut sum = 0.0;
-            for dz in 0..2 {
-                for dy in 0..2 {
-                    for dx in 0..2 {
-                        sum += corner_b[((i + dx) + cx * ((j + dy) + cy * (l + dz))) * nb + b];
-                    }
-                }
-            }
-            out[k * nb + b] = zone_b[k * nb + b] - sum / 8.0;
+    for (k, &cell) in e.zone_cell.iter().enumerate() {
+        let o = &mut out[k * nb..(k + 1) * nb];
+        trilinear(&g, corner_b, cell, g.cell_center(cell), o);
+        for (v, &z) in o.iter_mut().zip(&zone_b[k * nb..(k + 1) * nb]) {
+            *v = z - *v;
         }
     }
     out
