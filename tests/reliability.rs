@@ -1,7 +1,8 @@
 //! Interrupted, concurrent and disk-full runs (README, Reliability).
 //!
 //! - Every stage is `SIGKILL`ed at each of its write events (the `ZONAL_TEST_KILL_AT` hook of
-//!   `zonal_format::atomic`) and at 20 delays spread over its measured uninterrupted duration;
+//!   `zonal_format::atomic`) and at delays spread over its measured uninterrupted duration
+//!   until 20 have landed (a kill after the stage finished halves the delays that follow);
 //!   then `make` runs: every artifact and image must be byte-identical to an uninterrupted run,
 //!   every artifact must have its report, and no temporary file may stand in for an output.
 //!   Two starting points: "fresh" (the outputs of the earlier stages only) and "revert" (a
@@ -220,8 +221,8 @@ fn finish(dir: &Path, s: usize, revert: bool, what: &str) {
     }
 }
 
-/// Kills stage `s` at each of its write events, then at 20 delays over its duration; returns
-/// (write events, kills that landed).
+/// Kills stage `s` at each of its write events, then at delays over its duration until 20 have
+/// landed; returns (write events, kills that landed).
 fn kill_stage(s: usize) -> (u32, u32) {
     let tmp = tempdir(&format!("reliability-kill-{s}"));
     let dir = tmp.path().join("run");
@@ -253,11 +254,18 @@ fn kill_stage(s: usize) -> (u32, u32) {
         duration = duration.min(t.elapsed());
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     }
-    // Delays spread over it, alternately fresh and revert.
-    for k in 0..20u32 {
-        let revert = k % 2 == 1;
+    // Delays spread over it, alternately fresh and revert, until 20 kills have landed. A kill that
+    // comes after the stage has finished does not land (on a loaded machine the sleep overshoots
+    // and the shortest of three is optimistic): that run is still checked, and the delays that
+    // follow are halved, so that a busy machine cannot leave the stage's middle untested.
+    let (mut delays, mut scale) = (0u32, 1.0f64);
+    let mut attempts = 0u32;
+    while delays < 20 {
+        attempts += 1;
+        assert!(attempts <= 80, "{}: only {delays} of 80 delayed kills landed (the last delay {:.2} ms)", STAGES[s], duration.as_secs_f64() * scale * 1e3);
+        let revert = attempts % 2 == 0;
         prepare(&dir, s, revert);
-        let delay = duration.mul_f64((k as f64 + 0.5) / 20.0);
+        let delay = duration.mul_f64(scale * (delays as f64 + 0.5) / 20.0);
         let mut child = stage_command(STAGES[s], &dir, &dir.join("out")).stderr(Stdio::null()).spawn().unwrap();
         std::thread::sleep(delay);
         if child.try_wait().unwrap().is_none() {
@@ -265,12 +273,15 @@ fn kill_stage(s: usize) -> (u32, u32) {
         }
         // Landed only if it died of the kill (not if it had just finished).
         if child.wait().unwrap().signal() == Some(9) {
-            landed += 1;
+            delays += 1;
+        } else {
+            scale *= 0.5;
         }
         finish(&dir, s, revert, &format!("after {:.1} ms", delay.as_secs_f64() * 1e3));
     }
+    let landed = landed + delays;
     eprintln!(
-        "[reliability] {}: {events} write events + 20 delays over {:.0} ms: {landed} kills landed, all remade identically ({:.1} s)",
+        "[reliability] {}: {events} write events + 20 delayed kills ({attempts} tries) over {:.0} ms: {landed} kills landed, all remade identically ({:.1} s)",
         STAGES[s],
         duration.as_secs_f64() * 1e3,
         t0.elapsed().as_secs_f64()
