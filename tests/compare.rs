@@ -156,6 +156,18 @@ fn compare_measures_and_locates_the_error() {
     let mut buf = vec![0; rd.output_buffer_size().unwrap()];
     rd.next_frame(&mut buf).unwrap();
     assert_eq!(&buf[9 * 3..9 * 3 + 3], &[255, 128, 128], "0.125 / 0.25 is half way to red");
+
+    // The block error image: block (0, 0) cancels, so its pixels are white where the pixel image
+    // has +25 % and -25 %.
+    run_ok(d.path(), "zonal-compare", &[&img, &r, "--quiet", "--json", "blocks.json", "--error-image", "blocks.png", "--error-blocks", "--block", "4"]);
+    let bytes = std::fs::read(d.path().join("blocks.png")).unwrap();
+    let mut rd = png::Decoder::new(std::io::Cursor::new(bytes)).read_info().unwrap();
+    let mut buf = vec![0; rd.output_buffer_size().unwrap()];
+    rd.next_frame(&mut buf).unwrap();
+    assert_eq!(&buf[0..6], &[255, 255, 255, 255, 255, 255]);
+    assert!(read_json(&d.path().join("blocks.json"))["error_image"]["quantity"].as_str().unwrap().contains("4x4 block"));
+    let o = run(d.path(), "zonal-compare", &[&img, &r, "--error-blocks"]);
+    assert_eq!(o.status.code(), Some(2), "--error-blocks needs --error-image");
     let o = run_ok(d.path(), "zonal-compare", &[&img, &r, "--quiet"]);
     assert!(o.stdout.is_empty());
 }

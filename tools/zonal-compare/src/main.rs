@@ -37,6 +37,10 @@ struct Args {
     /// Writes the signed relative error per pixel as a PNG (blue too dark, red too bright).
     #[arg(long)]
     error_image: Option<PathBuf>,
+    /// The error image shows each block's signed relative error (the error the block relMAE
+    /// measures, without the pixel noise) instead of each pixel's.
+    #[arg(long, requires = "error_image")]
+    error_blocks: bool,
     /// The relative error at which the error image saturates.
     #[arg(long, default_value_t = 0.1)]
     error_scale: f64,
@@ -118,9 +122,14 @@ fn summary(a: &Args, m: &Comparison) -> String {
     s
 }
 
-/// The error image: one RGB pixel per pixel, colours from `metrics::diverging_rgb`.
-fn error_png(a: &Image, b: &Image, scale: f64) -> Result<Vec<u8>> {
-    let rgb: Vec<u8> = metrics::pixel_rel_error(a, b).into_iter().flat_map(|e| metrics::diverging_rgb(e, scale)).collect();
+/// The error image: one RGB pixel per pixel, colours from `metrics::diverging_rgb`; the pixel's
+/// own error, or its block's (`block`).
+fn error_png(a: &Image, b: &Image, scale: f64, block: Option<usize>) -> Result<Vec<u8>> {
+    let e = match block {
+        Some(size) => metrics::block_rel_error(a, b, size),
+        None => metrics::pixel_rel_error(a, b),
+    };
+    let rgb: Vec<u8> = e.into_iter().flat_map(|e| metrics::diverging_rgb(e, scale)).collect();
     let mut out = Vec::new();
     {
         let mut enc = png::Encoder::new(&mut out, b.width as u32, b.height as u32);
@@ -161,7 +170,7 @@ fn run(a: &Args) -> Result<()> {
     };
     let m = metrics::compare(&img, &r, se.as_ref(), a.block);
     if let Some(p) = &a.error_image {
-        write(p, &error_png(&img, &r, a.error_scale)?)?;
+        write(p, &error_png(&img, &r, a.error_scale, a.error_blocks.then_some(a.block))?)?;
     }
     if let Some(p) = &a.json {
         let mut v = serde_json::to_value(&m)?;
@@ -172,7 +181,11 @@ fn run(a: &Args) -> Result<()> {
             Some(e) => serde_json::json!({
                 "path": e,
                 "scale": a.error_scale,
-                "quantity": "sum over bands of (image - reference) / sum over bands of |reference|, per pixel",
+                "quantity": if a.error_blocks {
+                    format!("sum over bands and the pixel's {0}x{0} block of (image - reference) / the same sum of |reference|", a.block)
+                } else {
+                    "sum over bands of (image - reference) / sum over bands of |reference|, per pixel".to_string()
+                },
                 "colours": "white 0; linear in 8-bit code values to blue (0,0,255) at -scale and below (too dark), red (255,0,0) at +scale and above (too bright)"
             }),
             None => serde_json::Value::Null,

@@ -390,6 +390,36 @@ pub fn pixel_rel_error(a: &Image, b: &Image) -> Vec<f64> {
         .collect()
 }
 
+/// The signed relative error of every pixel's block of `size` pixels (as [`blocks`] cuts them),
+/// all bands together: `sum (a - b) / sum |b|` over the block (row-major, one value per pixel). It
+/// shows the error that the block relMAE measures, with the pixel noise averaged out.
+pub fn block_rel_error(a: &Image, b: &Image, size: usize) -> Vec<f64> {
+    let w = b.width;
+    let mut out = vec![0.0; w * b.height];
+    for (x0, y0, bw, bh) in blocks(w, b.height, size) {
+        let (mut d, mut r) = (0.0f64, 0.0f64);
+        for y in y0..y0 + bh {
+            for i in y * w + x0..y * w + x0 + bw {
+                for c in 0..b.planes.len() {
+                    d += a.planes[c][i] as f64 - b.planes[c][i] as f64;
+                    r += (b.planes[c][i] as f64).abs();
+                }
+            }
+        }
+        let e = if r > 0.0 {
+            d / r
+        } else if d == 0.0 {
+            0.0
+        } else {
+            d.signum() * f64::INFINITY
+        };
+        for y in y0..y0 + bh {
+            out[y * w + x0..y * w + x0 + bw].fill(e);
+        }
+    }
+    out
+}
+
 /// The diverging colour of a signed relative error, saturating at `+-scale`: white at 0, blending
 /// linearly (in 8-bit code values) to pure blue `(0, 0, 255)` at `-scale` (too dark) and pure red
 /// `(255, 0, 0)` at `+scale` (too bright). NaN is white.
@@ -615,5 +645,17 @@ mod tests {
         assert_eq!(pixel_rel_error(&a, &b), vec![0.0 / 3.0, f64::INFINITY]);
         let a2 = Image::from_fn(2, 1, &["A", "B"], |x, _, c| if x == 0 { 1.5 + c as f32 } else { 0.0 });
         assert_eq!(pixel_rel_error(&a2, &b), vec![1.0 / 3.0, 0.0]);
+    }
+
+    #[test]
+    fn block_error_map_is_the_block_sum_ratio() {
+        // 3 x 2 pixels in blocks of 2: blocks (0,0,2,2) and (2,0,1,2).
+        let b = Image::from_fn(3, 2, &["A"], |x, y, _| (1 + x + 3 * y) as f32);
+        let a = Image::from_fn(3, 2, &["A"], |x, y, _| if (x, y) == (0, 0) { 2.0 } else if x == 2 { 0.0 } else { (1 + x + 3 * y) as f32 });
+        // Block 1: |b| = 1 + 2 + 4 + 5 = 12, a - b = +1; block 2: |b| = 3 + 6, a - b = -9.
+        let e = block_rel_error(&a, &b, 2);
+        assert_eq!(e, vec![1.0 / 12.0, 1.0 / 12.0, -1.0, 1.0 / 12.0, 1.0 / 12.0, -1.0]);
+        // Blocks of one pixel are the pixel errors.
+        assert_eq!(block_rel_error(&a, &b, 1), pixel_rel_error(&a, &b));
     }
 }
