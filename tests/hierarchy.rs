@@ -116,12 +116,38 @@ fn hierarchical_matches_dense_on_cornell_fog_at_0_04_m() {
 }
 
 /// blender-fire at 0.1 m zones (the size dense was limited to before), 512 rays. Measured:
-/// patches 0.16 %, zones 0.43 % (band 0); image 0.089 % block relMAE; direct flux +0.09 %.
+/// patches 0.11 %, zones 0.30 % (band 0); image 0.066 % block relMAE; direct flux +0.09 %
+/// (0.16 %, 0.43 % and 0.089 % before emitting zones got parts of their own).
 #[test]
 fn hierarchical_matches_dense_on_blender_fire_at_0_1_m() {
     let t = tempdir("hier-fire");
     let s = scene_variant(t.path(), "blender-fire", |v| v["discretisation"]["zone_size"] = 0.1.into());
     matches_dense(t.path(), &s, 0.01);
+}
+
+/// blender-fire at its own settings (the cache's 0.05 m voxels as zones, 0.25 m patches, 13,503
+/// elements), where clusters of flame zones and of the smoke beside them were far block sides
+/// like any zones: a block carries its side's radiosity as a share-weighted mean, and the flame's
+/// light spread by share went out too readily. The surfaces took 0.44 % more of the red band's
+/// power than dense (1.3 % at 0.1 m patches), and the image was 0.33 % block relMAE from the dense
+/// one. Emitting zones now share no far block's side with others, and blocks with emitting zones
+/// take a 5 times smaller `link_tolerance`. Measured: the surfaces' absorbed power -0.02, -0.04,
+/// -0.08 % (R, G, B); image 0.073 % block relMAE, bias +0.013 %. Limits: 0.15 % each, bias 0.1 %.
+#[test]
+fn hierarchical_matches_dense_on_blender_fire_with_its_flame() {
+    let t = tempdir("hier-fire-005");
+    let s = scene_variant(t.path(), "blender-fire", |_| {});
+    matches_dense(t.path(), &s, 0.01);
+    let c = read_json(&t.path().join("c.json"));
+    let block = c["block_rel_mae"].as_f64().unwrap();
+    let bias = c["bias"].as_f64().unwrap();
+    assert!(block <= 0.0015 && bias.abs() <= 0.001, "image {block:.5} block relMAE, bias {bias:+.5} from the dense one");
+    for band in ["R", "G", "B"] {
+        let absorbed = |x: &str| read_json(&t.path().join(format!("{x}/solution-{band}.zsol.report.json")))["absorbed_by_surfaces"].as_f64().unwrap();
+        let (h, d) = (absorbed("hierarchical"), absorbed("dense"));
+        eprintln!("blender-fire band {band}: the surfaces absorb {:+.3} % of dense", 100.0 * (h / d - 1.0));
+        assert!((h / d - 1.0).abs() <= 0.0015, "band {band}: the surfaces absorb {h} W, dense {d} W");
+    }
 }
 
 /// A small fog box for the file-level tests: cornell-fog at 0.1 m with 64 rays.

@@ -90,6 +90,11 @@ impl Elements {
         let nb = self.band_count();
         self.patch_emission[i * nb..(i + 1) * nb].iter().any(|&v| v > 0.0)
     }
+    /// True when zone `k` emits in some band (`Ka E = (1 - Om) Kt E > 0`).
+    pub fn zone_emits(&self, k: usize) -> bool {
+        let nb = self.band_count();
+        (k * nb..(k + 1) * nb).any(|i| (1.0 - self.zone_albedo[i]) * self.zone_kt[i] * self.zone_emission[i] > 0.0)
+    }
     /// Kt of zone `k` in band `b`.
     pub fn kt(&self, k: usize, b: usize) -> f64 {
         self.zone_kt[k * self.band_count() + b]

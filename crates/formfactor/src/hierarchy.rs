@@ -6,9 +6,10 @@
 //!   patches from the others, patches whose normals spread wider than `cluster_cone_deg` by
 //!   their normals, then every set at the median of the longest axis of its centres (a k-d
 //!   tree; over a cubic zone grid, an octree's levels in three steps). Two nodes form one block
-//!   when both are *homogeneous* (zones only, or patches within the cone) and the larger one's
-//!   diameter is at most `link_ratio` times the gap between their boxes, or when both are parts
-//!   of one plane (they exchange nothing); two leaves always do (the near field, exact pairs).
+//!   when both are *homogeneous* (zones only, all emitting or none; or patches within the cone,
+//!   all emitting or none) and the larger one's diameter is at most `link_ratio` times the gap
+//!   between their boxes, or when both are parts of one plane (they exchange nothing); two
+//!   leaves always do (the near field, exact pairs).
 //! - [`estimate`]: the rays of every row, exactly as the dense estimator shoots them (same seed,
 //!   same points, same deposits), each deposit added to the block that holds its pair. Sums are
 //!   kept as integers of a fixed unit (`2^-52` of the matrix's total weight) added atomically, so
@@ -65,6 +66,8 @@ struct Node {
     capacity: f64,
     /// Largest Kt of its zones over the bands (1/m).
     kt_max: f64,
+    /// Some member is an emitting zone.
+    emitting_zones: bool,
 }
 
 struct Ctx<'a> {
@@ -75,7 +78,7 @@ struct Ctx<'a> {
     capacity: Vec<f64>,
     kt_max: Vec<f64>,
     cone_cos: f64,
-    /// Per element: an emitting patch (any band).
+    /// Per element: it emits (any band).
     emits: Vec<bool>,
     /// Plane tolerance (m).
     eps: f64,
@@ -88,6 +91,14 @@ impl Ctx<'_> {
         let p = self.e.patch_count() as u32;
         let patches = items.iter().filter(|&&i| i < p).count();
         if patches == 0 {
+            // Emitting zones likewise never share a far block's side with zones that do not
+            // emit: a block carries its side's radiosity as a share-weighted mean, and a zone of
+            // flame beside dark smoke has a radiosity orders of magnitude apart (blender-fire at
+            // 0.1 m patches: 1.3 % too much of the flame's light reached the surfaces).
+            let emitters = items.iter().filter(|&&i| self.emits[i as usize]).count();
+            if emitters > 0 && emitters < items.len() {
+                return Class::Mixed;
+            }
             return Class::Zones;
         }
         if patches < items.len() {
@@ -133,7 +144,9 @@ impl Ctx<'_> {
             capacity += self.capacity[i as usize];
             kt_max = kt_max.max(self.kt_max[i as usize]);
         }
-        self.nodes.push(Node { child: [NONE, NONE], element: NONE, lo, hi, class, capacity, kt_max });
+        let p = self.e.patch_count() as u32;
+        let emitting_zones = items.iter().any(|&i| i >= p && self.emits[i as usize]);
+        self.nodes.push(Node { child: [NONE, NONE], element: NONE, lo, hi, class, capacity, kt_max, emitting_zones });
         if items.len() == 1 {
             self.nodes[id as usize].element = items[0];
             return id;
@@ -150,7 +163,10 @@ impl Ctx<'_> {
     fn split(&self, items: &mut [u32], class: Class) -> usize {
         let p = self.e.patch_count() as u32;
         let n = items.len();
-        if class == Class::Mixed {
+        // Zones only (mixed: emitting and not) split in space like any set of zones, so that no
+        // node's box holds a cell of another node.
+        let zones = items.iter().all(|&i| i >= p);
+        if class == Class::Mixed && !zones {
             // Patches apart from zones first.
             items.sort_unstable_by_key(|&i| (i >= p, i));
             let k = items.iter().filter(|&&i| i < p).count();
@@ -188,7 +204,7 @@ impl Ctx<'_> {
         let c = &self.center;
         let mid = n / 2;
         items.select_nth_unstable_by(mid, |&a, &b| c[a as usize][ax].total_cmp(&c[b as usize][ax]).then(a.cmp(&b)));
-        if class != Class::Zones {
+        if !zones {
             return mid;
         }
         // Zones split between two layers of cells, never inside one, so that every node's box
@@ -218,7 +234,8 @@ fn diameter(a: &Node) -> f64 {
 /// far enough (`link_ratio`) with a small estimated error: the fraction of the smaller side's
 /// capacity the block carries, bounded by `C_max / (pi r^2)` (transmittance at most 1), times the
 /// relative spread of the exchange over the block's pairs, about `2 D / r + Kt_max D` (distance
-/// and transmittance), at most `link_tolerance`.
+/// and transmittance), at most `link_tolerance` (times [`EMITTING_ZONES_TOLERANCE`] where a side
+/// holds emitting zones).
 fn admissible(a: &Node, b: &Node, ratio: f64, tolerance: f64, eps: f64) -> bool {
     if a.class == Class::Mixed || b.class == Class::Mixed {
         return false;
@@ -236,8 +253,17 @@ fn admissible(a: &Node, b: &Node, ratio: f64, tolerance: f64, eps: f64) -> bool 
     let r = (0.5 * (a.lo + a.hi - b.lo - b.hi)).length().max(g);
     let fraction = a.capacity.max(b.capacity) / (std::f64::consts::PI * r * r);
     let spread = (2.0 * d / r + a.kt_max.max(b.kt_max) * d).min(1.0);
+    let tolerance = if a.emitting_zones || b.emitting_zones { tolerance * EMITTING_ZONES_TOLERANCE } else { tolerance };
     fraction * spread <= tolerance
 }
+
+/// The factor on `link_tolerance` for a block with emitting zones on a side. Such a block carries
+/// the emitted light itself, whose share-weighted mean over a side of flame errs more than a
+/// mean of scattered light does. Measured on blender-fire at 0.1 m patches, the red band's power
+/// that the surfaces absorb against dense, and the blocks: factor 1 +0.62 % (20.2 M blocks), 0.5
+/// +0.30 % (24.2 M), 0.2 +0.03 % (28.1 M), 0.1 +0.01 % (29.5 M); before emitting zones got parts
+/// of their own, +1.33 % (14.1 M).
+pub const EMITTING_ZONES_TOLERANCE: f64 = 0.2;
 
 /// Builds the tree over every element of `e` and the blocks for settings `s`; refuses, before
 /// allocating them, more than `max_blocks` blocks.
@@ -281,7 +307,7 @@ pub fn build(e: &Elements, s: &Settings, max_blocks: usize) -> Result<Hierarchy,
         capacity.push(kt * e.zone_volume[k]);
         kt_max.push(kt);
     }
-    let emits: Vec<bool> = (0..n).map(|i| i < p && e.patch_emits(i)).collect();
+    let emits: Vec<bool> = (0..n).map(|i| if i < p { e.patch_emits(i) } else { e.zone_emits(i - p) }).collect();
     let mut ctx = Ctx { e, center, lo, hi, capacity, kt_max, cone_cos: s.cluster_cone_deg.to_radians().cos(), emits, eps, nodes: Vec::with_capacity(2 * n - 1), depth: 0 };
     let mut items: Vec<u32> = (0..n as u32).collect();
     ctx.node(&mut items, 0);
@@ -1290,6 +1316,40 @@ mod tests {
     /// A light (4 emitting patches in the middle of the top face of a closed box of 8 x 8 patches
     /// a side): no side of a far block mixes emitting and other patches, and the light is one
     /// subtree of its own.
+    /// The elements under node `a`.
+    fn under(t: &Tree, a: u32) -> Vec<usize> {
+        let (mut stack, mut out) = (vec![a], vec![]);
+        while let Some(x) = stack.pop() {
+            match t.child[x as usize] {
+                [NONE, NONE] => out.push(t.element[x as usize] as usize),
+                c => stack.extend(c),
+            }
+        }
+        out
+    }
+
+    /// Asserts that every side of every far block holds only elements with `flag` or none (and,
+    /// with `one_subtree`, that the flagged elements form one subtree); returns the far blocks.
+    fn far_sides_are_all_or_none(h: &Hierarchy, flag: &[bool], what: &str, one_subtree: bool) -> usize {
+        let t = &h.tree;
+        let leaf = |x: u32| t.child[x as usize][0] == NONE;
+        let mut far = 0;
+        for &[a, c] in &h.blocks {
+            if leaf(a) && leaf(c) {
+                continue;
+            }
+            far += 1;
+            for side in [a, c] {
+                let m = under(t, side);
+                let k = m.iter().filter(|&&i| flag[i]).count();
+                assert!(k == 0 || k == m.len(), "a far block's side holds {k} {what} of {}", m.len());
+            }
+        }
+        let count = flag.iter().filter(|&&f| f).count();
+        assert!(!one_subtree || (0..t.child.len() as u32).any(|a| { let m = under(t, a); m.len() == count && m.iter().all(|&i| flag[i]) }), "the {what} are no subtree");
+        far
+    }
+
     #[test]
     fn emitting_patches_never_share_a_far_block_side() {
         let mut b = Builder::new(1);
@@ -1300,32 +1360,36 @@ mod tests {
             b.e.patch_emission[i] = if l { 10.0 } else { 0.0 };
         }
         let h = build(&b.e, &Settings { rays_per_element: 16, ..Settings::default() }, usize::MAX).expect("hierarchy");
-        let t = &h.tree;
-        let under = |a: u32| {
-            let (mut stack, mut out) = (vec![a], vec![]);
-            while let Some(x) = stack.pop() {
-                match t.child[x as usize] {
-                    [NONE, NONE] => out.push(t.element[x as usize] as usize),
-                    c => stack.extend(c),
-                }
-            }
-            out
-        };
-        let mut far = 0;
-        for &[a, c] in &h.blocks {
-            let leaf = |x: u32| t.child[x as usize][0] == NONE;
-            if leaf(a) && leaf(c) {
-                continue;
-            }
-            far += 1;
-            for side in [a, c] {
-                let m = under(side);
-                let lit = m.iter().filter(|&&i| light[i]).count();
-                assert!(lit == 0 || lit == m.len(), "a far block's side holds {lit} emitting patches of {}", m.len());
-            }
+        assert!(far_sides_are_all_or_none(&h, &light, "emitting patches", true) > 0);
+    }
+
+    /// A flame (a 4 x 4 x 4 cube of emitting zones, across the octree's cuts) in a 16^3 grid of
+    /// smoke: no far block's side mixes flame and smoke (zones still split in space, so the flame
+    /// is no one subtree), and the flame's blocks are refined further than the smoke's.
+    #[test]
+    fn emitting_zones_never_share_a_far_block_side() {
+        let mut b = Builder::new(1);
+        b.closed_box(1.0, 4);
+        let g = ZoneGrid { origin: [0.0; 3], cell: [0.0625; 3], dims: [16, 16, 16] };
+        b.medium(g.clone(), &[1.5]);
+        let p = b.e.patch_count();
+        let mut flame = vec![false; b.e.element_count()];
+        for k in 0..b.e.zone_count() {
+            let c = g.cell_center(b.e.zone_cell[k]);
+            let lit = (0..3).all(|a| (0.3125..0.5625).contains(&c[a]));
+            flame[p + k] = lit;
+            b.e.zone_albedo[k] = 0.5;
+            b.e.zone_emission[k] = if lit { 10.0 } else { 0.0 };
         }
-        assert!(far > 0);
-        assert!((0..t.child.len() as u32).any(|a| { let m = under(a); m.len() == 4 && m.iter().all(|&i| light[i]) }), "the light is no subtree");
+        assert_eq!(flame.iter().filter(|&&f| f).count(), 64);
+        assert!((0..b.e.zone_count()).all(|k| b.e.zone_emits(k) == flame[p + k]));
+        let s = Settings { rays_per_element: 16, ..Settings::default() };
+        let h = build(&b.e, &s, usize::MAX).expect("hierarchy");
+        let far = far_sides_are_all_or_none(&h, &flame, "emitting zones", false);
+        // Without emission the same grid has fewer blocks: the flame's are refined further.
+        b.e.zone_emission.fill(0.0);
+        let plain = build(&b.e, &s, usize::MAX).expect("hierarchy");
+        assert!(far > 0 && h.blocks.len() > plain.blocks.len(), "{} blocks with the flame, {} without", h.blocks.len(), plain.blocks.len());
     }
 
     #[test]
