@@ -93,19 +93,20 @@ fn cornell_fog_matches_the_path_tracer() {
     assert!(predicted >= between / 2f64.sqrt(), "{s}");
 }
 
-/// Measured: block 1.36 %, pixel 3.9 % (reference noise 0.40 % / 3.1 %), zones at the cache's own
-/// 0.05 m voxels. Before the hybrid zone field kept each zone's mean (`crates/renderer/src/field.rs`)
-/// it was 1.93 % / 4.3 %, the flame's core 13 % too dark (its scattered light flattened by the
-/// zone-corner means) and the floor around it too bright. Limits: block 1.6 % (the issue asked
-/// for 2 %; this keeps the gain); pixel: the reference's noise plus 2 %. (At 0.1 m zones the
-/// camera still sees the 0.05 m detail, but the solve's zone-averaged smoke and flame send too
-/// much light to the walls: block 4.1 %, 5.1 % before.)
+/// Measured: block 1.11 %, pixel 3.6 % (reference noise 0.40 % / 3.1 %), zones at the cache's own
+/// 0.05 m voxels, the floor's patches 0.1 m (1.36 % / 3.9 % with the floor at the room's 0.25 m:
+/// a bright ring around the flame's base). Before the hybrid zone field kept each zone's mean
+/// (`crates/renderer/src/field.rs`) it was 1.93 % / 4.3 %, the flame's core 13 % too dark (its
+/// scattered light flattened by the zone-corner means). Limits: block 1.3 % (the issue asked for
+/// 2 %; this keeps the gains); pixel: the reference's noise plus 2 %. (At 0.1 m zones the camera
+/// still sees the 0.05 m detail, but the solve's zone-averaged smoke and flame send too much
+/// light to the walls: block 4.1 %, 5.1 % before.)
 #[test]
 fn blender_fire_matches_the_path_tracer() {
     let d = tempdir("accuracy-fire");
     let c = pipeline_vs_reference(d.path(), "blender-fire");
     let ref_pixel_noise = c["noise"]["pixel_rel_mae"].as_f64().unwrap();
-    assert!(measure(&c, "block_rel_mae") <= 0.016, "{c}");
+    assert!(measure(&c, "block_rel_mae") <= 0.013, "{c}");
     assert!(measure(&c, "pixel_rel_mae") <= ref_pixel_noise + 0.02, "{c}");
 }
 

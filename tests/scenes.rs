@@ -91,6 +91,7 @@ fn bad_scenes_name_the_file_and_the_field() {
         ("both coefficient pairs", bad(|v| v["media"][0]["ka"] = json!(0.3)), "at media[0]: give either `kt` and `albedo`, or `ka` and `ks`"),
         ("zero-area quad", bad(|v| v["surfaces"][0]["edge_v"] = json!([0, 0, 2])), "at surfaces[0].edge_v: edges are zero or parallel"),
         ("negative patch size", bad(|v| v["discretisation"]["patch_size"] = json!(-0.1)), "at discretisation.patch_size: must be positive"),
+        ("a surface's zero patch size", bad(|v| v["surfaces"][1]["patch_size"] = json!(0.0)), "at surfaces[1].patch_size: must be positive, got 0 (leave it out for discretisation.patch_size)"),
         ("unknown surface type", bad(|v| v["surfaces"][1]["type"] = json!("sphere")), "at surfaces[1].type: unknown variant `sphere`"),
         ("string for a number", bad(|v| v["discretisation"]["zone_size"] = json!("0.1")), "at discretisation.zone_size: invalid type: string"),
         ("field of view out of range", bad(|v| v["cameras"][0]["vfov_deg"] = json!(190)), "at cameras[0].vfov_deg: field of view must be in (0, 180)"),

@@ -289,13 +289,17 @@ pub fn read_obj(path: &std::path::Path, placement: &zonal_scene::Placement) -> R
 /// it abort on a failed allocation.
 pub fn build(scene: &LoadedScene, e: &mut Elements, budget: &Budget) -> Result<MeshStats, MeshError> {
     let s = &scene.scene;
-    let patch_size = s.discretisation.patch_size;
     let nb = scene.band_count();
     let mut b = PatchBuilder::default();
     let mut stats = MeshStats::default();
     let per_patch = bytes_per_patch(nb);
     let mut predicted = 0u64;
     for (si, surf) in s.surfaces.iter().enumerate() {
+        // The surface's own patch size, or the scene's; a refusal names the one that was used.
+        let (patch_size, size_field) = match surf.patch_size() {
+            Some(h) => (h, format!("surfaces[{si}].patch_size")),
+            None => (s.discretisation.patch_size, "discretisation.patch_size".to_string()),
+        };
         let sides_n = match surf.sides() {
             Sides::One => 1u64,
             Sides::Two => 2,
@@ -332,10 +336,10 @@ pub fn build(scene: &LoadedScene, e: &mut Elements, budget: &Budget) -> Result<M
         let label = surface_label(surf, si);
         let limit = (u32::MAX - 1) as u64;
         if predicted >= limit {
-            return Err(MeshError::Scene(zonal_scene::SceneError::new(&scene.path, "discretisation.patch_size", format!("the surfaces up to {label} make {predicted} patches, more than the element numbering holds ({limit}): make patch_size larger"))));
+            return Err(MeshError::Scene(zonal_scene::SceneError::new(&scene.path, &size_field, format!("the surfaces up to {label} make {predicted} patches, more than the element numbering holds ({limit}): make patch_size larger"))));
         }
         if let Err(over) = budget.check(predicted.saturating_mul(per_patch), format!("{predicted} patches (the surfaces up to {label}, {per_patch} B each)")) {
-            return Err(MeshError::Scene(zonal_scene::SceneError::new(&scene.path, "discretisation.patch_size", format!("{over}: make patch_size larger (patches grow as patch_size^-2)"))));
+            return Err(MeshError::Scene(zonal_scene::SceneError::new(&scene.path, &size_field, format!("{over}: make patch_size larger (patches grow as patch_size^-2)"))));
         }
         let before = b.patch_count();
         let sides: &[bool] = match surf.sides() {

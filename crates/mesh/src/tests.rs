@@ -168,6 +168,38 @@ fn build_fills_materials_and_two_sided_surfaces_get_two_patches() {
     }
 }
 
+#[test]
+fn a_surface_patch_size_overrides_the_scene_one() {
+    let dir = tempfile::tempdir().unwrap();
+    // The scene's 0.25 m for the room; the floor quad at 0.1 m, an OBJ triangle at 0.5 m.
+    std::fs::write(dir.path().join("t.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    let s = scene(
+        &scene_text(
+            r#"{"type": "box", "min": [0,0,0], "max": [1,1,1], "material": "k", "facing": "inward", "omit": ["-y"]},
+               {"type": "quad", "origin": [0,0,0], "edge_u": [0,0,1], "edge_v": [1,0,0], "material": "w", "patch_size": 0.1},
+               {"type": "obj", "file": "t.obj", "material": "w", "patch_size": 0.5}"#,
+            0.25,
+        ),
+        dir.path(),
+    );
+    let mut e = Elements { bands: s.band_names(), ..Default::default() };
+    let st = build(&s, &mut e, &Budget::unlimited()).unwrap();
+    assert_eq!(st.surfaces[0].patches, 5 * 16);
+    assert_eq!(st.surfaces[1].patches, 100);
+    assert_eq!(st.surfaces[2].patches, 9, "the longest edge sqrt(2) in 3 at 0.5 m (6, 36 triangles, at the scene's 0.25 m)");
+    let floor: Vec<usize> = (0..e.patch_count()).filter(|&i| e.patch_surface[i] == 1).collect();
+    assert!(floor.iter().all(|&i| edges(&corners_of(&e, i)).iter().all(|&l| l <= 0.1 * (1.0 + 1e-9))));
+    assert!(rel(floor.iter().map(|&i| e.patch_area[i]).sum::<f64>(), 1.0) < 1e-12);
+    // A refusal names the field whose size made the patches.
+    let s = scene(&scene_text(r#"{"type": "quad", "origin": [0,0,0], "edge_u": [1,0,0], "edge_v": [0,1,0], "material": "w", "patch_size": 1e-6}"#, 0.25), dir.path());
+    let err = build(&s, &mut Elements::default(), &Budget::unlimited()).unwrap_err().to_string();
+    assert!(err.contains("surfaces[0].patch_size") && err.contains("more than the element numbering holds"), "{err}");
+}
+
+fn corners_of(e: &Elements, i: usize) -> Vec<DVec3> {
+    e.patch_corners(i).collect()
+}
+
 const OBJ: &str = "# two triangles sharing an edge, a degenerate one, a quad, a repeated-vertex one
 v 0 0 0
 v 1 0 0

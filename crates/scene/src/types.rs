@@ -231,6 +231,14 @@ impl Surface {
             Surface::Obj(o) => &o.material,
         }
     }
+    /// Its own `patch_size`, if it has one.
+    pub fn patch_size(&self) -> Option<f64> {
+        match self {
+            Surface::Quad(q) => q.patch_size,
+            Surface::Box(b) => b.patch_size,
+            Surface::Obj(o) => o.patch_size,
+        }
+    }
     /// The sides flag.
     pub fn sides(&self) -> Sides {
         match self {
@@ -290,6 +298,10 @@ pub struct QuadSurface {
     /// One- or two-sided.
     #[serde(default)]
     pub sides: Sides,
+    /// This surface's own largest patch edge (m), in place of `discretisation.patch_size`: finer
+    /// where the light varies fast (a floor under a flame), coarser where it does not.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub patch_size: Option<f64>,
 }
 
 /// An axis-aligned box's faces.
@@ -314,6 +326,10 @@ pub struct BoxSurface {
     /// One- or two-sided.
     #[serde(default)]
     pub sides: Sides,
+    /// This surface's own largest patch edge (m), in place of `discretisation.patch_size`: finer
+    /// where the light varies fast (a floor under a flame), coarser where it does not.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub patch_size: Option<f64>,
 }
 
 /// A triangle mesh from a Wavefront OBJ file (read with tobj; polygons are triangulated).
@@ -333,6 +349,10 @@ pub struct ObjSurface {
     /// One- or two-sided.
     #[serde(default)]
     pub sides: Sides,
+    /// This surface's own largest patch edge (m), in place of `discretisation.patch_size`: finer
+    /// where the light varies fast (a floor under a flame), coarser where it does not.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub patch_size: Option<f64>,
 }
 
 /// A homogeneous axis-aligned box. Give either `kt` and `albedo`, or `ka` and `ks`.

@@ -139,6 +139,12 @@ pub(crate) fn validate(file: &Path, s: &Scene) -> Result<(), SceneError> {
             let known: Vec<&String> = s.materials.keys().collect();
             return Err(cx.err(format!("{at}.material"), format!("unknown material {:?}; the scene defines {known:?}", surf.material())));
         }
+        if let Some(h) = surf.patch_size() {
+            cx.finite(&format!("{at}.patch_size"), h)?;
+            if h <= 0.0 {
+                return Err(cx.err(format!("{at}.patch_size"), format!("must be positive, got {h} (leave it out for discretisation.patch_size)")));
+            }
+        }
         match surf {
             Surface::Quad(QuadSurface { origin, edge_u, edge_v, .. }) => {
                 cx.v3(&format!("{at}.origin"), origin)?;
