@@ -115,13 +115,12 @@ fn hierarchical_matches_dense_on_cornell_fog_at_0_04_m() {
     matches_dense(t.path(), &s, 0.01);
 }
 
-/// blender-fire's floor at the scene's 0.25 m patches, not its own 0.1 m. Under the flame, the
-/// hierarchy's patch-patch far blocks spread light that the smoke between them shadows in part
-/// by area within their parts (the admissibility's spread counts the clusters' own zones, not the
-/// medium between them): at 0.1 m the floor patches' radiosities are 1.8 % RMS from dense (their
-/// direct light from the ceiling 13 %, the rest 2.2 %), though the image is only 0.10 % block
-/// relMAE from the dense one (the hybrid render takes the direct light exactly, and the flame
-/// hides most of that floor). README, Hierarchical factors.
+/// blender-fire's floor at the scene's 0.25 m patches, not its own 0.1 m. At 512 rays the 0.1 m
+/// floor patches that the smoke column shadows from the light are noisy: dense itself is 1.2 %
+/// RMS (their direct light 15 %) from dense at 2048 rays, and hierarchical, with the same rays,
+/// 1.08 % from dense (1.83 % before the medium between two sets of patches counted in the
+/// admissibility), beyond this file's 1 % limit; the image is 0.10 % block relMAE from the dense
+/// one. README, Hierarchical factors.
 fn coarse_floor(v: &mut serde_json::Value) {
     for s in v["surfaces"].as_array_mut().unwrap() {
         s.as_object_mut().unwrap().remove("patch_size");
@@ -129,7 +128,7 @@ fn coarse_floor(v: &mut serde_json::Value) {
 }
 
 /// blender-fire at 0.1 m zones (the size dense was limited to before), 512 rays. Measured:
-/// patches 0.11 %, zones 0.27 % (band 0); image 0.073 % block relMAE; direct flux +0.14 %
+/// patches 0.10 %, zones 0.28 % (band 0); image 0.071 % block relMAE; direct flux +0.14 %
 /// (0.16 %, 0.43 % and 0.089 % with the floor a face of the room's box, before emitting zones got
 /// parts of their own).
 #[test]

@@ -22,7 +22,7 @@ use rayon::prelude::*;
 use std::ops::Range;
 use std::sync::atomic::{AtomicU64, Ordering};
 use zonal_core::hierarchy::{Incidence, MemberIndex, Members, Tree, NONE, SHARE_DEPTH};
-use zonal_core::{DVec3, Elements};
+use zonal_core::{DVec3, Elements, Ray, VACUUM};
 
 /// Sums are integers of `total weight / 2^52`, exact in f64 and in any order.
 pub const UNITS: f64 = 4503599627370496.0; // 2^52
@@ -235,8 +235,9 @@ fn diameter(a: &Node) -> f64 {
 /// capacity the block carries, bounded by `C_max / (pi r^2)` (transmittance at most 1), times the
 /// relative spread of the exchange over the block's pairs, about `2 D / r + Kt_max D` (distance
 /// and transmittance), at most `link_tolerance` (times [`EMITTING_ZONES_TOLERANCE`] where a side
-/// holds emitting zones).
-fn admissible(a: &Node, b: &Node, ratio: f64, tolerance: f64, eps: f64) -> bool {
+/// holds emitting zones). Between two sets of patches the medium between them adds its shadow's
+/// spread, `shadow(a, b)` ([`shadow_spread`]), asked only when the rest admits the block.
+fn admissible(a: &Node, b: &Node, ratio: f64, tolerance: f64, eps: f64, shadow: impl Fn(&Node, &Node) -> f64) -> bool {
     if a.class == Class::Mixed || b.class == Class::Mixed {
         return false;
     }
@@ -254,7 +255,45 @@ fn admissible(a: &Node, b: &Node, ratio: f64, tolerance: f64, eps: f64) -> bool 
     let fraction = a.capacity.max(b.capacity) / (std::f64::consts::PI * r * r);
     let spread = (2.0 * d / r + a.kt_max.max(b.kt_max) * d).min(1.0);
     let tolerance = if a.emitting_zones || b.emitting_zones { tolerance * EMITTING_ZONES_TOLERANCE } else { tolerance };
-    fraction * spread <= tolerance
+    if fraction * spread > tolerance {
+        return false;
+    }
+    let patches = |x: &Node| matches!(x.class, Class::Plane(..) | Class::Cone);
+    !(patches(a) && patches(b)) || fraction * (spread + shadow(a, b)).min(1.0) <= tolerance
+}
+
+/// How much the medium between two boxes shadows their pairs unevenly: the spread (largest less
+/// smallest) of the optical depth (largest Kt over the bands) along five segments between them,
+/// centre to centre and corner to corner (`lo` to `lo`, `hi` to `hi`, and the two mixed ones).
+/// A uniform fog gives about `Kt` times the spread of the lengths; a column of smoke that hides
+/// part of a floor from a light gives its own depth. (blender-fire with a 0.1 m floor: the floor
+/// patches under the flame were 1.8 % RMS from dense, their direct light 13 %, while the image
+/// was 0.10 % block relMAE from the dense one.)
+fn shadow_spread(e: &Elements, kt_max: &[f64], a: &Node, b: &Node) -> f64 {
+    let Some(g) = e.grid.as_ref() else { return 0.0 };
+    let p = e.patch_count();
+    let depth = |x: DVec3, y: DVec3| {
+        let d = y - x;
+        let len = d.length();
+        if !(len > 0.0) {
+            return 0.0;
+        }
+        let ray = Ray::new(x, d / len);
+        let mut tau = 0.0;
+        g.walk(&ray, 0.0, len, |z| {
+            let k = e.cell_zone[z.cell as usize];
+            if k != VACUUM {
+                tau += kt_max[p + k as usize] * (z.t1 - z.t0);
+            }
+            true
+        });
+        tau
+    };
+    let (ca, cb) = (0.5 * (a.lo + a.hi), 0.5 * (b.lo + b.hi));
+    let mixed = |x: &Node, f: [bool; 3]| DVec3::new(if f[0] { x.hi.x } else { x.lo.x }, if f[1] { x.hi.y } else { x.lo.y }, if f[2] { x.hi.z } else { x.lo.z });
+    let taus = [depth(ca, cb), depth(a.lo, b.lo), depth(a.hi, b.hi), depth(mixed(a, [true, false, true]), mixed(b, [false, true, false])), depth(mixed(a, [false, true, false]), mixed(b, [true, false, true]))];
+    let (lo, hi) = taus.iter().fold((f64::INFINITY, 0.0f64), |(l, h), &t| (l.min(t), h.max(t)));
+    hi - lo
 }
 
 /// The factor on `link_tolerance` for a block with emitting zones on a side. Such a block carries
@@ -308,7 +347,7 @@ pub fn build(e: &Elements, s: &Settings, max_blocks: usize) -> Result<Hierarchy,
         kt_max.push(kt);
     }
     let emits: Vec<bool> = (0..n).map(|i| if i < p { e.patch_emits(i) } else { e.zone_emits(i - p) }).collect();
-    let mut ctx = Ctx { e, center, lo, hi, capacity, kt_max, cone_cos: s.cluster_cone_deg.to_radians().cos(), emits, eps, nodes: Vec::with_capacity(2 * n - 1), depth: 0 };
+    let mut ctx = Ctx { e, center, lo, hi, capacity, kt_max: kt_max.clone(), cone_cos: s.cluster_cone_deg.to_radians().cos(), emits, eps, nodes: Vec::with_capacity(2 * n - 1), depth: 0 };
     let mut items: Vec<u32> = (0..n as u32).collect();
     ctx.node(&mut items, 0);
     let nodes = ctx.nodes;
@@ -335,7 +374,7 @@ pub fn build(e: &Elements, s: &Settings, max_blocks: usize) -> Result<Hierarchy,
         if leaf(a) && leaf(b) {
             blocks.push([a.min(b), a.max(b)]);
             near += 1;
-        } else if admissible(na, nb, s.link_ratio, s.link_tolerance, eps) {
+        } else if admissible(na, nb, s.link_ratio, s.link_tolerance, eps, |x, y| shadow_spread(e, &kt_max, x, y)) {
             blocks.push([a.min(b), a.max(b)]);
         } else if leaf(a) || (!leaf(b) && diameter(nb) > diameter(na)) {
             let [c0, c1] = nb.child;
@@ -1390,6 +1429,36 @@ mod tests {
         b.e.zone_emission.fill(0.0);
         let plain = build(&b.e, &s, usize::MAX).expect("hierarchy");
         assert!(far > 0 && h.blocks.len() > plain.blocks.len(), "{} blocks with the flame, {} without", h.blocks.len(), plain.blocks.len());
+    }
+
+    /// The shadow's spread between two flat boxes (a floor part and a ceiling part): `Kt` times the
+    /// lengths' spread in a uniform medium, about a column's own depth where a column hides the
+    /// centre line but not the corner lines, and 0 without a grid.
+    #[test]
+    fn shadow_spread_is_the_optical_depths_spread() {
+        let mut b = Builder::new(1);
+        b.closed_box(1.0, 4);
+        let g = ZoneGrid { origin: [0.0; 3], cell: [0.0625; 3], dims: [16, 16, 16] };
+        b.medium(g.clone(), &[1.5]);
+        let node = |lo: [f64; 3], hi: [f64; 3]| Node { child: [NONE, NONE], element: NONE, lo: DVec3::from(lo), hi: DVec3::from(hi), class: Class::Cone, capacity: 0.0, kt_max: 0.0, emitting_zones: false };
+        let (floor, ceiling) = (node([0.25, 0.01, 0.25], [0.75, 0.01, 0.75]), node([0.25, 0.99, 0.25], [0.75, 0.99, 0.75]));
+        let kt_of = |e: &Elements| -> Vec<f64> { (0..e.element_count()).map(|i| if i < e.patch_count() { 0.0 } else { e.kt(i - e.patch_count(), 0) }).collect() };
+        // Uniform: the centre and the lo-lo and hi-hi lines are 0.98 long, the mixed ones cross
+        // the boxes' diagonals: sqrt(0.5^2 + 0.98^2 + 0.5^2).
+        let want = 1.5 * ((0.5f64 * 0.5 + 0.98 * 0.98 + 0.5 * 0.5).sqrt() - 0.98);
+        let got = shadow_spread(&b.e, &kt_of(&b.e), &floor, &ceiling);
+        assert!((got - want).abs() <= 1e-9 * want, "{got} against {want}");
+        // A column of Kt 100 over cells 7 and 8 in x and z, all heights, the rest clear: the centre
+        // line runs 0.98 m in it, the corner lines at x, z = 0.25 or 0.75 miss it.
+        for k in 0..b.e.zone_count() {
+            let c = g.cell_center(b.e.zone_cell[k]);
+            let inside = (0.4375..0.5625).contains(&c[0]) && (0.4375..0.5625).contains(&c[2]);
+            b.e.zone_kt[k] = if inside { 100.0 } else { 0.0 };
+        }
+        let column = shadow_spread(&b.e, &kt_of(&b.e), &floor, &ceiling);
+        assert!((column - 98.0).abs() <= 1e-6, "{column}");
+        b.e.grid = None;
+        assert_eq!(shadow_spread(&b.e, &kt_of(&b.e), &floor, &ceiling), 0.0);
     }
 
     #[test]

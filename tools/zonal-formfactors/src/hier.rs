@@ -46,7 +46,7 @@ pub fn choose_by(exchange: ExchangeStorage, method: Method, dense: u64, budget: 
 
 fn hash(geometry_hash: &str, s: &Settings, rows: std::ops::Range<usize>) -> InputHash {
     // v2: emitting patches get clusters of their own (the tree changed).
-    let mut h = Hasher::new("zonal-formfactors hierarchical v3");
+    let mut h = Hasher::new("zonal-formfactors hierarchical v4");
     h.str(geometry_hash).u64(s.rays_per_element as u64).u64(s.seed).f64s(&[s.link_ratio, s.link_tolerance, s.cluster_cone_deg]);
     h.u64(rows.start as u64).u64(rows.end as u64);
     h.finish()
