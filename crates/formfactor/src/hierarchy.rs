@@ -1317,10 +1317,17 @@ mod tests {
 
     /// A closed unit box of 4 x 4 patches a side filled with 16^3 zones of one Kt (with the
     /// rounding noise voxelized media carry), and its hierarchy.
-    fn fog() -> (Elements, Settings, Hierarchy) {
+    /// A closed unit box of 4 x 4 patches a face, filled with a 16^3 grid of Kt 1.5.
+    fn medium_box() -> (Builder, ZoneGrid) {
         let mut b = Builder::new(1);
         b.closed_box(1.0, 4);
-        b.medium(ZoneGrid { origin: [0.0; 3], cell: [0.0625; 3], dims: [16, 16, 16] }, &[1.5]);
+        let g = ZoneGrid { origin: [0.0; 3], cell: [0.0625; 3], dims: [16, 16, 16] };
+        b.medium(g, &[1.5]);
+        (b, g)
+    }
+
+    fn fog() -> (Elements, Settings, Hierarchy) {
+        let (mut b, _) = medium_box();
         for (k, kt) in b.e.zone_kt.iter_mut().enumerate() {
             *kt *= 1.0 + 1e-15 * (k % 3) as f64;
         }
@@ -1407,10 +1414,7 @@ mod tests {
     /// is no one subtree), and the flame's blocks are refined further than the smoke's.
     #[test]
     fn emitting_zones_never_share_a_far_block_side() {
-        let mut b = Builder::new(1);
-        b.closed_box(1.0, 4);
-        let g = ZoneGrid { origin: [0.0; 3], cell: [0.0625; 3], dims: [16, 16, 16] };
-        b.medium(g.clone(), &[1.5]);
+        let (mut b, g) = medium_box();
         let p = b.e.patch_count();
         let mut flame = vec![false; b.e.element_count()];
         for k in 0..b.e.zone_count() {
@@ -1436,10 +1440,7 @@ mod tests {
     /// centre line but not the corner lines, and 0 without a grid.
     #[test]
     fn shadow_spread_is_the_optical_depths_spread() {
-        let mut b = Builder::new(1);
-        b.closed_box(1.0, 4);
-        let g = ZoneGrid { origin: [0.0; 3], cell: [0.0625; 3], dims: [16, 16, 16] };
-        b.medium(g.clone(), &[1.5]);
+        let (mut b, g) = medium_box();
         let node = |lo: [f64; 3], hi: [f64; 3]| Node { child: [NONE, NONE], element: NONE, lo: DVec3::from(lo), hi: DVec3::from(hi), class: Class::Cone, capacity: 0.0, kt_max: 0.0, emitting_zones: false };
         let (floor, ceiling) = (node([0.25, 0.01, 0.25], [0.75, 0.01, 0.75]), node([0.25, 0.99, 0.25], [0.75, 0.99, 0.75]));
         let kt_of = |e: &Elements| -> Vec<f64> { (0..e.element_count()).map(|i| if i < e.patch_count() { 0.0 } else { e.kt(i - e.patch_count(), 0) }).collect() };
