@@ -100,7 +100,7 @@ fn cornell_fog_matches_the_path_tracer() {
 /// scattered light flattened by the zone-corner means). Limits: block 1.3 % (the issue asked for
 /// 2 %; this keeps the gains); pixel: the reference's noise plus 2 %. (At 0.1 m zones the camera
 /// still sees the 0.05 m detail, but the solve's zone-averaged smoke and flame send too much
-/// light to the walls: block 4.1 %, 5.1 % before.)
+/// light to the walls: block 3.9 %; 4.1 % with a 0.25 m floor, 5.1 % before the zone means.)
 #[test]
 fn blender_fire_matches_the_path_tracer() {
     let d = tempdir("accuracy-fire");
