@@ -347,7 +347,7 @@ pub fn build(e: &Elements, s: &Settings, max_blocks: usize) -> Result<Hierarchy,
         kt_max.push(kt);
     }
     let emits: Vec<bool> = (0..n).map(|i| if i < p { e.patch_emits(i) } else { e.zone_emits(i - p) }).collect();
-    let mut ctx = Ctx { e, center, lo, hi, capacity, kt_max: kt_max.clone(), cone_cos: s.cluster_cone_deg.to_radians().cos(), emits, eps, nodes: Vec::with_capacity(2 * n - 1), depth: 0 };
+    let mut ctx = Ctx { e, center, lo, hi, capacity, kt_max, cone_cos: s.cluster_cone_deg.to_radians().cos(), emits, eps, nodes: Vec::with_capacity(2 * n - 1), depth: 0 };
     let mut items: Vec<u32> = (0..n as u32).collect();
     ctx.node(&mut items, 0);
     let nodes = ctx.nodes;
@@ -374,7 +374,7 @@ pub fn build(e: &Elements, s: &Settings, max_blocks: usize) -> Result<Hierarchy,
         if leaf(a) && leaf(b) {
             blocks.push([a.min(b), a.max(b)]);
             near += 1;
-        } else if admissible(na, nb, s.link_ratio, s.link_tolerance, eps, |x, y| shadow_spread(e, &kt_max, x, y)) {
+        } else if admissible(na, nb, s.link_ratio, s.link_tolerance, eps, |x, y| shadow_spread(e, &ctx.kt_max, x, y)) {
             blocks.push([a.min(b), a.max(b)]);
         } else if leaf(a) || (!leaf(b) && diameter(nb) > diameter(na)) {
             let [c0, c1] = nb.child;
@@ -1315,8 +1315,6 @@ mod tests {
     use crate::validation::Builder;
     use zonal_core::ZoneGrid;
 
-    /// A closed unit box of 4 x 4 patches a side filled with 16^3 zones of one Kt (with the
-    /// rounding noise voxelized media carry), and its hierarchy.
     /// A closed unit box of 4 x 4 patches a face, filled with a 16^3 grid of Kt 1.5.
     fn medium_box() -> (Builder, ZoneGrid) {
         let mut b = Builder::new(1);
@@ -1326,6 +1324,7 @@ mod tests {
         (b, g)
     }
 
+    /// [`medium_box`] with the rounding noise voxelized media carry in its Kt, and its hierarchy.
     fn fog() -> (Elements, Settings, Hierarchy) {
         let (mut b, _) = medium_box();
         for (k, kt) in b.e.zone_kt.iter_mut().enumerate() {
@@ -1359,9 +1358,6 @@ mod tests {
         (st_with.grid_steps, st_without.grid_steps)
     }
 
-    /// A light (4 emitting patches in the middle of the top face of a closed box of 8 x 8 patches
-    /// a side): no side of a far block mixes emitting and other patches, and the light is one
-    /// subtree of its own.
     /// The elements under node `a`.
     fn under(t: &Tree, a: u32) -> Vec<usize> {
         let (mut stack, mut out) = (vec![a], vec![]);
@@ -1396,6 +1392,9 @@ mod tests {
         far
     }
 
+    /// A light (4 emitting patches in the middle of the top face of a closed box of 8 x 8 patches
+    /// a side): no side of a far block mixes emitting and other patches, and the light is one
+    /// subtree of its own.
     #[test]
     fn emitting_patches_never_share_a_far_block_side() {
         let mut b = Builder::new(1);

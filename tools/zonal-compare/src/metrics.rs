@@ -372,27 +372,13 @@ pub fn compare(a: &Image, b: &Image, se: Option<&Image>, block: usize) -> Compar
 /// The signed relative error of every pixel, all bands together: `sum_c (a - b) / sum_c |b|`
 /// (row-major). Where the reference is zero it is 0 if the image is too, else `+-inf`.
 pub fn pixel_rel_error(a: &Image, b: &Image) -> Vec<f64> {
-    (0..b.width * b.height)
-        .map(|i| {
-            let (mut d, mut r) = (0.0f64, 0.0f64);
-            for c in 0..b.planes.len() {
-                d += a.planes[c][i] as f64 - b.planes[c][i] as f64;
-                r += (b.planes[c][i] as f64).abs();
-            }
-            if r > 0.0 {
-                d / r
-            } else if d == 0.0 {
-                0.0
-            } else {
-                d.signum() * f64::INFINITY
-            }
-        })
-        .collect()
+    block_rel_error(a, b, 1)
 }
 
 /// The signed relative error of every pixel's block of `size` pixels (as [`blocks`] cuts them),
 /// all bands together: `sum (a - b) / sum |b|` over the block (row-major, one value per pixel). It
-/// shows the error that the block relMAE measures, with the pixel noise averaged out.
+/// shows the error that the block relMAE measures, with the pixel noise averaged out. Where the
+/// block's reference is zero it is 0 if the image is too, else `+-inf`.
 pub fn block_rel_error(a: &Image, b: &Image, size: usize) -> Vec<f64> {
     let w = b.width;
     let mut out = vec![0.0; w * b.height];
@@ -655,7 +641,5 @@ mod tests {
         // Block 1: |b| = 1 + 2 + 4 + 5 = 12, a - b = +1; block 2: |b| = 3 + 6, a - b = -9.
         let e = block_rel_error(&a, &b, 2);
         assert_eq!(e, vec![1.0 / 12.0, 1.0 / 12.0, -1.0, 1.0 / 12.0, 1.0 / 12.0, -1.0]);
-        // Blocks of one pixel are the pixel errors.
-        assert_eq!(block_rel_error(&a, &b, 1), pixel_rel_error(&a, &b));
     }
 }
