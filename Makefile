@@ -5,7 +5,7 @@
 #
 #   make demo                         cornell-fog, everything, into out/cornell-fog/
 #   make SCENE=scenes/x.json [OUT=d]  any scene
-#   make voxelize|formfactors|solve|render SCENE=...
+#   make voxelize|formfactors|solve|bake|render SCENE=...   (bake: only read by the baked render)
 #   make render SCENE=... CAMERAS=path.json   another camera path from the existing solve
 #   make test | bench | stability | study SCENE=... | clean
 #   make FARM=slurm [SHARDS=8] [FRAMES_PER_TASK=10] [SBATCH_FLAGS='--partition=p --time=2:00:00']
@@ -54,11 +54,15 @@ ifneq ($(.SHELLSTATUS),0)
 $(error $(SCENE): zonal-inspect cannot read the scene's bands (see its message above))
 endif
 SCENE_FILES := $(shell $(INSPECT) --files $(SCENE))
+MODE        := $(shell $(INSPECT) --render-mode $(SCENE))
 endif
 
 ELEMENTS  := $(OUT)/elements.zel
 FACTORS   := $(OUT)/factors.zff
 SOLUTIONS := $(foreach b,$(BANDS),$(OUT)/solution-$(b).zsol)
+BAKE      := $(OUT)/bake.zbk
+# Only the baked render reads the bake; other modes leave the stage out.
+RENDER_BAKE := $(if $(filter baked,$(MODE)),$(BAKE))
 ifeq ($(CAMERAS),)
 RENDER_REPORT := $(OUT)/images/render.report.json
 CAMERA_FLAGS  :=
@@ -67,7 +71,7 @@ RENDER_REPORT := $(OUT)/images/$(basename $(notdir $(CAMERAS))).report.json
 CAMERA_FLAGS  := --cameras $(CAMERAS)
 endif
 
-.PHONY: all demo build voxelize formfactors solve render test bench stability study clean fuzz
+.PHONY: all demo build voxelize formfactors solve bake render test bench stability study clean fuzz
 
 all: render
 
@@ -85,6 +89,7 @@ endif
 voxelize: $(ELEMENTS)
 formfactors: $(FACTORS)
 solve: $(SOLUTIONS)
+bake: $(BAKE)
 render: $(RENDER_REPORT)
 
 $(ELEMENTS): $(SCENE) $(filter-out %.json,$(SCENE_FILES)) | build
@@ -100,7 +105,10 @@ endif
 $(OUT)/solution-%.zsol: $(FACTORS) $(ELEMENTS) $(SCENE) | build
 	$(BIN)/zonal-solve --scene $(SCENE) --elements $(ELEMENTS) --factors $(FACTORS) --band $* -o $@ $(STAGE_FLAGS)
 
-$(RENDER_REPORT): $(SOLUTIONS) $(ELEMENTS) $(SCENE) $(filter %.json,$(SCENE_FILES)) $(CAMERAS) | build
+$(BAKE): $(ELEMENTS) $(SCENE) | build
+	$(BIN)/zonal-bake --scene $(SCENE) --elements $(ELEMENTS) -o $@ $(STAGE_FLAGS)
+
+$(RENDER_REPORT): $(SOLUTIONS) $(RENDER_BAKE) $(ELEMENTS) $(SCENE) $(filter %.json,$(SCENE_FILES)) $(CAMERAS) | build
 ifeq ($(FARM),slurm)
 	exec tools/farm/slurm render $(BIN) $(SCENE) $(ELEMENTS) $(OUT) $(OUT)/images $@ $(FRAMES_PER_TASK) $(FARM_DIR) $(CAMERA_FLAGS) $(STAGE_FLAGS)
 else

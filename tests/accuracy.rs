@@ -91,6 +91,51 @@ fn cornell_fog_matches_the_path_tracer() {
     eprintln!("cornell-fog render noise: two seeds differ by {:.3} % block relMAE; the stderr image predicts {:.3} % for one", 100.0 * between, 100.0 * predicted);
     assert!(between > 0.0 && between / 2f64.sqrt() < 0.003, "{s}");
     assert!(predicted >= between / 2f64.sqrt(), "{s}");
+    baked_cornell_fog(dir);
+}
+
+/// The `baked` mode on cornell-fog's own solve (`docs/model.md` section 10): zonal-bake, then
+/// frames without random numbers. Measured: block 0.53 %, pixel 2.67 % (hybrid: 0.51 % / 2.97 %;
+/// the reference's noise 0.33 % / 2.5 %): the same limits as the hybrid frame. Two runs and two
+/// seeds give the same bytes; a bake made with other settings is refused.
+fn baked_cornell_fog(dir: &Path) {
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(root().join("scenes/cornell-fog.json")).unwrap()).unwrap();
+    v["camera_paths"] = serde_json::json!([]);
+    v["discretisation"]["render"] = serde_json::json!({"mode": "baked"});
+    std::fs::write(dir.join("baked.json"), v.to_string()).unwrap();
+    run_ok(dir, "zonal-bake", &["--scene", "baked.json", "--elements", "elements.zel", "-o", "bake.zbk", "--quiet"]);
+    let b = read_json(&dir.join("bake.zbk.report.json"));
+    eprintln!("cornell-fog bake: {} surface and {} medium nodes, {} cells refined, {:.2} s", b["surface_nodes"], b["medium_nodes"], b["refined_cells"], b["bake_seconds"].as_f64().unwrap());
+    assert_eq!(b["lights"], 16, "{b}");
+    assert!(b["refined_cells"].as_u64().unwrap() > 0, "the cells the light's plane cuts are refined: {b}");
+    let again = crate::util::run(dir, "zonal-bake", &["--scene", "baked.json", "--elements", "elements.zel", "-o", "bake.zbk"]);
+    assert!(String::from_utf8_lossy(&again.stderr).contains("up to date"), "{again:?}");
+    let render = |scene: &str, images: &str| crate::util::run(dir, "zonal-render", &["--scene", scene, "--elements", "elements.zel", "--solutions", ".", "--images", images, "--report", &format!("{images}/main.report.json"), "--cameras", "main.json", "--quiet", "--force"]);
+    assert!(render("baked.json", "baked").status.success());
+    let rep = read_json(&dir.join("baked/main.report.json"));
+    assert_eq!(rep["mode"], "baked");
+    assert!(!dir.join("baked/main/0000.stderr.exr").exists(), "a baked frame has no stochastic part");
+    let reference = root().join("tests/data/reference/cornell-fog/main/0000.exr");
+    let stderr = root().join("tests/data/reference/cornell-fog/main/0000.stderr.exr");
+    run_ok(dir, "zonal-compare", &["baked/main/0000.exr", reference.to_str().unwrap(), "--stderr", stderr.to_str().unwrap(), "--json", "baked.cmp.json", "--quiet"]);
+    let c = read_json(&dir.join("baked.cmp.json"));
+    eprintln!("cornell-fog baked: block relMAE {:.3} %, pixel relMAE {:.3} %", 100.0 * measure(&c, "block_rel_mae"), 100.0 * measure(&c, "pixel_rel_mae"));
+    assert!(measure(&c, "block_rel_mae") <= 0.01, "{c}");
+    assert!(measure(&c, "pixel_rel_mae") <= c["noise"]["pixel_rel_mae"].as_f64().unwrap() + 0.02, "{c}");
+    // Deterministic: another run, and another render seed, give the same bytes.
+    v["discretisation"]["render"] = serde_json::json!({"mode": "baked", "seed": 7});
+    std::fs::write(dir.join("baked-seed7.json"), v.to_string()).unwrap();
+    assert!(render("baked-seed7.json", "baked2").status.success());
+    let bytes = |p: &str| std::fs::read(dir.join(p)).unwrap();
+    assert!(bytes("baked/main/0000.exr") == bytes("baked2/main/0000.exr"), "two baked runs differ");
+    // A bake made with other settings is refused, with the stage to rerun.
+    v["discretisation"]["bake"] = serde_json::json!({"surface_samples": 16});
+    v["discretisation"]["render"] = serde_json::json!({"mode": "baked"});
+    std::fs::write(dir.join("baked-other.json"), v.to_string()).unwrap();
+    let out = render("baked-other.json", "baked3");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("bake.zbk") && err.contains("rerun zonal-bake"), "{err}");
 }
 
 /// Measured: block 1.11 %, pixel 3.6 % (reference noise 0.40 % / 3.1 %), zones at the cache's own

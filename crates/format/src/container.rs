@@ -44,11 +44,13 @@ pub enum Kind {
     Factors,
     /// Radiosities of one band, made by zonal-solve.
     Solution,
+    /// The direct light at nodes finer than the elements, made by zonal-bake.
+    Bake,
 }
 
 impl Kind {
     /// All kinds.
-    pub const ALL: [Kind; 3] = [Kind::Elements, Kind::Factors, Kind::Solution];
+    pub const ALL: [Kind; 4] = [Kind::Elements, Kind::Factors, Kind::Solution, Kind::Bake];
     /// The 8-byte tag in the header.
     pub fn tag(self) -> [u8; 8] {
         let mut t = [0u8; 8];
@@ -62,6 +64,7 @@ impl Kind {
             Kind::Elements => "ELEMENTS",
             Kind::Factors => "FACTORS",
             Kind::Solution => "SOLUTION",
+            Kind::Bake => "BAKE",
         }
     }
     /// The format version this build writes and reads.
@@ -70,6 +73,7 @@ impl Kind {
             Kind::Elements => 1,
             Kind::Factors => 1,
             Kind::Solution => 2,
+            Kind::Bake => 1,
         }
     }
     /// The stage that makes this kind (named in error messages).
@@ -78,6 +82,7 @@ impl Kind {
             Kind::Elements => "zonal-voxelize (make voxelize)",
             Kind::Factors => "zonal-formfactors (make formfactors)",
             Kind::Solution => "zonal-solve (make solve)",
+            Kind::Bake => "zonal-bake (make bake)",
         }
     }
     fn from_tag(t: &[u8]) -> Option<Kind> {

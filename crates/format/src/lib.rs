@@ -8,7 +8,7 @@
 //! - [`InputHash`] / [`Hasher`]: SHA-256 of the inputs and settings an artifact was made from; a
 //!   reader that is given the hash it expects refuses a stale file.
 //! - Typed artifacts on top of the container: [`elements`] (zonal-voxelize), [`factors`]
-//!   (zonal-formfactors), [`solution`] (zonal-solve).
+//!   (zonal-formfactors), [`solution`] (zonal-solve), [`bake`] (zonal-bake).
 //! - [`report`]: the JSON report written beside every artifact; [`reports`]: its typed fields, one
 //!   struct per stage, and their JSON Schemas (`schemas/reports/`).
 //! - [`atomic`]: write-to-temporary-then-rename, so no stage leaves a half-written artifact; an
@@ -23,6 +23,7 @@
 #![deny(missing_docs)]
 
 pub mod atomic;
+pub mod bake;
 pub mod container;
 pub mod current;
 pub mod elements;

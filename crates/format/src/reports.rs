@@ -544,6 +544,44 @@ pub struct ReferenceRadiosity {
 }
 
 // ---------------------------------------------------------------------------------------------
+// zonal-bake
+
+/// `bake.zbk.report.json` (zonal-bake; `schemas/bake.md`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct BakeReport {
+    /// The ELEMENTS file baked for.
+    pub elements: String,
+    /// Emitting patches (the lights baked).
+    pub lights: u64,
+    /// Patches with nodes (those that reflect in some band).
+    pub patches_baked: u64,
+    /// Surface nodes.
+    pub surface_nodes: u64,
+    /// Node cells per patch edge.
+    pub surface_subdivisions: u32,
+    /// Shadow rays per surface node.
+    pub surface_samples: u32,
+    /// Bake cells per zone edge (after the media's own voxel limit), when the scene has zones.
+    pub medium_subdivisions: Option<u32>,
+    /// Bake cells, when the scene has zones.
+    pub bake_cells: Option<u64>,
+    /// Medium nodes computed (grid corners in a zone, refinement tests, refined cells' nodes).
+    pub medium_nodes: u64,
+    /// Shadow rays per medium node.
+    pub medium_samples: u32,
+    /// Refined bake cells, and sub-cells per edge of each.
+    pub refined_cells: u64,
+    /// Sub-cells per edge of a refined cell.
+    pub refine: u32,
+    /// The refinement test's tolerance.
+    pub refine_tolerance: f64,
+    /// Time spent on the nodes (s).
+    pub bake_seconds: f64,
+    /// Size of the artifact's arrays (bytes).
+    pub bytes: u64,
+}
+
+// ---------------------------------------------------------------------------------------------
 // Schemas
 
 /// The JSON Schema of `StageReport<T>` with `title`, pretty-printed with a final newline.
@@ -564,6 +602,7 @@ pub fn schemas() -> Vec<(&'static str, String)> {
         ("formfactors.schema.json", schema_of::<FormFactorsReport>("zonal-formfactors report (factors.zff.report.json)")),
         ("formfactors-merge.schema.json", schema_of::<MergeReport>("zonal-formfactors merge report (factors.zff.report.json)")),
         ("solve.schema.json", schema_of::<SolveReport>("zonal-solve report (solution-<BAND>.zsol.report.json)")),
+        ("bake.schema.json", schema_of::<BakeReport>("zonal-bake report (bake.zbk.report.json)")),
         ("render.schema.json", schema_of::<RenderReport>("zonal-render report (--report, --part)")),
         ("reference.schema.json", schema_of::<ReferenceReport>("zonal-reference report (reference.report.json)")),
     ]

@@ -5,6 +5,7 @@ use std::path::Path;
 use zonal_format::testing::tiny_elements;
 use zonal_format::factors::{self, FactorsInfo};
 use zonal_format::solution::{self, SolutionInfo};
+use zonal_format::bake::{self, BakeInfo};
 use zonal_format::{elements, Artifact, Hasher, InputHash, Kind};
 
 /// Writes one artifact of `kind` made from inputs hashing to `h`.
@@ -20,6 +21,11 @@ fn write(kind: Kind, path: &Path, h: InputHash) {
             let info = SolutionInfo { band: "R".into(), band_index: 0, patches: 1, zones: 1, method: "cg".into() };
             solution::write(path, "test", h, &bands, &info, solution::SolutionData { radiosity: &[1.0, 2.0], incident: &[0.0; 2], incident_direct: &[0.0; 2] }).unwrap()
         }
+        Kind::Bake => {
+            let info = BakeInfo { patches: 1, surface_nodes: 4, grid: None, refine: 4, refined_cells: 0, medium_nodes: 0 };
+            let data = bake::BakeData { patch_subdivisions: &[1], patch_nodes: &[4], surface: &[1.0; 8], medium: &[], cell_refined: &[], refined: &[] };
+            bake::write(path, "test", h, &bands, &info, data).unwrap()
+        }
     }
 }
 
@@ -29,6 +35,7 @@ fn open(kind: Kind, path: &Path, h: &InputHash) -> Result<(), String> {
         Kind::Elements => elements::read(path, Some(h)).map(|_| ()),
         Kind::Factors => factors::Factors::open(path, Some(h)).map(|_| ()),
         Kind::Solution => solution::read(path, Some(h)).map(|_| ()),
+        Kind::Bake => bake::read(path, Some(h)).map(|_| ()),
     };
     r.map_err(|e| e.to_string())
 }

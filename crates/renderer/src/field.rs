@@ -96,12 +96,12 @@ impl Field {
         }
         let (patch_corner_b, grid_corner_b) = match mode {
             RenderMode::Flat => (vec![], vec![]),
-            RenderMode::Smooth | RenderMode::Hybrid => {
-                let hybrid = mode == RenderMode::Hybrid;
+            RenderMode::Smooth | RenderMode::Hybrid | RenderMode::Baked => {
+                let hybrid = matches!(mode, RenderMode::Hybrid | RenderMode::Baked);
                 (patch_corners(e, &patch_b, patch_weight.unwrap_or(&e.patch_area), hybrid), grid_corners(e, &zone_b, hybrid))
             }
         };
-        let zone_offset = if mode == RenderMode::Hybrid { zone_offsets(e, &zone_b, &grid_corner_b) } else { vec![] };
+        let zone_offset = if matches!(mode, RenderMode::Hybrid | RenderMode::Baked) { zone_offsets(e, &zone_b, &grid_corner_b) } else { vec![] };
         Ok(Field { bands: nb, mode, patch_b, patch_corner_b, grid: e.grid, cell_zone: e.cell_zone.clone(), zone_kt: e.zone_kt.clone(), zone_b, grid_corner_b, zone_offset })
     }
 
@@ -112,7 +112,7 @@ impl Field {
         let p = patch as usize;
         match self.mode {
             RenderMode::Flat => out.copy_from_slice(&self.patch_b[p * nb..(p + 1) * nb]),
-            RenderMode::Smooth | RenderMode::Hybrid => {
+            RenderMode::Smooth | RenderMode::Hybrid | RenderMode::Baked => {
                 out.fill(0.0);
                 for (c, &w) in weights.iter().enumerate() {
                     if w != 0.0 {

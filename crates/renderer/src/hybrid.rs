@@ -36,6 +36,7 @@
 //! points of the patch that do not meet a back face) corrects that: patch values enter the vertex
 //! means as `H^rest / o` with weight `A o`, so hidden patches no longer darken their neighbours.
 
+use crate::bake::{Bake, SourceCells, NO_SOURCE, REFINED_SOURCE};
 use crate::field::Field;
 use crate::integrate::linear_segment;
 use crate::RenderError;
@@ -247,6 +248,10 @@ pub struct Hybrid {
     pub medium_samples: u32,
     /// Self-intersection offset (m).
     pub eps: f64,
+    /// The baked direct light (`baked` mode): read instead of sampled.
+    pub bake: Option<Bake>,
+    /// The baked mode's scattering source per bake cell.
+    pub source: Option<SourceCells>,
 }
 
 impl Hybrid {
@@ -282,6 +287,8 @@ impl Hybrid {
             light_samples,
             medium_samples,
             eps: 1e-7 * size.max(f64::MIN_POSITIVE),
+            bake: None,
+            source: None,
         })
     }
 }
@@ -519,6 +526,105 @@ impl Hybrid {
             let surf: f64 = (0..k).map(|l| s.contrib[l * nb + b]).sum::<f64>() / k as f64;
             let med: f64 = (0..km).map(|l| s.contrib_medium[l * nb + b]).sum::<f64>() / km as f64;
             *o = (*o + surf + med) / PI;
+        }
+        hit
+    }
+}
+
+impl Hybrid {
+    /// Radiance along a camera ray into `out` (one per band, divided by pi) in `baked` mode: the
+    /// hybrid split with `E_d` and `H_d` read from the bake (bilinear on surfaces, trilinear in
+    /// the bake grid, linear along the ray inside a bake cell with eq. 33), no light samples.
+    /// Returns the camera ray's first surface hit.
+    pub fn radiance_baked(&self, tracer: &Tracer, ray: &Ray, out: &mut [f64], s: &mut HybridScratch) -> Option<zonal_trace::Hit> {
+        let bake = self.bake.as_ref().expect("baked mode has a bake");
+        let nb = out.len();
+        out.fill(0.0);
+        s.tau.fill(1.0);
+        let hit = tracer.closest_hit(ray, 0.0, f64::INFINITY);
+        let t_s = hit.map_or(f64::INFINITY, |h| h.t);
+        let rest = &self.rest;
+        if !self.medium.is_empty() {
+            let source = self.source.as_ref().expect("baked mode has its source table");
+            let (tau, ha, hb, hs) = (&mut s.tau, &mut s.ha, &mut s.hb, &mut s.hs);
+            // H^rest + H_d at a point of a refined bake cell.
+            let refined_at = |c: u32, p: DVec3, out: &mut [f64], tmp: &mut [f64]| {
+                let zg = rest.grid.as_ref().expect("a bake grid comes from the zone grid");
+                rest.zone_b_at(zg, bake.zone_cell(zg, c), p, out);
+                bake.medium_at(c, p, tmp);
+                for (o, t) in out.iter_mut().zip(tmp.iter()) {
+                    *o += t;
+                }
+            };
+            let add = |m: &zonal_media::fine::MediumSegment, d: f64, ha: &[f64], hb: &[f64], tau: &mut [f64], out: &mut [f64]| {
+                for b in 0..nb {
+                    let (kt, om) = (m.kt[b], m.albedo[b]);
+                    let (wa, wb, t) = linear_segment(kt * d);
+                    let em = (1.0 - om) * m.emission[b];
+                    out[b] += tau[b] * ((wa + wb) * em + om * (wa * ha[b] + wb * hb[b]));
+                    tau[b] *= t;
+                }
+            };
+            let g = bake.grid.as_ref();
+            self.medium.walk(ray, 0.0, t_s, |m| {
+                let Some(g) = g else {
+                    ha.fill(0.0);
+                    add(m, m.t1 - m.t0, ha, ha, tau, out);
+                    return tau.iter().any(|&t| t > 1e-12);
+                };
+                let mut last = m.t0;
+                let inv = DVec3::ONE / DVec3::from(g.cell);
+                g.walk(ray, m.t0, m.t1, |z| {
+                    if z.t0 > last {
+                        hb.fill(0.0);
+                        add(m, z.t0 - last, hb, hb, tau, out);
+                    }
+                    last = z.t1;
+                    match source.slot[z.cell as usize] {
+                        NO_SOURCE => {
+                            hb.fill(0.0);
+                            add(m, z.t1 - z.t0, hb, hb, tau, out);
+                        }
+                        REFINED_SOURCE => {
+                            // Piecewise linear over the refined cell's own nodes.
+                            let k = 2 * bake.refine;
+                            let dt = (z.t1 - z.t0) / k as f64;
+                            refined_at(z.cell, ray.at(z.t0), ha, hs);
+                            for q in 0..k {
+                                let t1 = if q + 1 == k { z.t1 } else { z.t0 + dt * (q + 1) as f64 };
+                                refined_at(z.cell, ray.at(t1), hb, hs);
+                                add(m, t1 - (z.t0 + dt * q as f64), ha, hb, tau, out);
+                                ha.copy_from_slice(hb);
+                            }
+                        }
+                        slot => {
+                            let lo = g.cell_min(z.cell);
+                            let f = |t: f64| ((ray.at(t) - lo) * inv).clamp(DVec3::ZERO, DVec3::ONE);
+                            source.at(slot, f(z.t0), ha);
+                            source.at(slot, f(z.t1), hb);
+                            add(m, z.t1 - z.t0, ha, hb, tau, out);
+                        }
+                    }
+                    tau.iter().any(|&t| t > 1e-12)
+                });
+                if m.t1 > last {
+                    hb.fill(0.0);
+                    add(m, m.t1 - last, hb, hb, tau, out);
+                }
+                tau.iter().any(|&t| t > 1e-12)
+            });
+        }
+        if let Some(h) = hit.filter(|h| h.front) {
+            let p = h.patch as usize;
+            rest.surface_b(h.patch, &h.weights, &mut s.hs);
+            bake.surface_at(h.patch, &h.weights, &mut s.od);
+            for b in 0..nb {
+                let rho = self.reflectance[p * nb + b];
+                out[b] += s.tau[b] * (self.emission[p * nb + b] + rho * (s.hs[b] + s.od[b]));
+            }
+        }
+        for o in out.iter_mut() {
+            *o /= PI;
         }
         hit
     }

@@ -24,6 +24,7 @@
 //! by the solve and the interpolation mode.
 #![deny(missing_docs)]
 
+pub mod bake;
 pub mod camera;
 pub mod field;
 pub mod hybrid;

@@ -13,6 +13,7 @@
 //! hit is a back face, a coincident front face found at the same distance is taken instead.
 
 use crate::camera::PinholeCamera;
+use crate::bake::Bake;
 use crate::field::Field;
 use crate::integrate::{flat_segment, linear_segment};
 use crate::hybrid::{Hybrid, HybridScratch};
@@ -142,7 +143,7 @@ impl Renderer {
         if sampling.samples_per_axis == 0 || sampling.light_samples == 0 || sampling.medium_samples == 0 {
             return Err(RenderError::Input("samples_per_axis, light_samples and medium_samples must be at least 1".into()));
         }
-        if mode == RenderMode::Hybrid {
+        if matches!(mode, RenderMode::Hybrid | RenderMode::Baked) {
             return Err(RenderError::Input("the hybrid mode needs the incident flux densities: use Renderer::hybrid".into()));
         }
         let field = Field::new(e, radiosity, mode)?;
@@ -159,6 +160,19 @@ impl Renderer {
         let tracer = Tracer::new(e);
         let hybrid = Hybrid::new(e, &tracer, rest, medium, sampling.light_samples, sampling.medium_samples)?;
         Ok(Renderer { tracer, field, hybrid: Some(hybrid), sampling, patch_surface: e.patch_surface.clone() })
+    }
+
+    /// Prepares the `baked` mode: [`Renderer::hybrid`]'s inputs and the bake of the same elements.
+    pub fn baked(e: &Elements, radiosity: &[Vec<f64>], rest: &[Vec<f64>], medium: FineMedium, sampling: Sampling, bake: Bake) -> Result<Renderer, RenderError> {
+        let nb = e.band_count();
+        if bake.bands != nb || bake.patch_subdivisions.len() != e.patch_count() || bake.grid.is_some() != e.grid.is_some() {
+            return Err(RenderError::Input(format!("the bake has {} bands and {} patches, the elements {nb} and {}: rerun zonal-bake", bake.bands, bake.patch_subdivisions.len(), e.patch_count())));
+        }
+        let mut r = Self::hybrid(e, radiosity, rest, medium, Sampling { light_samples: 1, medium_samples: 1, ..sampling })?;
+        let h = r.hybrid.as_mut().expect("hybrid");
+        h.source = Some(crate::bake::SourceCells::new(&bake, &h.rest));
+        h.bake = Some(bake);
+        Ok(r)
     }
 
     /// Number of bands.
@@ -233,7 +247,7 @@ impl Renderer {
                             s.tau[b] *= t;
                         }
                     }
-                    RenderMode::Smooth | RenderMode::Hybrid => {
+                    RenderMode::Smooth | RenderMode::Hybrid | RenderMode::Baked => {
                         // B at the segment's entry and exit (trilinear in the cell), linear
                         // between them: eq. 33 in closed form.
                         if carried == seg.t0 {
@@ -324,7 +338,7 @@ impl Renderer {
         }
         let camera_rays = (w * h) as u64 * (n * n) as u64 + edge_pixels * (m * m) as u64;
         let frame = Frame { width: cam.width, height: cam.height, bands: nb, pixels };
-        let stderr = self.hybrid.as_ref().map(|_| Frame { width: cam.width, height: cam.height, bands: nb, pixels: errs });
+        let stderr = self.hybrid.as_ref().filter(|h| h.bake.is_none()).map(|_| Frame { width: cam.width, height: cam.height, bands: nb, pixels: errs });
         Ok(Rendered { frame, stderr, camera_rays, edge_pixels })
     }
 
@@ -340,7 +354,9 @@ impl Renderer {
         let stride = k.max(km) as u32;
         let pix = (j * cam.width as usize + i) as u64;
         let smp = RowSampler::new(0x7a6f_6e61_6c00 ^ self.sampling.seed.wrapping_mul(0x9e37_79b9_7f4a_7c15), pix);
-        let edge_smp = jitter.then(|| RowSampler::new(0x6564_6765 ^ self.sampling.seed, pix));
+        // The baked mode has no seed: its edge pixels' positions are fixed.
+        let baked = self.hybrid.as_ref().is_some_and(|h| h.bake.is_some());
+        let edge_smp = jitter.then(|| RowSampler::new(0x6564_6765 ^ if baked { 0 } else { self.sampling.seed }, pix));
         ps.pixel.fill(0.0);
         ps.var.fill(0.0);
         let (mut first, mut mixed) = (None, false);
@@ -353,6 +369,7 @@ impl Renderer {
                 };
                 let ray = cam.ray(u, v);
                 let id = match (&self.hybrid, ps.hybrid.as_mut()) {
+                    (Some(hy), Some(hs)) if hy.bake.is_some() => self.seen_id(hy.radiance_baked(&self.tracer, &ray, &mut ps.sample, hs)),
                     (Some(hy), Some(hs)) => {
                         let hit = hy.radiance(&self.tracer, &ray, &smp, q * stride, &mut ps.sample, hs);
                         add_variance(&hs.contrib, k, nb, &mut ps.var);
@@ -540,7 +557,7 @@ mod tests {
                 RenderMode::Smooth => assert_eq!(off, 0, "asymmetric pixels"),
                 // Flat shading jumps at patch edges, and the rational geometry puts a few sample
                 // rays exactly on one (e.g. x = 1/6 on the ceiling), where either patch may win.
-                RenderMode::Flat | RenderMode::Hybrid => assert!(off <= 31 * 48 / 50, "{off} asymmetric pixels"),
+                RenderMode::Flat | RenderMode::Hybrid | RenderMode::Baked => assert!(off <= 31 * 48 / 50, "{off} asymmetric pixels"),
             }
             assert!(worst <= 1e-6);
         }

@@ -40,6 +40,9 @@ pub struct RenderArgs {
     /// Render only this camera path file (instead of the scene's cameras and camera paths).
     #[arg(long)]
     pub cameras: Option<PathBuf>,
+    /// The BAKE artifact (zonal-bake) of the `baked` mode [default: SOLUTIONS/bake.zbk].
+    #[arg(long)]
+    pub bake: Option<PathBuf>,
     /// Root of the image folders: IMAGES/<view>/NNNN.exr and .png.
     #[arg(long)]
     pub images: PathBuf,
@@ -140,6 +143,8 @@ struct Inputs {
     elements_hash: InputHash,
     solution_hashes: Vec<InputHash>,
     solution_files: Vec<PathBuf>,
+    /// The `baked` mode's bake, checked against the elements and `discretisation.bake`.
+    bake: Option<(crate::bake::Bake, InputHash)>,
 }
 
 fn read_inputs(scene: &LoadedScene, args: &RenderArgs) -> Result<Inputs, RenderError> {
@@ -190,7 +195,26 @@ fn read_inputs(scene: &LoadedScene, args: &RenderArgs) -> Result<Inputs, RenderE
         rest.push(s.incident.iter().zip(&s.incident_direct).map(|(h, d)| (h - d).max(0.0)).collect());
         radiosity.push(s.radiosity);
     }
-    Ok(Inputs { elements_hash: ef.artifact.input_hash(), elements: ef.elements, radiosity, rest, solution_hashes, solution_files })
+    let elements_hash = ef.artifact.input_hash();
+    let bake = if scene.scene.discretisation.render.mode == RenderMode::Baked {
+        let path = args.bake.clone().unwrap_or_else(|| args.solutions.join("bake.zbk"));
+        let rerun = format!("rerun zonal-bake --scene {} --elements {} -o {} (make bake)", scene.path.display(), args.elements.display(), path.display());
+        if !path.exists() {
+            return Err(RenderError::Input(format!("{}: no bake, and the scene's render mode is \"baked\": {rerun}", path.display())));
+        }
+        let want = crate::bake::bake_hash(&elements_hash, &scene.scene.discretisation.bake);
+        let f = zonal_format::bake::read(&path, None)?;
+        if f.artifact.input_hash() != want {
+            return Err(RenderError::Input(format!("{}: the bake was made from other elements or other discretisation.bake settings: {rerun}", path.display())));
+        }
+        if f.info.patches != np || f.artifact.meta().bands != bands {
+            return Err(RenderError::Input(format!("{}: the bake has {} patches and bands {:?}, the elements {np} and {bands:?}: {rerun}", path.display(), f.info.patches, f.artifact.meta().bands)));
+        }
+        Some((crate::bake::Bake::from(f), want))
+    } else {
+        None
+    };
+    Ok(Inputs { elements_hash, elements: ef.elements, radiosity, rest, solution_hashes, solution_files, bake })
 }
 
 /// The hash of everything every frame depends on except its camera.
@@ -199,6 +223,9 @@ fn run_hash(inputs: &Inputs, scene: &LoadedScene) -> InputHash {
     // v2: the hybrid zone field keeps each zone's mean (images of media scenes changed).
     let mut h = Hasher::new("zonal-render run v2");
     h.hash(&inputs.elements_hash);
+    if let Some((_, b)) = &inputs.bake {
+        h.hash(b);
+    }
     for s in &inputs.solution_hashes {
         h.hash(s);
     }
@@ -304,7 +331,10 @@ pub fn run_stage(args: &RenderArgs) -> Result<RenderSummary, RenderError> {
     // Everything frame-independent, once: the BVH and the corner radiosities.
     let setup = Instant::now();
     let sampling = Sampling::from(&settings);
-    let renderer = if hybrid {
+    let renderer = if let Some((bake, _)) = inputs.bake.clone() {
+        let medium = FineMedium::from_scene(&scene).map_err(|e| RenderError::Input(format!("{e}")))?;
+        Renderer::baked(&inputs.elements, &inputs.radiosity, &inputs.rest, medium, sampling, bake)?
+    } else if hybrid {
         let medium = FineMedium::from_scene(&scene).map_err(|e| RenderError::Input(format!("{e}")))?;
         Renderer::hybrid(&inputs.elements, &inputs.radiosity, &inputs.rest, medium, sampling)?
     } else {
@@ -390,7 +420,7 @@ fn write_report(ctx: &parts::Context, path: &Path, range: Option<std::ops::Range
         light_samples: hybrid.then_some(settings.light_samples),
         medium_samples: hybrid.then_some(settings.medium_samples),
         edge_pixels: t.edge_pixels,
-        medium: if hybrid { "scene (own resolution)" } else { "zones" }.to_string(),
+        medium: if hybrid || settings.mode == RenderMode::Baked { "scene (own resolution)" } else { "zones" }.to_string(),
         noise: t.noise.clone(),
         png_exposure: settings.png_exposure,
         png_channels: mapping.describe(&inputs.elements.bands),

@@ -506,6 +506,72 @@ pub struct Discretisation {
     /// Render settings.
     #[serde(default)]
     pub render: RenderSettings,
+    /// Bake settings (zonal-bake; the `baked` render mode reads the bake).
+    #[serde(default)]
+    pub bake: BakeSettings,
+}
+
+/// How finely and with how many shadow rays zonal-bake computes the direct light from emitting
+/// patches (`docs/model.md` section 10).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct BakeSettings {
+    /// Node cells per patch edge (an `n x n` grid of nodes on each patch).
+    #[serde(default = "default_surface_subdivisions")]
+    pub surface_subdivisions: u32,
+    /// Shadow rays per surface node (they estimate only the visible, transmitted fraction of the
+    /// closed-form unoccluded light).
+    #[serde(default = "default_surface_samples")]
+    pub surface_samples: u32,
+    /// Bake cells per zone edge (never finer than the media's own voxels).
+    #[serde(default = "default_medium_subdivisions")]
+    pub medium_subdivisions: u32,
+    /// Shadow rays per medium node.
+    #[serde(default = "default_medium_bake_samples")]
+    pub medium_samples: u32,
+    /// Sub-cells per edge of a bake cell whose centre its corners miss (1: no refinement).
+    #[serde(default = "default_refine")]
+    pub refine: u32,
+    /// A bake cell is refined when the light at its centre differs from the mean of its corners by
+    /// more than this fraction.
+    #[serde(default = "default_refine_tolerance")]
+    pub refine_tolerance: f64,
+    /// The seed of the node samples.
+    #[serde(default)]
+    pub seed: u64,
+}
+
+fn default_surface_subdivisions() -> u32 {
+    4
+}
+fn default_surface_samples() -> u32 {
+    64
+}
+fn default_medium_subdivisions() -> u32 {
+    2
+}
+fn default_medium_bake_samples() -> u32 {
+    32
+}
+fn default_refine() -> u32 {
+    4
+}
+fn default_refine_tolerance() -> f64 {
+    0.05
+}
+
+impl Default for BakeSettings {
+    fn default() -> Self {
+        BakeSettings {
+            surface_subdivisions: default_surface_subdivisions(),
+            surface_samples: default_surface_samples(),
+            medium_subdivisions: default_medium_subdivisions(),
+            medium_samples: default_medium_bake_samples(),
+            refine: default_refine(),
+            refine_tolerance: default_refine_tolerance(),
+            seed: 0,
+        }
+    }
 }
 
 fn default_patch_size() -> f64 {
@@ -593,6 +659,7 @@ impl Default for Discretisation {
             formfactors: Default::default(),
             solve: Default::default(),
             render: Default::default(),
+            bake: Default::default(),
         }
     }
 }
@@ -827,6 +894,9 @@ pub enum RenderMode {
     /// that reflected or scattered at least once) interpolated as in `smooth` (default).
     #[default]
     Hybrid,
+    /// The hybrid split with the direct light read from the bake (`zonal-bake`): no shadow rays
+    /// and no random numbers per pixel, so a frame is the same on every run.
+    Baked,
 }
 
 /// Render settings.

@@ -238,6 +238,15 @@ pub(crate) fn validate(file: &Path, s: &Scene) -> Result<(), SceneError> {
     if d.render.samples_per_axis > 64 || d.render.edge_samples_per_axis > 64 {
         return Err(cx.err("discretisation.render.samples_per_axis", "samples_per_axis and edge_samples_per_axis must be at most 64 (4096 samples per pixel)"));
     }
+    let k = &d.bake;
+    for (field, v, hi) in [("surface_subdivisions", k.surface_subdivisions, 64), ("surface_samples", k.surface_samples, 65536), ("medium_subdivisions", k.medium_subdivisions, 16), ("medium_samples", k.medium_samples, 65536), ("refine", k.refine, 16)] {
+        if v == 0 || v > hi {
+            return Err(cx.err(&format!("discretisation.bake.{field}"), &format!("must be in 1..={hi}, got {v}")));
+        }
+    }
+    if !(k.refine_tolerance.is_finite() && k.refine_tolerance > 0.0) {
+        return Err(cx.err("discretisation.bake.refine_tolerance", "must be positive (a fraction, e.g. 0.05)"));
+    }
     if d.render.light_samples == 0 || d.render.light_samples > 1024 {
         return Err(cx.err("discretisation.render.light_samples", "must be in 1..=1024"));
     }

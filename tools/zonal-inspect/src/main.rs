@@ -10,7 +10,7 @@ use zonal_format::Artifact;
 #[derive(Parser)]
 #[command(name = "zonal-inspect", version, about)]
 struct Args {
-    /// An artifact (ELEMENTS, FACTORS, SOLUTION), a stage report (.report.json) or a scene file (.json).
+    /// An artifact (ELEMENTS, FACTORS, SOLUTION, BAKE), a stage report (.report.json) or a scene file (.json).
     file: Option<PathBuf>,
     /// Print as JSON (artifacts: the header and metadata).
     #[arg(long)]
@@ -25,6 +25,10 @@ struct Args {
     /// the scene's folder, space-separated (for the Makefile's dependencies).
     #[arg(long, conflicts_with_all = ["json", "verify"])]
     files: bool,
+    /// With a scene FILE: print its render mode (`flat`, `smooth`, `hybrid`, `baked`; for the
+    /// Makefile, which bakes only for `baked`).
+    #[arg(long, conflicts_with_all = ["json", "verify", "files", "bands"])]
+    render_mode: bool,
     /// Print the scene format's JSON Schema and exit.
     #[arg(long, conflicts_with = "file")]
     scene_schema: bool,
@@ -71,6 +75,11 @@ fn run() -> anyhow::Result<()> {
                 }
             }
         }
+        return Ok(());
+    }
+    if args.render_mode {
+        let s = zonal_scene::LoadedScene::load(&file)?;
+        println!("{}", serde_json::to_value(s.scene.discretisation.render.mode).context("the mode")?.as_str().unwrap_or_default());
         return Ok(());
     }
     if args.bands || args.files {
