@@ -28,11 +28,12 @@
 //! the bake is the closed form, whatever the sample count; shadow rays only spend their noise where
 //! something hides or dims the light.
 
+use crate::field::trilinear_in;
 use crate::hybrid::{solid_angle, Lights};
 use rayon::prelude::*;
 use std::f64::consts::PI;
 use zonal_core::sampling::mix64;
-use zonal_core::{DVec3, Elements, Ray, ZoneGrid, VACUUM};
+use zonal_core::{DVec3, Elements, ZoneGrid, VACUUM};
 use zonal_formfactor::sampling::RowSampler;
 use zonal_media::fine::FineMedium;
 use zonal_trace::Tracer;
@@ -273,30 +274,6 @@ struct Baker<'a> {
 }
 
 impl Baker<'_> {
-    /// Transmittance from `x` to `y` per band into `out`; false when a patch (other than `skip`
-    /// and the light) blocks it.
-    fn shadow(&self, x: DVec3, y: DVec3, skip: u32, out: &mut [f64]) -> bool {
-        let d = y - x;
-        let r = d.length();
-        if !(r > 0.0) {
-            return false;
-        }
-        let ray = Ray::new(x, d / r);
-        let t_max = r * (1.0 - 1e-7) - self.eps;
-        if self.tracer.occluded_skip(&ray, self.eps, t_max, skip) {
-            return false;
-        }
-        if self.medium.is_empty() {
-            out.fill(1.0);
-        } else {
-            self.medium.optical_depth(&ray, 0.0, r, out);
-            for v in out.iter_mut() {
-                *v = (-*v).exp();
-            }
-        }
-        true
-    }
-
     /// The direct flux density at a node into `out`: `E_d` at a surface point `x` of patch `skip`
     /// with normal `n`, or `H_d` at a medium point (`n = None`, `skip = u32::MAX`).
     fn node(&self, x: DVec3, n: Option<DVec3>, skip: u32, samples: u32, nl: &mut NodeLights, s: &mut NodeScratch, out: &mut [f64]) {
@@ -323,7 +300,7 @@ impl Baker<'_> {
                 }
                 None => w / (4.0 * PI * p),
             };
-            let visible = self.shadow(xo, y, skip, &mut s.tau);
+            let visible = crate::hybrid::shadow(self.tracer, self.medium, self.eps, xo, y, skip, &mut s.tau);
             let e = &self.lights.emission[j * nb..(j + 1) * nb];
             for b in 0..nb {
                 let f = e[b] * g;
@@ -648,27 +625,6 @@ impl Bake {
         let c = g.coords(cell);
         let s = self.medium_subdivisions;
         zones.linear(c[0] / s, c[1] / s, c[2] / s)
-    }
-}
-
-/// Trilinear interpolation at fraction `f` of the cell whose first corner is node `base` of a
-/// node grid `cx` by `cy` by any (x fastest, band-fastest values) into `out`.
-#[inline]
-fn trilinear_in(values: &[f32], cx: usize, cy: usize, base: usize, f: DVec3, out: &mut [f64]) {
-    let nb = out.len();
-    out.fill(0.0);
-    for dz in 0..2 {
-        let wz = if dz == 1 { f.z } else { 1.0 - f.z };
-        for dy in 0..2 {
-            let wy = if dy == 1 { f.y } else { 1.0 - f.y };
-            for dx in 0..2 {
-                let w = wz * wy * if dx == 1 { f.x } else { 1.0 - f.x };
-                let i = (base + dx + cx * (dy + cy * dz)) * nb;
-                for (o, &v) in out.iter_mut().zip(&values[i..i + nb]) {
-                    *o += w * v as f64;
-                }
-            }
-        }
     }
 }
 

@@ -148,11 +148,17 @@ impl Field {
 /// grid cell `cell` into `out` (one value per band).
 #[inline]
 fn trilinear(grid: &ZoneGrid, corner_b: &[f64], cell: u32, p: DVec3, out: &mut [f64]) {
-    let nb = out.len();
     let c = grid.coords(cell);
     let f = ((p - grid.cell_min(cell)) / DVec3::from(grid.cell)).clamp(DVec3::ZERO, DVec3::ONE);
     let (cx, cy) = (grid.dims[0] as usize + 1, grid.dims[1] as usize + 1);
-    let base = c[0] as usize + cx * (c[1] as usize + cy * c[2] as usize);
+    trilinear_in(corner_b, cx, cy, c[0] as usize + cx * (c[1] as usize + cy * c[2] as usize), f, out);
+}
+
+/// Trilinear interpolation at fraction `f` of the cell whose first corner is node `base` of a node
+/// grid `cx` by `cy` by any (x fastest; values band-fastest) into `out`.
+#[inline]
+pub(crate) fn trilinear_in<T: Copy + Into<f64>>(values: &[T], cx: usize, cy: usize, base: usize, f: DVec3, out: &mut [f64]) {
+    let nb = out.len();
     out.fill(0.0);
     for dz in 0..2 {
         let wz = if dz == 1 { f.z } else { 1.0 - f.z };
@@ -161,8 +167,8 @@ fn trilinear(grid: &ZoneGrid, corner_b: &[f64], cell: u32, p: DVec3, out: &mut [
             for dx in 0..2 {
                 let w = wz * wy * if dx == 1 { f.x } else { 1.0 - f.x };
                 let i = (base + dx + cx * (dy + cy * dz)) * nb;
-                for (o, &v) in out.iter_mut().zip(&corner_b[i..i + nb]) {
-                    *o += w * v;
+                for (o, &v) in out.iter_mut().zip(&values[i..i + nb]) {
+                    *o += w * v.into();
                 }
             }
         }

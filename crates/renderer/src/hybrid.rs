@@ -226,6 +226,31 @@ pub fn openness(e: &Elements, tracer: &Tracer) -> Vec<f64> {
         .collect()
 }
 
+/// Transmittance per band from `x` to the light point `y` through `medium` into `out`; false when
+/// an opaque patch other than `skip` blocks the segment (the light itself ends it, `eps` short).
+#[inline]
+pub(crate) fn shadow(tracer: &Tracer, medium: &FineMedium, eps: f64, x: DVec3, y: DVec3, skip: u32, out: &mut [f64]) -> bool {
+    let d = y - x;
+    let r = d.length();
+    if !(r > 0.0) {
+        return false;
+    }
+    let ray = Ray::new(x, d / r);
+    let t_max = r * (1.0 - 1e-7) - eps;
+    if tracer.occluded_skip(&ray, eps, t_max, skip) {
+        return false;
+    }
+    if medium.is_empty() {
+        out.fill(1.0);
+    } else {
+        medium.optical_depth(&ray, 0.0, r, out);
+        for v in out.iter_mut() {
+            *v = (-*v).exp();
+        }
+    }
+    true
+}
+
 /// Everything the hybrid mode needs besides the BVH.
 pub struct Hybrid {
     /// The emitters.
@@ -332,29 +357,11 @@ impl HybridScratch {
 }
 
 impl Hybrid {
-    /// Transmittance per band from `x` to the light point `y` on light `j` into `out`; false when
-    /// an opaque patch (other than the light, and other than `skip`) blocks the segment.
+    /// Transmittance per band from `x` to the light point `y` into `out`; false when an opaque
+    /// patch (other than the light, and other than `skip`) blocks the segment.
     #[inline]
     fn shadow(&self, tracer: &Tracer, x: DVec3, y: DVec3, skip: u32, out: &mut [f64]) -> bool {
-        let d = y - x;
-        let r = d.length();
-        if !(r > 0.0) {
-            return false;
-        }
-        let ray = Ray::new(x, d / r);
-        let t_max = r * (1.0 - 1e-7) - self.eps;
-        if tracer.occluded_skip(&ray, self.eps, t_max, skip) {
-            return false;
-        }
-        if self.medium.is_empty() {
-            out.fill(1.0);
-        } else {
-            self.medium.optical_depth(&ray, 0.0, r, out);
-            for v in out.iter_mut() {
-                *v = (-*v).exp();
-            }
-        }
-        true
+        shadow(tracer, &self.medium, self.eps, x, y, skip, out)
     }
 
     /// Radiance along a camera ray into `out` (one per band, divided by pi), using sample indices
