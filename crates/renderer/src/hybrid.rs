@@ -564,9 +564,12 @@ impl Hybrid {
                 }
             };
             let add = |m: &zonal_media::fine::MediumSegment, d: f64, ha: &[f64], hb: &[f64], tau: &mut [f64], out: &mut [f64]| {
+                // A grey piece (one Kt in every band) needs one exponential.
+                let grey = m.kt.iter().all(|&k| k == m.kt[0]);
+                let first = linear_segment(m.kt[0] * d);
                 for b in 0..nb {
                     let (kt, om) = (m.kt[b], m.albedo[b]);
-                    let (wa, wb, t) = linear_segment(kt * d);
+                    let (wa, wb, t) = if grey { first } else { linear_segment(kt * d) };
                     let em = (1.0 - om) * m.emission[b];
                     out[b] += tau[b] * ((wa + wb) * em + om * (wa * ha[b] + wb * hb[b]));
                     tau[b] *= t;
