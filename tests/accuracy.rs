@@ -95,9 +95,10 @@ fn cornell_fog_matches_the_path_tracer() {
 }
 
 /// The `baked` mode on cornell-fog's own solve (`docs/model.md` section 10): zonal-bake, then
-/// frames without random numbers. Measured: block 0.53 %, pixel 2.67 % (hybrid: 0.51 % / 2.97 %;
-/// the reference's noise 0.33 % / 2.5 %): the same limits as the hybrid frame. Two runs and two
-/// seeds give the same bytes; a bake made with other settings is refused.
+/// frames without random numbers. Measured: block 0.44 %, pixel 2.65 % (hybrid: 0.51 % / 2.97 %;
+/// the reference's noise 0.33 % / 2.5 %; 1.25 % with no refined cells, where the light's own plane
+/// cuts the bake cells): the same limits as the hybrid frame. Two runs and two seeds give the same
+/// bytes; a bake made with other settings is refused.
 fn baked_cornell_fog(dir: &Path) {
     let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(root().join("scenes/cornell-fog.json")).unwrap()).unwrap();
     v["camera_paths"] = serde_json::json!([]);

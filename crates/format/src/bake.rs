@@ -29,7 +29,7 @@ pub struct BakeInfo {
     pub surface_nodes: u64,
     /// The bake grid, when the scene has zones.
     pub grid: Option<BakeGrid>,
-    /// Sub-cells per edge of a refined bake cell.
+    /// The largest number of sub-cells per edge of a refined bake cell.
     pub refine: u32,
     /// Refined bake cells.
     pub refined_cells: u64,
@@ -50,7 +50,9 @@ pub struct BakeData<'a> {
     pub medium: &'a [f32],
     /// Per bake cell: its refined block, or `u32::MAX`.
     pub cell_refined: &'a [u32],
-    /// Per refined cell, its `(refine + 1)^3` nodes (x fastest) and band: `H_d` (W/m^2).
+    /// Per refined cell: its sub-cells per edge `r` (2 to `refine`).
+    pub refined_levels: &'a [u32],
+    /// Per refined cell, its `(r + 1)^3` nodes (x fastest) and band: `H_d` (W/m^2).
     pub refined: &'a [f32],
 }
 
@@ -69,14 +71,18 @@ fn grid_counts(grid: &Option<BakeGrid>) -> (u64, u64) {
 /// Checks that the arrays fit the metadata (the writer's and the reader's one rule).
 fn check(path: &Path, info: &BakeInfo, nb: u64, d: &BakeData) -> Result<(), FormatError> {
     let (corners, cells) = grid_counts(&info.grid);
-    let per = (info.refine as u64 + 1).pow(3);
+    if let Some(&bad) = d.refined_levels.iter().find(|&&r| r < 2 || r > info.refine) {
+        return Err(corrupt(path, format!("section refined_levels: level {bad} outside 2..={}", info.refine)));
+    }
+    let refined_nodes: u64 = d.refined_levels.iter().map(|&r| (r as u64 + 1).pow(3)).sum();
     let nodes: u64 = d.patch_nodes.iter().map(|&n| n as u64).sum();
     let want = [
         ("patch_subdivisions", d.patch_subdivisions.len() as u64, info.patches),
         ("patch_nodes", d.patch_nodes.len() as u64, info.patches),
         ("surface", d.surface.len() as u64, info.surface_nodes * nb),
         ("medium", d.medium.len() as u64, if info.grid.is_some() { corners * nb } else { 0 }),
-        ("refined", d.refined.len() as u64, info.refined_cells * per * nb),
+        ("refined_levels", d.refined_levels.len() as u64, info.refined_cells),
+        ("refined", d.refined.len() as u64, refined_nodes * nb),
     ];
     for (name, got, want) in want {
         if got != want {
@@ -99,7 +105,6 @@ fn check(path: &Path, info: &BakeInfo, nb: u64, d: &BakeData) -> Result<(), Form
 pub fn write(path: &Path, writer: &str, input_hash: InputHash, bands: &[String], info: &BakeInfo, data: BakeData) -> Result<(), FormatError> {
     let nb = bands.len() as u64;
     check(path, info, nb, &data)?;
-    let per = (info.refine as u64 + 1).pow(3);
     let mut w = ArtifactWriter::new(Kind::Bake, writer, input_hash, bands);
     w.info(serde_json::to_value(info).expect("plain data"));
     w.section("patch_subdivisions", &[info.patches], Data::U32(data.patch_subdivisions));
@@ -107,7 +112,8 @@ pub fn write(path: &Path, writer: &str, input_hash: InputHash, bands: &[String],
     w.section("surface", &[info.surface_nodes, nb], Data::F32(data.surface));
     w.section("medium", &[data.medium.len() as u64 / nb.max(1), nb], Data::F32(data.medium));
     w.section("cell_refined", &[data.cell_refined.len() as u64], Data::U32(data.cell_refined));
-    w.section("refined", &[info.refined_cells, per, nb], Data::F32(data.refined));
+    w.section("refined_levels", &[info.refined_cells], Data::U32(data.refined_levels));
+    w.section("refined", &[data.refined.len() as u64 / nb.max(1), nb], Data::F32(data.refined));
     w.write(path)
 }
 
@@ -127,6 +133,8 @@ pub struct Bake {
     pub medium: Vec<f32>,
     /// See [`BakeData::cell_refined`].
     pub cell_refined: Vec<u32>,
+    /// See [`BakeData::refined_levels`].
+    pub refined_levels: Vec<u32>,
     /// See [`BakeData::refined`].
     pub refined: Vec<f32>,
 }
@@ -140,13 +148,13 @@ pub fn read(path: &Path, expected: Option<&InputHash>) -> Result<Bake, FormatErr
     let info: BakeInfo = a.info_field_all()?;
     let nb = a.meta().bands.len() as u64;
     let (corners, _) = grid_counts(&info.grid);
-    let per = (info.refine as u64 + 1).pow(3);
     let patch_subdivisions = a.u32s("patch_subdivisions", Some(&[info.patches]))?.to_vec();
     let patch_nodes = a.u32s("patch_nodes", Some(&[info.patches]))?.to_vec();
     let surface = a.f32s("surface", Some(&[info.surface_nodes, nb]))?.to_vec();
     let medium = a.f32s("medium", Some(&[if info.grid.is_some() { corners } else { 0 }, nb]))?.to_vec();
     let cell_refined = a.u32s("cell_refined", None)?.to_vec();
-    let refined = a.f32s("refined", Some(&[info.refined_cells, per, nb]))?.to_vec();
-    check(path, &info, nb, &BakeData { patch_subdivisions: &patch_subdivisions, patch_nodes: &patch_nodes, surface: &surface, medium: &medium, cell_refined: &cell_refined, refined: &refined })?;
-    Ok(Bake { artifact: a, info, patch_subdivisions, patch_nodes, surface, medium, cell_refined, refined })
+    let refined_levels = a.u32s("refined_levels", Some(&[info.refined_cells]))?.to_vec();
+    let refined = a.f32s("refined", None)?.to_vec();
+    check(path, &info, nb, &BakeData { patch_subdivisions: &patch_subdivisions, patch_nodes: &patch_nodes, surface: &surface, medium: &medium, cell_refined: &cell_refined, refined_levels: &refined_levels, refined: &refined })?;
+    Ok(Bake { artifact: a, info, patch_subdivisions, patch_nodes, surface, medium, cell_refined, refined_levels, refined })
 }

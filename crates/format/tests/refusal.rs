@@ -23,7 +23,7 @@ fn write(kind: Kind, path: &Path, h: InputHash) {
         }
         Kind::Bake => {
             let info = BakeInfo { patches: 1, surface_nodes: 4, grid: None, refine: 4, refined_cells: 0, medium_nodes: 0 };
-            let data = bake::BakeData { patch_subdivisions: &[1], patch_nodes: &[4], surface: &[1.0; 8], medium: &[], cell_refined: &[], refined: &[] };
+            let data = bake::BakeData { patch_subdivisions: &[1], patch_nodes: &[4], surface: &[1.0; 8], medium: &[], cell_refined: &[], refined_levels: &[], refined: &[] };
             bake::write(path, "test", h, &bands, &info, data).unwrap()
         }
     }

@@ -67,6 +67,8 @@ impl From<zonal_format::bake::Bake> for Bake {
             medium_nodes: f.info.medium_nodes,
             cell_refined: f.cell_refined,
             refine: f.info.refine.max(1),
+            refined_start: refined_starts(&f.refined_levels),
+            refined_level: f.refined_levels,
             refined: f.refined,
         }
     }
@@ -94,8 +96,12 @@ pub struct Bake {
     pub medium_nodes: u64,
     /// Per bake cell: its refined node block in `refined`, or [`NOT_REFINED`].
     pub cell_refined: Vec<u32>,
-    /// Sub-cells per edge of a refined cell (`r`).
+    /// The largest number of sub-cells per edge of a refined cell (`discretisation.bake.refine`).
     pub refine: u32,
+    /// Per refined cell: its sub-cells per edge `r` (2 to `refine`).
+    pub refined_level: Vec<u32>,
+    /// Per refined cell: its first node in `refined`; one more entry, the total.
+    pub refined_start: Vec<u64>,
     /// Per refined cell: `(r + 1)^3` nodes (x fastest) and band: `H_d` (W/m^2).
     pub refined: Vec<f32>,
 }
@@ -107,6 +113,22 @@ pub const NOT_REFINED: u32 = u32::MAX;
 /// A bake cell is refined when `H_d` at its centre differs from the mean of its corners by more
 /// than this fraction of their mean (plus [`REFINE_FLOOR`] of the mean over the medium's nodes).
 pub const REFINE_TOLERANCE: f64 = 0.05;
+
+/// Refined nodes allowed: this many times the grid's corners in zones, plus 64 cells at the
+/// finest level; beyond that the smallest misses stay unrefined.
+pub const REFINE_NODES_PER_CORNER: usize = 8;
+
+/// Per refined cell's level `r`, its first node (`(r + 1)^3` each) and, last, the total.
+pub fn refined_starts(levels: &[u32]) -> Vec<u64> {
+    let mut out = Vec::with_capacity(levels.len() + 1);
+    let mut acc = 0u64;
+    for &r in levels {
+        out.push(acc);
+        acc += (r as u64 + 1).pow(3);
+    }
+    out.push(acc);
+    out
+}
 
 /// The absolute part of the refinement test, as a fraction of the mean `H_d` of the medium nodes.
 pub const REFINE_FLOOR: f64 = 1e-2;
@@ -467,6 +489,8 @@ impl Bake {
         // to it) get (REFINE + 1)^3 nodes of their own.
         let mut cell_refined = vec![];
         let mut refined = vec![];
+        let mut refined_level = vec![];
+        let mut refined_start = vec![0];
         if let (Some(g), Some(zg)) = (grid, e.grid) {
             if medium_nodes > 0 && settings.refine > 1 {
                 let (cx, cy) = (g.dims[0] as usize + 1, g.dims[1] as usize + 1);
@@ -474,7 +498,7 @@ impl Bake {
                 let total: f64 = (0..medium_values.len() / nb).map(band_sum).sum();
                 let floor = REFINE_FLOOR * total / medium_nodes as f64;
                 let cells = g.cell_count();
-                let flagged: Vec<u32> = (0..cells as u32)
+                let flagged: Vec<(u32, f64, u32)> = (0..cells as u32)
                     .into_par_iter()
                     .map_init(
                         || (NodeLights::new(), NodeScratch::new(nb), vec![0.0; nb]),
@@ -490,27 +514,52 @@ impl Bake {
                             }
                             baker.node(g.cell_center(c), None, u32::MAX, settings.medium_samples, nl, sc, o);
                             let centre: f64 = o.iter().sum();
-                            ((centre - mean).abs() > settings.refine_tolerance * 0.5 * (centre + mean) + floor).then_some(c)
+                            let (miss, allowed) = ((centre - mean).abs(), settings.refine_tolerance * 0.5 * (centre + mean) + floor);
+                            // The level that brings the miss within the tolerance where the
+                            // field has a kink or a jump (the light's plane, a thick voxel's
+                            // shadow), where the error falls only as the cell.
+                            let level = ((miss / allowed).ceil().min(1e6) as u32).clamp(2, settings.refine);
+                            (miss > allowed).then_some((c, miss, level))
                         },
                     )
                     .flatten()
                     .collect();
+                // The worst misses first, within the node budget (ties broken by cell, so the
+                // choice is fixed).
+                let mut flagged = flagged;
+                flagged.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+                let budget = REFINE_NODES_PER_CORNER * medium_nodes as usize + 64 * ((settings.refine + 1) as usize).pow(3);
+                let mut used = 0usize;
+                flagged.retain(|f| {
+                    used += ((f.2 + 1) as usize).pow(3);
+                    used <= budget
+                });
+                flagged.sort_by_key(|f| f.0);
+                refined_level = flagged.iter().map(|f| f.2).collect();
+                refined_start = refined_starts(&refined_level);
+                let flagged: Vec<u32> = flagged.into_iter().map(|f| f.0).collect();
                 medium_nodes += (0..cells).filter(|&c| {
                     let [i, j, k] = g.coords(c as u32);
                     e.cell_zone[zg.linear(i / s, j / s, k / s) as usize] != VACUUM
                 }).count() as u64;
-                let per = ((settings.refine + 1) as usize).pow(3);
                 cell_refined = vec![NOT_REFINED; cells];
                 for (r, &c) in flagged.iter().enumerate() {
                     cell_refined[c as usize] = r as u32;
                 }
-                refined = vec![0f32; flagged.len() * per * nb];
-                refined.par_chunks_mut(per * nb).zip(flagged.par_iter()).for_each_init(
+                refined = vec![0f32; *refined_start.last().unwrap_or(&0) as usize * nb];
+                let mut blocks: Vec<(&mut [f32], u32, u32)> = Vec::with_capacity(flagged.len());
+                let mut rest = refined.as_mut_slice();
+                for (k, &c) in flagged.iter().enumerate() {
+                    let (a, b) = rest.split_at_mut((refined_start[k + 1] - refined_start[k]) as usize * nb);
+                    blocks.push((a, c, refined_level[k]));
+                    rest = b;
+                }
+                blocks.into_par_iter().for_each_init(
                     || (NodeLights::new(), NodeScratch::new(nb), vec![0.0; nb]),
-                    |(nl, sc, o), (block, &c)| {
+                    |(nl, sc, o), (block, c, level)| {
                         let lo = g.cell_min(c);
-                        let h = DVec3::from(g.cell) / settings.refine as f64;
-                        let m = settings.refine as usize + 1;
+                        let h = DVec3::from(g.cell) / level as f64;
+                        let m = level as usize + 1;
                         for kk in 0..m {
                             for jj in 0..m {
                                 for ii in 0..m {
@@ -525,10 +574,19 @@ impl Bake {
                         }
                     },
                 );
-                medium_nodes += (flagged.len() * per) as u64;
+                medium_nodes += *refined_start.last().unwrap_or(&0);
             }
         }
-        Bake { bands: nb, patch_subdivisions, patch_offset, surface, grid, medium_subdivisions: s, medium: medium_values, medium_nodes, cell_refined, refine: settings.refine.max(1), refined }
+        Bake { bands: nb, patch_subdivisions, patch_offset, surface, grid, medium_subdivisions: s, medium: medium_values, medium_nodes, cell_refined, refine: settings.refine.max(1), refined_level, refined_start, refined }
+    }
+
+    /// Sub-cells per edge of bake cell `cell` (1 when it is not refined).
+    #[inline]
+    pub fn level(&self, cell: u32) -> u32 {
+        match self.cell_refined.get(cell as usize) {
+            Some(&r) if r != NOT_REFINED => self.refined_level[r as usize],
+            _ => 1,
+        }
     }
 
     /// True when bake cell `cell` has nodes of its own.
@@ -603,11 +661,12 @@ impl Bake {
         let f = ((p - g.cell_min(cell)) / DVec3::from(g.cell)).clamp(DVec3::ZERO, DVec3::ONE);
         if self.is_refined(cell) {
             let r = self.cell_refined[cell as usize] as usize;
-            let m = self.refine as usize + 1;
-            let q = f * self.refine as f64;
+            let level = self.refined_level[r];
+            let m = level as usize + 1;
+            let q = f * level as f64;
             let a = [(q.x.floor() as usize).min(m - 2), (q.y.floor() as usize).min(m - 2), (q.z.floor() as usize).min(m - 2)];
             let fr = DVec3::new(q.x - a[0] as f64, q.y - a[1] as f64, q.z - a[2] as f64);
-            let block = &self.refined[r * m * m * m * nb..(r + 1) * m * m * m * nb];
+            let block = &self.refined[self.refined_start[r] as usize * nb..self.refined_start[r + 1] as usize * nb];
             trilinear_in(block, m, m, a[0] + m * (a[1] + m * a[2]), fr, out);
             return;
         }

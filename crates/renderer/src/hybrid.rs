@@ -597,7 +597,7 @@ impl Hybrid {
                         }
                         REFINED_SOURCE => {
                             // Piecewise linear over the refined cell's own nodes.
-                            let k = 2 * bake.refine;
+                            let k = 2 * bake.level(z.cell);
                             let dt = (z.t1 - z.t0) / k as f64;
                             refined_at(z.cell, ray.at(z.t0), ha, hs);
                             for q in 0..k {

@@ -92,7 +92,7 @@ pub struct Sampling {
 
 impl From<&zonal_scene::RenderSettings> for Sampling {
     fn from(s: &zonal_scene::RenderSettings) -> Self {
-        Sampling { samples_per_axis: s.samples_per_axis(), edge_samples_per_axis: s.edge_samples_per_axis, light_samples: s.light_samples, medium_samples: s.medium_samples, seed: s.seed }
+        Sampling { samples_per_axis: s.samples_per_axis, edge_samples_per_axis: s.edge_samples_per_axis, light_samples: s.light_samples, medium_samples: s.medium_samples, seed: s.seed }
     }
 }
 

@@ -229,7 +229,7 @@ fn run_hash(inputs: &Inputs, scene: &LoadedScene) -> InputHash {
     for s in &inputs.solution_hashes {
         h.hash(s);
     }
-    h.json(&inputs.elements.bands).json(&r.mode).u64(r.samples_per_axis() as u64).f64s(&[r.png_exposure]);
+    h.json(&inputs.elements.bands).json(&r.mode).u64(r.samples_per_axis as u64).f64s(&[r.png_exposure]);
     h.u64(r.edge_samples_per_axis as u64).u64(r.light_samples as u64).u64(r.medium_samples as u64).u64(r.seed);
     h.finish()
 }
@@ -415,7 +415,7 @@ fn write_report(ctx: &parts::Context, path: &Path, range: Option<std::ops::Range
         images: args.images.display().to_string(),
         bands: inputs.elements.bands.clone(),
         mode: mode_name(settings.mode),
-        samples_per_axis: settings.samples_per_axis(),
+        samples_per_axis: settings.samples_per_axis,
         edge_samples_per_axis: settings.edge_samples_per_axis,
         light_samples: hybrid.then_some(settings.light_samples),
         medium_samples: hybrid.then_some(settings.medium_samples),

@@ -554,7 +554,7 @@ fn default_medium_bake_samples() -> u32 {
     32
 }
 fn default_refine() -> u32 {
-    4
+    8
 }
 fn default_refine_tolerance() -> f64 {
     0.05
@@ -906,10 +906,9 @@ pub struct RenderSettings {
     /// Flat, smooth or hybrid.
     #[serde(default)]
     pub mode: RenderMode,
-    /// Stratified sub-pixel samples per pixel along each axis (n x n samples); by default 2, and
-    /// 1 in `baked` mode (it has no per-pixel noise to average, and edges are sampled again).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub samples_per_axis: Option<u32>,
+    /// Stratified sub-pixel samples per pixel along each axis (n x n samples).
+    #[serde(default = "default_spp")]
+    pub samples_per_axis: u32,
     /// Pixels whose n x n samples see different surfaces (or a surface and nothing) are sampled
     /// again with this many per axis (edge-aware sampling); 0 or at most `samples_per_axis` turns
     /// it off.
@@ -930,6 +929,9 @@ pub struct RenderSettings {
     pub png_exposure: f64,
 }
 
+fn default_spp() -> u32 {
+    2
+}
 fn default_edge_spp() -> u32 {
     6
 }
@@ -943,16 +945,9 @@ fn default_exposure() -> f64 {
     1.0
 }
 
-impl RenderSettings {
-    /// `samples_per_axis`, or the mode's default: 1 for `baked`, 2 otherwise.
-    pub fn samples_per_axis(&self) -> u32 {
-        self.samples_per_axis.unwrap_or(if self.mode == RenderMode::Baked { 1 } else { 2 })
-    }
-}
-
 impl Default for RenderSettings {
     fn default() -> Self {
-        RenderSettings { mode: Default::default(), samples_per_axis: None, edge_samples_per_axis: default_edge_spp(), light_samples: default_light_samples(), medium_samples: default_medium_samples(), seed: 0, png_exposure: default_exposure() }
+        RenderSettings { mode: Default::default(), samples_per_axis: default_spp(), edge_samples_per_axis: default_edge_spp(), light_samples: default_light_samples(), medium_samples: default_medium_samples(), seed: 0, png_exposure: default_exposure() }
     }
 }
 

@@ -69,7 +69,7 @@ pub fn run(req: &Request) -> anyhow::Result<()> {
     bar.finish_and_clear();
     let bake_seconds = tb.elapsed().as_secs_f64();
 
-    let refined_cells = bake.refined.len() as u64 / ((bake.refine as u64 + 1).pow(3) * nb.max(1));
+    let refined_cells = bake.refined_level.len() as u64;
     let info = BakeInfo {
         patches: e.patch_count() as u64,
         surface_nodes: *bake.patch_offset.last().unwrap_or(&0),
@@ -79,7 +79,7 @@ pub fn run(req: &Request) -> anyhow::Result<()> {
         medium_nodes: bake.medium_nodes,
     };
     let patch_nodes: Vec<u32> = bake.patch_offset.windows(2).map(|w| (w[1] - w[0]) as u32).collect();
-    let data = BakeData { patch_subdivisions: &bake.patch_subdivisions, patch_nodes: &patch_nodes, surface: &bake.surface, medium: &bake.medium, cell_refined: &bake.cell_refined, refined: &bake.refined };
+    let data = BakeData { patch_subdivisions: &bake.patch_subdivisions, patch_nodes: &patch_nodes, surface: &bake.surface, medium: &bake.medium, cell_refined: &bake.cell_refined, refined_levels: &bake.refined_level, refined: &bake.refined };
     zonal_format::bake::write(&req.output, &zonal_cli::writer(TOOL), hash, &e.bands, &info, data)?;
 
     let lights = zonal_renderer::hybrid::Lights::new(e).len() as u64;
