@@ -1,5 +1,5 @@
 //! Images at path-tracer accuracy: each reference scene through the real pipeline at its default
-//! settings (hybrid render), its main camera compared with the converged `zonal-reference` image
+//! settings (the baked render), its main camera compared with the converged `zonal-reference` image
 //! committed in `tests/data/reference/` (4096 spp; its own noise is in the README there) by the
 //! real `zonal-compare`.
 //!
@@ -24,9 +24,10 @@ fn pipeline_vs_reference(dir: &Path, name: &str) -> serde_json::Value {
     for b in &bands {
         run_ok(dir, "zonal-solve", &["--scene", s, "--elements", "elements.zel", "--factors", "factors.zff", "--band", b, "-o", &format!("solution-{b}.zsol"), "--quiet"]);
     }
+    run_ok(dir, "zonal-bake", &["--scene", s, "--elements", "elements.zel", "-o", "bake.zbk", "--quiet"]);
     run_ok(dir, "zonal-render", &["--scene", s, "--elements", "elements.zel", "--solutions", ".", "--images", "images", "--report", "images/main.report.json", "--cameras", "main.json", "--quiet"]);
     let rep = read_json(&dir.join("images/main.report.json"));
-    assert_eq!(rep["mode"], "hybrid");
+    assert_eq!(rep["mode"], "baked");
     // 2 x 2 rays a pixel, and 6 x 6 more for every edge pixel (the room's edges, the light).
     let px = v["cameras"][0]["width"].as_u64().unwrap() * v["cameras"][0]["height"].as_u64().unwrap();
     let edges = rep["edge_pixels"].as_u64().unwrap();
@@ -44,7 +45,7 @@ fn measure(c: &serde_json::Value, key: &str) -> f64 {
     c[key].as_f64().unwrap()
 }
 
-/// Measured: block 0.23 %, pixel 1.0 % (reference noise 0.06 % / 0.34 %).
+/// Measured: block 0.19 %, pixel 0.52 % (reference noise 0.06 % / 0.34 %; hybrid 0.23 % / 1.0 %).
 #[test]
 fn cornell_clear_matches_the_path_tracer() {
     let d = tempdir("accuracy-clear");
@@ -52,8 +53,8 @@ fn cornell_clear_matches_the_path_tracer() {
     assert!(measure(&c, "block_rel_mae") <= 0.01 && measure(&c, "pixel_rel_mae") <= 0.02, "{c}");
 }
 
-/// Measured: block 0.26 %, pixel 1.2 % (reference noise 0.08 % / 0.52 %; 0.31 % before the zone
-/// field kept each zone's mean, `crates/renderer/src/field.rs`).
+/// Measured: block 0.23 %, pixel 0.72 % (reference noise 0.08 % / 0.52 %; hybrid 0.26 % / 1.2 %,
+/// 0.31 % before the zone field kept each zone's mean, `crates/renderer/src/field.rs`).
 #[test]
 fn cornell_thick_block_matches_the_path_tracer() {
     let d = tempdir("accuracy-thick-block");
@@ -61,9 +62,10 @@ fn cornell_thick_block_matches_the_path_tracer() {
     assert!(measure(&c, "block_rel_mae") <= 0.01 && measure(&c, "pixel_rel_mae") <= 0.02, "{c}");
 }
 
-/// Measured: block 0.51 % (reference noise 0.33 %; 0.55 % before the zone field kept each zone's
-/// mean). The pixel relMAE (3.0 %) is the reference's
-/// own 2.5 % pixel noise plus ours: its bound is the reference's noise plus 2 %.
+/// Measured, baked: block 0.44 %, pixel 2.65 % (reference noise 0.33 % / 2.5 %; 1.25 % with no
+/// refined bake cells, where the light's own plane cuts them). The pixel relMAE is the reference's
+/// own pixel noise plus ours: its bound is the reference's noise plus 2 %. The hybrid render of the
+/// same solve: block 0.51 %, pixel 3.0 % (0.55 % before the zone field kept each zone's mean).
 #[test]
 fn cornell_fog_matches_the_path_tracer() {
     let d = tempdir("accuracy-fog");
@@ -71,40 +73,51 @@ fn cornell_fog_matches_the_path_tracer() {
     let ref_pixel_noise = c["noise"]["pixel_rel_mae"].as_f64().unwrap();
     assert!(measure(&c, "block_rel_mae") <= 0.01, "{c}");
     assert!(measure(&c, "pixel_rel_mae") <= ref_pixel_noise + 0.02, "{c}");
+    baked_cornell_fog(d.path());
+    hybrid_cornell_fog(d.path());
+}
+
+/// The hybrid mode on cornell-fog's solve: its accuracy, and its noise: the same solve rendered
+/// with two light-sample seeds.
+fn hybrid_cornell_fog(dir: &Path) {
+    let render = |seed: u64, images: &str| {
+        let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(root().join("scenes/cornell-fog.json")).unwrap()).unwrap();
+        v["discretisation"]["render"] = serde_json::json!({"mode": "hybrid", "seed": seed});
+        v["camera_paths"] = serde_json::json!([]);
+        let scene = format!("{images}.json");
+        std::fs::write(dir.join(&scene), v.to_string()).unwrap();
+        run_ok(dir, "zonal-render", &["--scene", &scene, "--elements", "elements.zel", "--solutions", ".", "--images", images, "--report", &format!("{images}/main.report.json"), "--cameras", "main.json", "--quiet"]);
+    };
+    render(0, "hybrid");
+    let reference = root().join("tests/data/reference/cornell-fog/main/0000.exr");
+    let stderr = root().join("tests/data/reference/cornell-fog/main/0000.stderr.exr");
+    run_ok(dir, "zonal-compare", &["hybrid/main/0000.exr", reference.to_str().unwrap(), "--stderr", stderr.to_str().unwrap(), "--json", "hybrid.cmp.json", "--quiet"]);
+    let c = read_json(&dir.join("hybrid.cmp.json"));
+    eprintln!("cornell-fog hybrid: block relMAE {:.3} %, pixel relMAE {:.3} %", 100.0 * measure(&c, "block_rel_mae"), 100.0 * measure(&c, "pixel_rel_mae"));
+    assert!(measure(&c, "block_rel_mae") <= 0.01, "{c}");
+    assert!(measure(&c, "pixel_rel_mae") <= c["noise"]["pixel_rel_mae"].as_f64().unwrap() + 0.02, "{c}");
 
     // The render's own noise: the same solve rendered with another light-sample seed. Two
     // independent images differ by sqrt(2) times the noise of one: it must add less than 0.3 %
     // block error (measured 0.22 % between the two, 0.15 % each), and the per-pixel standard
     // error the render reports must not understate it (it is an upper estimate).
-    let dir = d.path();
-    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(root().join("scenes/cornell-fog.json")).unwrap()).unwrap();
-    v["discretisation"]["render"] = serde_json::json!({"seed": 1});
-    for key in ["camera_paths"] {
-        v[key] = serde_json::json!([]);
-    }
-    std::fs::write(dir.join("seed1.json"), v.to_string()).unwrap();
-    run_ok(dir, "zonal-render", &["--scene", "seed1.json", "--elements", "elements.zel", "--solutions", ".", "--images", "seed1", "--report", "seed1/main.report.json", "--cameras", "main.json", "--quiet"]);
-    run_ok(dir, "zonal-compare", &["seed1/main/0000.exr", "images/main/0000.exr", "--stderr", "images/main/0000.stderr.exr", "--json", "seeds.json", "--quiet"]);
+    render(1, "seed1");
+    run_ok(dir, "zonal-compare", &["seed1/main/0000.exr", "hybrid/main/0000.exr", "--stderr", "hybrid/main/0000.stderr.exr", "--json", "seeds.json", "--quiet"]);
     let s = read_json(&dir.join("seeds.json"));
     let between = measure(&s, "block_rel_mae");
     let predicted = s["noise"]["block_rel_mae"].as_f64().unwrap();
     eprintln!("cornell-fog render noise: two seeds differ by {:.3} % block relMAE; the stderr image predicts {:.3} % for one", 100.0 * between, 100.0 * predicted);
     assert!(between > 0.0 && between / 2f64.sqrt() < 0.003, "{s}");
     assert!(predicted >= between / 2f64.sqrt(), "{s}");
-    baked_cornell_fog(dir);
 }
 
-/// The `baked` mode on cornell-fog's own solve (`docs/model.md` section 10): zonal-bake, then
-/// frames without random numbers. Measured: block 0.44 %, pixel 2.65 % (hybrid: 0.51 % / 2.97 %;
-/// the reference's noise 0.33 % / 2.5 %; 1.25 % with no refined cells, where the light's own plane
-/// cuts the bake cells): the same limits as the hybrid frame. Two runs and two seeds give the same
-/// bytes; a bake made with other settings is refused.
+/// The `baked` mode (`docs/model.md` section 10) on the bake the pipeline made: two runs and two
+/// seeds give the same bytes; a bake made with other settings is refused.
 fn baked_cornell_fog(dir: &Path) {
     let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(root().join("scenes/cornell-fog.json")).unwrap()).unwrap();
     v["camera_paths"] = serde_json::json!([]);
     v["discretisation"]["render"] = serde_json::json!({"mode": "baked"});
     std::fs::write(dir.join("baked.json"), v.to_string()).unwrap();
-    run_ok(dir, "zonal-bake", &["--scene", "baked.json", "--elements", "elements.zel", "-o", "bake.zbk", "--quiet"]);
     let b = read_json(&dir.join("bake.zbk.report.json"));
     eprintln!("cornell-fog bake: {} surface and {} medium nodes, {} cells refined, {:.2} s", b["surface_nodes"], b["medium_nodes"], b["refined_cells"], b["bake_seconds"].as_f64().unwrap());
     assert_eq!(b["lights"], 16, "{b}");
@@ -113,21 +126,13 @@ fn baked_cornell_fog(dir: &Path) {
     assert!(String::from_utf8_lossy(&again.stderr).contains("up to date"), "{again:?}");
     let render = |scene: &str, images: &str| crate::util::run(dir, "zonal-render", &["--scene", scene, "--elements", "elements.zel", "--solutions", ".", "--images", images, "--report", &format!("{images}/main.report.json"), "--cameras", "main.json", "--quiet", "--force"]);
     assert!(render("baked.json", "baked").status.success());
-    let rep = read_json(&dir.join("baked/main.report.json"));
-    assert_eq!(rep["mode"], "baked");
     assert!(!dir.join("baked/main/0000.stderr.exr").exists(), "a baked frame has no stochastic part");
-    let reference = root().join("tests/data/reference/cornell-fog/main/0000.exr");
-    let stderr = root().join("tests/data/reference/cornell-fog/main/0000.stderr.exr");
-    run_ok(dir, "zonal-compare", &["baked/main/0000.exr", reference.to_str().unwrap(), "--stderr", stderr.to_str().unwrap(), "--json", "baked.cmp.json", "--quiet"]);
-    let c = read_json(&dir.join("baked.cmp.json"));
-    eprintln!("cornell-fog baked: block relMAE {:.3} %, pixel relMAE {:.3} %", 100.0 * measure(&c, "block_rel_mae"), 100.0 * measure(&c, "pixel_rel_mae"));
-    assert!(measure(&c, "block_rel_mae") <= 0.01, "{c}");
-    assert!(measure(&c, "pixel_rel_mae") <= c["noise"]["pixel_rel_mae"].as_f64().unwrap() + 0.02, "{c}");
+    let bytes = |p: &str| std::fs::read(dir.join(p)).unwrap();
+    assert!(bytes("baked/main/0000.exr") == bytes("images/main/0000.exr"), "the same scene rendered twice differs");
     // Deterministic: another run, and another render seed, give the same bytes.
     v["discretisation"]["render"] = serde_json::json!({"mode": "baked", "seed": 7});
     std::fs::write(dir.join("baked-seed7.json"), v.to_string()).unwrap();
     assert!(render("baked-seed7.json", "baked2").status.success());
-    let bytes = |p: &str| std::fs::read(dir.join(p)).unwrap();
     assert!(bytes("baked/main/0000.exr") == bytes("baked2/main/0000.exr"), "two baked runs differ");
     // A bake made with other settings is refused, with the stage to rerun.
     v["discretisation"]["bake"] = serde_json::json!({"surface_samples": 16});

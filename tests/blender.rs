@@ -186,6 +186,7 @@ fn a_baked_blender_shot_exports_and_renders_where_blender_puts_it() {
     for b in ["R", "G", "B"] {
         run_ok(p, "zonal-solve", &["--scene", s, "--elements", "elements.zel", "--factors", "factors.zff", "--band", b, "-o", &format!("solution-{b}.zsol"), "--quiet"]);
     }
+    run_ok(p, "zonal-bake", &["--scene", s, "--elements", "elements.zel", "-o", "bake.zbk", "--quiet"]);
     run_ok(p, "zonal-render", &["--scene", s, "--elements", "elements.zel", "--solutions", ".", "--images", "images", "--report", "images/r.json", "--cameras", "small.json", "--quiet"]);
     let (w, h, ch) = zonal_renderer::image::read_exr(&p.join("images/small/0001.exr")).unwrap();
     assert_eq!((w, h, ch.len()), (192, 108, 3));

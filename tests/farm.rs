@@ -112,7 +112,7 @@ fn frame_ranges_combine_into_the_whole_render() {
     // The solve, then the same render in ranges (no previous report: every frame is rendered).
     let out = d.join("parts");
     std::fs::create_dir_all(&out).unwrap();
-    for f in ["elements.zel", "elements.zel.report.json", "solution-R.zsol", "solution-G.zsol", "solution-B.zsol"] {
+    for f in ["elements.zel", "elements.zel.report.json", "solution-R.zsol", "solution-G.zsol", "solution-B.zsol", "bake.zbk", "bake.zbk.report.json"] {
         std::fs::copy(d.join("whole").join(f), out.join(f)).unwrap();
     }
     let (ds, os) = (d.to_str().unwrap(), out.to_str().unwrap());
@@ -159,7 +159,7 @@ fn frame_ranges_combine_into_the_whole_render() {
         assert_eq!(whole[k], joined[k], "{k}");
     }
     assert_eq!(joined["frame_stats"].as_object().unwrap().len(), 6);
-    assert_same_files(&d.join("whole/images"), &out.join("images"), &["main/0000.exr", "dolly-5/0004.stderr.exr", "dolly-5/0004.png"]);
+    assert_same_files(&d.join("whole/images"), &out.join("images"), &["main/0000.exr", "dolly-5/0004.exr", "dolly-5/0004.png"]);
     let o = render(&[]);
     assert!(String::from_utf8_lossy(&o.stderr).contains("up to date"), "{}", String::from_utf8_lossy(&o.stderr));
     let check: serde_json::Value = serde_json::from_slice(&render(&["--check"]).stdout).unwrap();

@@ -57,6 +57,7 @@ fn pipeline(dir: &Path, scene: &str, exchange: &str) -> (Vec<Vec<f64>>, usize, V
     }
     let cams = serde_json::json!({"name": "main", "frames": [v["cameras"][0].clone()]});
     std::fs::write(d.join("main.json"), cams.to_string()).unwrap();
+    run_ok(&d, "zonal-bake", &["--scene", scene, "--elements", "e.zel", "-o", "bake.zbk", "--quiet"]);
     run_ok(&d, "zonal-render", &["--scene", scene, "--elements", "e.zel", "--solutions", ".", "--images", "images", "--report", "images/r.json", "--cameras", "main.json", "--quiet"]);
     (b, patches, direct)
 }

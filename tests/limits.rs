@@ -112,6 +112,7 @@ fn a_huge_camera_is_refused_by_both_renderers_before_allocating() {
     for band in ["R", "G", "B"] {
         ok(tool("zonal-solve", &["--scene", &scene, "--elements", &p("e.zel"), "--factors", &p("f.zff"), "--band", band, "-o", &p(&format!("solution-{band}.zsol")), "--quiet"], &[]));
     }
+    ok(tool("zonal-bake", &["--scene", &scene, "--elements", &p("e.zel"), "-o", &p("bake.zbk"), "--quiet"], &[]));
     // 10^10 pixels x 60 B (3 bands): 600 GB, refused even where the machine might have it.
     let o = tool("zonal-render", &["--scene", &scene, "--elements", &p("e.zel"), "--solutions", &p(""), "--images", &p("img"), "--report", &p("img/render.report.json")], &[("ZONAL_MEMORY_LIMIT", "64G")]);
     refused(&o, &["scene.json", "view \"main\" frame 0", "100000 x 100000 pixels", "600 GB", "ZONAL_MEMORY_LIMIT=64G", "width and height smaller"]);

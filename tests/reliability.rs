@@ -33,6 +33,7 @@ fn scene(change: Option<&str>) -> serde_json::Value {
         Some("zonal-voxelize") => v["media"][0]["kt"] = 2.0.into(),
         Some("zonal-formfactors") => v["discretisation"]["formfactors"]["seed"] = 7.into(),
         Some("zonal-solve") => v["discretisation"]["solve"] = serde_json::json!({"tolerance": 1e-4}),
+        Some("zonal-bake") => v["discretisation"]["bake"] = serde_json::json!({"surface_samples": 16}),
         Some("zonal-render") => {
             v["discretisation"]["render"]["seed"] = 7.into();
             v["discretisation"]["render"]["png_exposure"] = 2.0.into();
@@ -70,7 +71,7 @@ fn make_ok(dir: &Path, out: &Path) -> Output {
     o
 }
 
-const STAGES: [&str; 4] = ["zonal-voxelize", "zonal-formfactors", "zonal-solve", "zonal-render"];
+const STAGES: [&str; 5] = ["zonal-voxelize", "zonal-formfactors", "zonal-solve", "zonal-bake", "zonal-render"];
 
 /// The stage's command line, as the Makefile has it (band R for the solve).
 fn stage_command(stage: &str, dir: &Path, out: &Path) -> Command {
@@ -81,6 +82,7 @@ fn stage_command(stage: &str, dir: &Path, out: &Path) -> Command {
         "zonal-voxelize" => vec!["--scene".into(), sc, "-o".into(), p("elements.zel")],
         "zonal-formfactors" => vec!["--scene".into(), sc, "--elements".into(), p("elements.zel"), "-o".into(), p("factors.zff")],
         "zonal-solve" => vec!["--scene".into(), sc, "--elements".into(), p("elements.zel"), "--factors".into(), p("factors.zff"), "--band".into(), "R".into(), "-o".into(), p("solution-R.zsol")],
+        "zonal-bake" => vec!["--scene".into(), sc, "--elements".into(), p("elements.zel"), "-o".into(), p("bake.zbk")],
         "zonal-render" => vec!["--scene".into(), sc, "--elements".into(), p("elements.zel"), "--solutions".into(), out.display().to_string(), "--images".into(), p("images"), "--report".into(), p("images/render.report.json")],
         _ => unreachable!(),
     };
@@ -164,8 +166,10 @@ fn stage_of(rel: &str) -> usize {
         1
     } else if rel.starts_with("solution-") {
         2
-    } else {
+    } else if rel.starts_with("bake.zbk") {
         3
+    } else {
+        4
     }
 }
 
@@ -308,8 +312,14 @@ fn a_killed_solve_is_remade_identically() {
 }
 
 #[test]
-fn a_killed_render_is_remade_identically() {
+fn a_killed_bake_is_remade_identically() {
     let (_, landed) = kill_stage(3);
+    assert!(landed >= 20, "only {landed} kills landed");
+}
+
+#[test]
+fn a_killed_render_is_remade_identically() {
+    let (_, landed) = kill_stage(4);
     assert!(landed >= 20, "only {landed} kills landed");
 }
 

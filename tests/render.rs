@@ -233,6 +233,7 @@ fn pipeline_image(d: &Path) -> zonal_renderer::image::ExrChannels {
         let out = format!("solution-{band}.zsol");
         run_ok(d, "zonal-solve", &["--scene", "scene.json", "--elements", "elements.zel", "--factors", "factors.zff", "--band", band, "-o", &out, "--quiet"]);
     }
+    run_ok(d, "zonal-bake", &["--scene", "scene.json", "--elements", "elements.zel", "-o", "bake.zbk", "--quiet"]);
     run_ok(d, "zonal-render", &render_args(&["--quiet"]));
     zonal_renderer::image::read_exr(&d.join("images/main/0000.exr")).unwrap()
 }
@@ -258,7 +259,7 @@ fn cornell_clear_is_mirror_symmetric_through_the_real_tools() {
     s["discretisation"]["formfactors"]["rays_per_element"] = 16384.into();
     // The hybrid render's light samples are scrambled per pixel, so mirror pixels differ by
     // their noise too: 64 light samples per camera sample keep it below the factors' noise.
-    s["discretisation"]["render"] = serde_json::json!({"light_samples": 64});
+    s["discretisation"]["render"] = serde_json::json!({"mode": "hybrid", "light_samples": 64});
     write_scene(d, &s);
     let (w, h, channels) = pipeline_image(d);
     let (w, h) = (w as usize, h as usize);

@@ -96,6 +96,7 @@ fn pipeline_with(dir: &Path, scene: &str, bands: &[&str], ff_flags: &[&str]) -> 
         run_ok(dir, "zonal-solve", &["--scene", scene, "--elements", "elements.zel", "--factors", "factors.zff", "--band", band, "-o", &out, "--quiet"]);
         b.push(zonal_format::solution::read(&dir.join(&out), None).unwrap().radiosity);
     }
+    run_ok(dir, "zonal-bake", &["--scene", scene, "--elements", "elements.zel", "-o", "bake.zbk", "--quiet"]);
     run_ok(dir, "zonal-render", &["--scene", scene, "--elements", "elements.zel", "--solutions", ".", "--images", "images", "--report", "images/render.report.json", "--quiet"]);
     let e = zonal_format::elements::read(&dir.join("elements.zel"), None).unwrap().elements;
     (e, b)
@@ -134,7 +135,7 @@ fn two_squares(dir: &Path, rays: u32) -> String {
         "surfaces": [
             {"type": "quad", "name": "receiver", "origin": [0, 0, 0], "edge_u": [0, 0, 1], "edge_v": [1, 0, 0], "material": "receiver"},
             {"type": "quad", "name": "emitter", "origin": [0, 1, 0], "edge_u": [1, 0, 0], "edge_v": [0, 0, 1], "material": "emitter"}],
-        "discretisation": {"patch_size": 1.0, "formfactors": {"rays_per_element": rays}, "render": {"light_samples": 1024}},
+        "discretisation": {"patch_size": 1.0, "formfactors": {"rays_per_element": rays}, "render": {"mode": "hybrid", "light_samples": 1024}},
         // Between the planes, looking down at the receiver's middle from the side, 4 x 4 pixels
         // of 2 degrees: every pixel sees the receiver.
         "cameras": [{"name": "side", "eye": [0.5, 0.5, 3.0], "look_at": [0.5, 0.0, 0.5], "vfov_deg": 2.0, "width": 4, "height": 4}]

@@ -891,11 +891,11 @@ pub enum RenderMode {
     Smooth,
     /// Direct light from emitting patches computed per pixel sample (shadow rays, equiangular
     /// sampling in media), the medium drawn at its own resolution, and the solve's remainder (light
-    /// that reflected or scattered at least once) interpolated as in `smooth` (default).
-    #[default]
+    /// that reflected or scattered at least once) interpolated as in `smooth`.
     Hybrid,
     /// The hybrid split with the direct light read from the bake (`zonal-bake`): no shadow rays
-    /// and no random numbers per pixel, so a frame is the same on every run.
+    /// and no random numbers per pixel, so a frame is the same on every run (default).
+    #[default]
     Baked,
 }
 
@@ -903,7 +903,7 @@ pub enum RenderMode {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RenderSettings {
-    /// Flat, smooth or hybrid.
+    /// Flat, smooth, hybrid or baked (the default).
     #[serde(default)]
     pub mode: RenderMode,
     /// Stratified sub-pixel samples per pixel along each axis (n x n samples).

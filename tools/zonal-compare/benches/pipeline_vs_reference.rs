@@ -103,7 +103,7 @@ fn main() -> Result<()> {
             return Ok(());
         }
     }
-    let tools_needed = ["zonal-voxelize", "zonal-formfactors", "zonal-solve", "zonal-render", "zonal-reference"];
+    let tools_needed = ["zonal-voxelize", "zonal-formfactors", "zonal-solve", "zonal-bake", "zonal-render", "zonal-reference"];
     if let Some(t) = tools_needed.iter().find(|t| !bin.join(t).exists()) {
         line("skipped", &scene_name, json!({"why": format!("{} is not built: cargo build --release --workspace --bins (or set ZONAL_BIN_DIR)", bin.join(t).display())}));
         return Ok(());
@@ -149,17 +149,20 @@ fn main() -> Result<()> {
         t_solve.insert(b.clone(), json!(t));
     }
     let t_solve_sum: f64 = t_solve.values().filter_map(Value::as_f64).sum();
+    // The bake (the default baked render reads it; other modes do not need it).
+    let baked = scene["discretisation"]["render"]["mode"].as_str().is_none_or(|m| m == "baked");
+    let t_bake = if baked { tools.run("zonal-bake", &["--scene", p(&sc)?, "--elements", p(&el)?, "-o", p(&d.join("bake.zbk"))?])? } else { 0.0 };
     let images = d.join("images");
     let cams = d.join(&path_file);
     let t_render = tools.run("zonal-render", &["--scene", p(&sc)?, "--elements", p(&el)?, "--solutions", p(d)?, "--images", p(&images)?, "--report", p(&images.join(format!("{PATH}.report.json")))?, "--cameras", p(&cams)?])?;
     let rendered = (0..n_frames).filter(|&k| zonal_renderer::stage::frame_path(&images, PATH, k, "exr").exists()).count();
     ensure!(rendered == n_frames, "zonal-render wrote {rendered} of {n_frames} frames");
-    let setup = t_vox + t_ff + t_solve_sum;
+    let setup = t_vox + t_ff + t_solve_sum + t_bake;
     let total = setup + t_render;
     let r4map = |m: &serde_json::Map<String, Value>| Value::Object(m.iter().map(|(k, v)| (k.clone(), r4(v.as_f64().unwrap_or(f64::NAN)))).collect());
     line("zonal", &scene_name, json!({"path": PATH, "frames": n_frames, "cpus": cpus, "loadavg_1min_at_start": load,
         "voxelize_s": r4(t_vox), "formfactors_s": r4(t_ff), "solve_s": r4(t_solve_sum), "solve_s_per_band": r4map(&t_solve),
-        "render_s": r4(t_render), "render_s_per_frame": r4(t_render / n_frames as f64), "total_s": r4(total), "runs": 1}));
+        "bake_s": r4(t_bake), "render_s": r4(t_render), "render_s_per_frame": r4(t_render / n_frames as f64), "total_s": r4(total), "runs": 1}));
 
     // 2. Our error on frame 0 against the converged reference.
     let truth = read(&ref_exr)?;
