@@ -285,6 +285,81 @@ impl NodeLights {
     }
 }
 
+/// Times a patch's node cells per edge may double where the bake's own test finds them too coarse.
+pub const SURFACE_REFINE_STEPS: u32 = 2;
+
+/// The surface test's tolerance as a fraction of `refine_tolerance`: a surface shows its
+/// interpolation error directly, the medium only integrated along the ray.
+pub const SURFACE_TOLERANCE: f64 = 0.4;
+
+/// The node values (band-fastest) of a patch with corners `c` at `n` cells per edge, `at(x)`
+/// giving the value at a point (the node order of [`Bake`]'s documentation).
+fn patch_nodes(c: &[DVec3], n: u32, nb: usize, mut at: impl FnMut(DVec3) -> Vec<f64>) -> Vec<f32> {
+    let mut out = vec![0f32; node_count(c.len(), n) as usize * nb];
+    let nf = n as f64;
+    let mut put = |idx: usize, x: DVec3| {
+        for (o, v) in out[idx * nb..(idx + 1) * nb].iter_mut().zip(at(x)) {
+            *o = v as f32;
+        }
+    };
+    if c.len() == 4 {
+        for b in 0..=n {
+            for a in 0..=n {
+                let (u, v) = (a as f64 / nf, b as f64 / nf);
+                put((a + (n + 1) * b) as usize, c[0] * ((1.0 - u) * (1.0 - v)) + c[1] * (u * (1.0 - v)) + c[2] * (u * v) + c[3] * ((1.0 - u) * v));
+            }
+        }
+    } else {
+        for b in 0..=n {
+            for a in 0..=(n - b) {
+                let (u, v) = (a as f64 / nf, b as f64 / nf);
+                put(tri_index(n, a, b), c[0] * (1.0 - u - v) + c[1] * u + c[2] * v);
+            }
+        }
+    }
+    out
+}
+
+/// True when the value at the centre of some node cell of the patch differs from the mean of the
+/// cell's nodes by more than `tolerance` of their mean (plus 1e-3 of the patch's largest node).
+fn patch_misses(c: &[DVec3], n: u32, nb: usize, values: &[f32], tolerance: f64, mut at: impl FnMut(DVec3) -> Vec<f64>) -> bool {
+    let sum = |idx: usize| -> f64 { values[idx * nb..(idx + 1) * nb].iter().map(|&v| v as f64).sum() };
+    let largest = (0..values.len() / nb.max(1)).map(sum).fold(0.0, f64::max);
+    if !(largest > 0.0) {
+        return false;
+    }
+    let nf = n as f64;
+    let miss = |centre: DVec3, mean: f64, at: &mut dyn FnMut(DVec3) -> Vec<f64>| {
+        let v: f64 = at(centre).iter().sum();
+        (v - mean).abs() > tolerance * 0.5 * (v + mean) + 1e-3 * largest
+    };
+    if c.len() == 4 {
+        for b in 0..n {
+            for a in 0..n {
+                let (u, v) = ((a as f64 + 0.5) / nf, (b as f64 + 0.5) / nf);
+                let x = c[0] * ((1.0 - u) * (1.0 - v)) + c[1] * (u * (1.0 - v)) + c[2] * (u * v) + c[3] * ((1.0 - u) * v);
+                let i0 = (a + (n + 1) * b) as usize;
+                let mean = 0.25 * (sum(i0) + sum(i0 + 1) + sum(i0 + n as usize + 1) + sum(i0 + n as usize + 2));
+                if miss(x, mean, &mut at) {
+                    return true;
+                }
+            }
+        }
+    } else {
+        for b in 0..n {
+            for a in 0..(n - b) {
+                let (u, v) = ((a as f64 + 1.0 / 3.0) / nf, (b as f64 + 1.0 / 3.0) / nf);
+                let x = c[0] * (1.0 - u - v) + c[1] * u + c[2] * v;
+                let mean = (sum(tri_index(n, a, b)) + sum(tri_index(n, a + 1, b)) + sum(tri_index(n, a, b + 1))) / 3.0;
+                if miss(x, mean, &mut at) {
+                    return true;
+                }
+            }
+        }
+    }
+    false
+}
+
 /// Everything a node estimate needs.
 struct Baker<'a> {
     lights: &'a Lights,
@@ -343,12 +418,11 @@ struct NodeScratch {
     num: Vec<f64>,
     den: Vec<f64>,
     tau: Vec<f64>,
-    out: Vec<f64>,
 }
 
 impl NodeScratch {
     fn new(nb: usize) -> Self {
-        NodeScratch { u: vec![0.0; nb], num: vec![0.0; nb], den: vec![0.0; nb], tau: vec![0.0; nb], out: vec![0.0; nb] }
+        NodeScratch { u: vec![0.0; nb], num: vec![0.0; nb], den: vec![0.0; nb], tau: vec![0.0; nb] }
     }
 }
 
@@ -372,64 +446,57 @@ impl Bake {
         let size = e.bounds().map_or(1.0, |(lo, hi)| (hi - lo).length()).max(f64::MIN_POSITIVE);
         let baker = Baker { lights: &lights, tracer, medium, eps: 1e-7 * size, scale: 1e-9 * size, seed: settings.seed };
         let np = e.patch_count();
-        // Surfaces: patches that reflect in some band get nodes.
-        let patch_subdivisions: Vec<u32> = (0..np).map(|i| if e.patch_reflectance[i * nb..(i + 1) * nb].iter().any(|&r| r > 0.0) { settings.surface_subdivisions.max(1) } else { 0 }).collect();
+        // Surfaces: patches that reflect in some band get nodes; a patch whose node cells'
+        // centres the corners miss (a penumbra, the falloff under a near light) is baked again at
+        // twice the cells per edge, up to SURFACE_REFINE_STEPS times.
+        let reflects = |i: usize| e.patch_reflectance[i * nb..(i + 1) * nb].iter().any(|&r| r > 0.0);
+        let lit = !lights.is_empty();
+        let baked: Vec<(u32, Vec<f32>)> = (0..np)
+            .into_par_iter()
+            .map_init(
+                || (NodeLights::new(), NodeScratch::new(nb)),
+                |(nl, sc), i| {
+                    if !reflects(i) {
+                        progress(1);
+                        return (0, vec![]);
+                    }
+                    let mut n = settings.surface_subdivisions.max(1);
+                    let c: Vec<DVec3> = e.patch_corners(i).collect();
+                    if !lit {
+                        progress(1);
+                        return (n, vec![0f32; node_count(c.len(), n) as usize * nb]);
+                    }
+                    let normal = DVec3::from(e.patch_normal[i]);
+                    let mut at = |x: DVec3, sc: &mut NodeScratch| -> Vec<f64> {
+                        let mut o = vec![0.0; nb];
+                        baker.node(x, Some(normal), i as u32, settings.surface_samples, nl, sc, &mut o);
+                        o
+                    };
+                    let mut steps = 0;
+                    loop {
+                        let values = patch_nodes(&c, n, nb, |x| at(x, sc));
+                        let refine = steps < SURFACE_REFINE_STEPS && patch_misses(&c, n, nb, &values, settings.refine_tolerance * SURFACE_TOLERANCE, |x| at(x, sc));
+                        if !refine {
+                            progress(1);
+                            return (n, values);
+                        }
+                        n *= 2;
+                        steps += 1;
+                    }
+                },
+            )
+            .collect();
+        let patch_subdivisions: Vec<u32> = baked.iter().map(|b| b.0).collect();
         let mut patch_offset = Vec::with_capacity(np + 1);
         let mut acc = 0u64;
-        for i in 0..np {
+        for b in &baked {
             patch_offset.push(acc);
-            acc += node_count(e.patch_corners(i).count(), patch_subdivisions[i]);
+            acc += (b.1.len() / nb.max(1)) as u64;
         }
         patch_offset.push(acc);
-        let mut surface = vec![0f32; acc as usize * nb];
-        let lit = !lights.is_empty();
-        if lit {
-            let mut chunks: Vec<(usize, &mut [f32])> = Vec::with_capacity(np);
-            let mut rest = surface.as_mut_slice();
-            for i in 0..np {
-                let len = (patch_offset[i + 1] - patch_offset[i]) as usize * nb;
-                let (a, b) = rest.split_at_mut(len);
-                chunks.push((i, a));
-                rest = b;
-            }
-            chunks.into_par_iter().for_each_init(
-                || (NodeLights::new(), NodeScratch::new(nb)),
-                |(nl, s), (i, out)| {
-                    let n = patch_subdivisions[i];
-                    if n == 0 {
-                        return;
-                    }
-                    let c: Vec<DVec3> = e.patch_corners(i).collect();
-                    let normal = DVec3::from(e.patch_normal[i]);
-                    let mut put = |idx: usize, x: DVec3, s: &mut NodeScratch| {
-                        let mut o = std::mem::take(&mut s.out);
-                        baker.node(x, Some(normal), i as u32, settings.surface_samples, nl, s, &mut o);
-                        for b in 0..nb {
-                            out[idx * nb + b] = o[b] as f32;
-                        }
-                        s.out = o;
-                    };
-                    let nf = n as f64;
-                    if c.len() == 4 {
-                        for bq in 0..=n {
-                            for a in 0..=n {
-                                let (u, v) = (a as f64 / nf, bq as f64 / nf);
-                                let x = c[0] * ((1.0 - u) * (1.0 - v)) + c[1] * (u * (1.0 - v)) + c[2] * (u * v) + c[3] * ((1.0 - u) * v);
-                                put((a + (n + 1) * bq) as usize, x, s);
-                            }
-                        }
-                    } else {
-                        for bq in 0..=n {
-                            for a in 0..=(n - bq) {
-                                let (u, v) = (a as f64 / nf, bq as f64 / nf);
-                                let x = c[0] * (1.0 - u - v) + c[1] * u + c[2] * v;
-                                put(tri_index(n, a, bq), x, s);
-                            }
-                        }
-                    }
-                    progress(1);
-                },
-            );
+        let mut surface = Vec::with_capacity(acc as usize * nb);
+        for b in baked {
+            surface.extend_from_slice(&b.1);
         }
         // The medium: corners of bake cells inside a zone.
         let (grid, s) = match bake_grid(e, medium, settings.medium_subdivisions) {
@@ -791,7 +858,7 @@ mod tests {
     /// In vacuum with nothing in the way the bake is the closed form at every node, whatever the
     /// sample count (the ratio estimator's samples cancel): at the nodes to the f32 the bake
     /// stores (1.2e-7 relative); between nodes the bilinear interpolation of the smooth field, 1e-2
-    /// at 4 cells per 0.25 m patch (measured 6.4e-3).
+    /// (measured 6.4e-3 at 4 cells per 0.25 m edge; no patch misses enough to be refined).
     #[test]
     fn unoccluded_light_in_vacuum_is_the_closed_form() {
         let e = light_over_plane();
@@ -817,6 +884,37 @@ mod tests {
         eprintln!("at nodes {at_nodes:.1e}, between nodes {between:.1e}");
         assert!(at_nodes < 1.2e-7, "{at_nodes}");
         assert!(between < 1e-2, "{between}");
+    }
+
+    /// One 1 m patch under the light: 4 cells per edge miss the falloff (8.2e-2 at worst between
+    /// the nodes), so the patch is baked again at 8 and 16 cells: within 1e-2 everywhere on it
+    /// (measured 6.1e-3, at the far corners where the light is weakest).
+    #[test]
+    fn a_coarse_patch_is_refined_where_its_nodes_miss() {
+        let mut e = Elements { bands: vec!["L".into()], ..Default::default() };
+        add_quad(&mut e, DVec3::ZERO, DVec3::X, DVec3::Y, 1, 1, 0, &[0.6], &[0.0]);
+        add_quad(&mut e, DVec3::new(0.3, 0.3, H), DVec3::new(0.0, 0.4, 0.0), DVec3::new(0.4, 0.0, 0.0), 2, 2, 1, &[0.0], &[E_L]);
+        let tracer = Tracer::new(&e);
+        let want = |x: f64, y: f64| E_L * point_to_parallel_rectangle(0.3 - x, 0.7 - x, 0.3 - y, 0.7 - y, H);
+        let worst = |settings: &BakeSettings| {
+            let bake = Bake::compute(&e, &tracer, &FineMedium::empty(1), settings, &|_| {});
+            let mut worst = 0.0f64;
+            for k in 0..40 {
+                for l in 0..40 {
+                    let (x, y) = ((k as f64 + 0.5) / 40.0, (l as f64 + 0.5) / 40.0);
+                    let mut out = [0.0];
+                    bake.surface_at(0, &[(1.0 - x) * (1.0 - y), x * (1.0 - y), x * y, (1.0 - x) * y], &mut out);
+                    worst = worst.max((out[0] / want(x, y) - 1.0).abs());
+                }
+            }
+            (worst, bake.patch_subdivisions[0])
+        };
+        let (coarse, _) = worst(&BakeSettings { surface_samples: 4, refine_tolerance: 1e9, ..Default::default() });
+        let (fine, n) = worst(&BakeSettings { surface_samples: 4, ..Default::default() });
+        eprintln!("4 cells: {coarse:.1e}; refined to {n}: {fine:.1e}");
+        assert!(coarse > 1e-2, "{coarse}");
+        assert_eq!(n, 16);
+        assert!(fine < 1e-2, "{fine}");
     }
 
     /// Through an absorbing slab (Kt = 1.7) between the light and the plane, against 48 x 48
@@ -878,7 +976,9 @@ mod tests {
         // A blocker between the light and the plane: a penumbra crosses the patch edges.
         add_quad(&mut e, DVec3::new(0.2, 0.45, 0.35), DVec3::new(0.5, 0.0, 0.0), DVec3::new(0.0, 0.1, 0.0), 1, 1, 2, &[0.5], &[0.0]);
         let tracer = Tracer::new(&e);
-        let settings = BakeSettings { surface_samples: 16, ..Default::default() };
+        // One level everywhere (no refinement: a refined patch meets its neighbours within the
+        // tolerance, not exactly).
+        let settings = BakeSettings { surface_samples: 16, refine_tolerance: 1e9, ..Default::default() };
         let a = Bake::compute(&e, &tracer, &FineMedium::empty(1), &settings, &|_| {});
         let b = Bake::compute(&e, &tracer, &FineMedium::empty(1), &settings, &|_| {});
         assert_eq!(a, b);

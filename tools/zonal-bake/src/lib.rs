@@ -55,7 +55,9 @@ pub fn run(req: &Request) -> anyhow::Result<()> {
     let nb = e.band_count() as u64;
     let grid = zonal_renderer::bake::bake_grid(e, &medium, settings.medium_subdivisions);
     let corners = grid.map_or(0, |(g, _)| (g.dims[0] as u64 + 1) * (g.dims[1] as u64 + 1) * (g.dims[2] as u64 + 1));
-    let surface_nodes: u64 = (0..e.patch_count()).map(|i| zonal_renderer::bake::node_count(e.patch_corners(i).count(), settings.surface_subdivisions)).sum();
+    // The surface nodes if every patch were refined to the end.
+    let finest = settings.surface_subdivisions.saturating_mul(1 << zonal_renderer::bake::SURFACE_REFINE_STEPS);
+    let surface_nodes: u64 = (0..e.patch_count()).map(|i| zonal_renderer::bake::node_count(e.patch_corners(i).count(), finest)).sum();
     let budget = zonal_cli::memory_budget()?;
     let predicted = 4 * nb * (surface_nodes + corners) + 4 * grid.map_or(0, |(g, _)| g.cell_count() as u64) * 2;
     budget.check(predicted, format!("the bake's {surface_nodes} surface nodes and {corners} medium nodes")).map_err(|over| {
