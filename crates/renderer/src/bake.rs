@@ -522,7 +522,7 @@ impl Bake {
             };
             let origin = DVec3::from(g.origin);
             let cell = DVec3::from(g.cell);
-            if lit && lights.len() > 0 {
+            if lit {
                 medium_nodes = medium_values
                     .par_chunks_mut(cx * cy * nb)
                     .enumerate()

@@ -273,10 +273,9 @@ pub struct Hybrid {
     pub medium_samples: u32,
     /// Self-intersection offset (m).
     pub eps: f64,
-    /// The baked direct light (`baked` mode): read instead of sampled.
-    pub bake: Option<Bake>,
-    /// The baked mode's scattering source per bake cell.
-    pub source: Option<SourceCells>,
+    /// The baked direct light and the scattering source per bake cell (`baked` mode): read
+    /// instead of sampled.
+    pub baked: Option<(Bake, SourceCells)>,
 }
 
 impl Hybrid {
@@ -312,8 +311,7 @@ impl Hybrid {
             light_samples,
             medium_samples,
             eps: 1e-7 * size.max(f64::MIN_POSITIVE),
-            bake: None,
-            source: None,
+            baked: None,
         })
     }
 }
@@ -544,7 +542,7 @@ impl Hybrid {
     /// the bake grid, linear along the ray inside a bake cell with eq. 33), no light samples.
     /// Returns the camera ray's first surface hit.
     pub fn radiance_baked(&self, tracer: &Tracer, ray: &Ray, out: &mut [f64], s: &mut HybridScratch) -> Option<zonal_trace::Hit> {
-        let bake = self.bake.as_ref().expect("baked mode has a bake");
+        let (bake, source) = self.baked.as_ref().expect("baked mode has a bake");
         let nb = out.len();
         out.fill(0.0);
         s.tau.fill(1.0);
@@ -552,7 +550,6 @@ impl Hybrid {
         let t_s = hit.map_or(f64::INFINITY, |h| h.t);
         let rest = &self.rest;
         if !self.medium.is_empty() {
-            let source = self.source.as_ref().expect("baked mode has its source table");
             let (tau, ha, hb, hs) = (&mut s.tau, &mut s.ha, &mut s.hb, &mut s.hs);
             // H^rest + H_d at a point of a refined bake cell.
             let refined_at = |c: u32, p: DVec3, out: &mut [f64], tmp: &mut [f64]| {
@@ -563,9 +560,8 @@ impl Hybrid {
                     *o += t;
                 }
             };
-            let add = |m: &zonal_media::fine::MediumSegment, d: f64, ha: &[f64], hb: &[f64], tau: &mut [f64], out: &mut [f64]| {
-                // A grey piece (one Kt in every band) needs one exponential.
-                let grey = m.kt.iter().all(|&k| k == m.kt[0]);
+            // A grey piece (one Kt in every band) needs one exponential.
+            let add = |m: &zonal_media::fine::MediumSegment, grey: bool, d: f64, ha: &[f64], hb: &[f64], tau: &mut [f64], out: &mut [f64]| {
                 let first = linear_segment(m.kt[0] * d);
                 for b in 0..nb {
                     let (kt, om) = (m.kt[b], m.albedo[b]);
@@ -577,9 +573,10 @@ impl Hybrid {
             };
             let g = bake.grid.as_ref();
             self.medium.walk(ray, 0.0, t_s, |m| {
+                let grey = m.kt.iter().all(|&k| k == m.kt[0]);
                 let Some(g) = g else {
                     ha.fill(0.0);
-                    add(m, m.t1 - m.t0, ha, ha, tau, out);
+                    add(m, grey, m.t1 - m.t0, ha, ha, tau, out);
                     return tau.iter().any(|&t| t > 1e-12);
                 };
                 let mut last = m.t0;
@@ -587,13 +584,13 @@ impl Hybrid {
                 g.walk(ray, m.t0, m.t1, |z| {
                     if z.t0 > last {
                         hb.fill(0.0);
-                        add(m, z.t0 - last, hb, hb, tau, out);
+                        add(m, grey, z.t0 - last, hb, hb, tau, out);
                     }
                     last = z.t1;
                     match source.slot[z.cell as usize] {
                         NO_SOURCE => {
                             hb.fill(0.0);
-                            add(m, z.t1 - z.t0, hb, hb, tau, out);
+                            add(m, grey, z.t1 - z.t0, hb, hb, tau, out);
                         }
                         REFINED_SOURCE => {
                             // Piecewise linear over the refined cell's own nodes.
@@ -603,7 +600,7 @@ impl Hybrid {
                             for q in 0..k {
                                 let t1 = if q + 1 == k { z.t1 } else { z.t0 + dt * (q + 1) as f64 };
                                 refined_at(z.cell, ray.at(t1), hb, hs);
-                                add(m, t1 - (z.t0 + dt * q as f64), ha, hb, tau, out);
+                                add(m, grey, t1 - (z.t0 + dt * q as f64), ha, hb, tau, out);
                                 ha.copy_from_slice(hb);
                             }
                         }
@@ -612,14 +609,14 @@ impl Hybrid {
                             let f = |t: f64| ((ray.at(t) - lo) * inv).clamp(DVec3::ZERO, DVec3::ONE);
                             source.at(slot, f(z.t0), ha);
                             source.at(slot, f(z.t1), hb);
-                            add(m, z.t1 - z.t0, ha, hb, tau, out);
+                            add(m, grey, z.t1 - z.t0, ha, hb, tau, out);
                         }
                     }
                     tau.iter().any(|&t| t > 1e-12)
                 });
                 if m.t1 > last {
                     hb.fill(0.0);
-                    add(m, m.t1 - last, hb, hb, tau, out);
+                    add(m, grey, m.t1 - last, hb, hb, tau, out);
                 }
                 tau.iter().any(|&t| t > 1e-12)
             });

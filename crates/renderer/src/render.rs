@@ -170,8 +170,8 @@ impl Renderer {
         }
         let mut r = Self::hybrid(e, radiosity, rest, medium, Sampling { light_samples: 1, medium_samples: 1, ..sampling })?;
         let h = r.hybrid.as_mut().expect("hybrid");
-        h.source = Some(crate::bake::SourceCells::new(&bake, &h.rest));
-        h.bake = Some(bake);
+        let source = crate::bake::SourceCells::new(&bake, &h.rest);
+        h.baked = Some((bake, source));
         Ok(r)
     }
 
@@ -338,7 +338,7 @@ impl Renderer {
         }
         let camera_rays = (w * h) as u64 * (n * n) as u64 + edge_pixels * (m * m) as u64;
         let frame = Frame { width: cam.width, height: cam.height, bands: nb, pixels };
-        let stderr = self.hybrid.as_ref().filter(|h| h.bake.is_none()).map(|_| Frame { width: cam.width, height: cam.height, bands: nb, pixels: errs });
+        let stderr = self.hybrid.as_ref().filter(|h| h.baked.is_none()).map(|_| Frame { width: cam.width, height: cam.height, bands: nb, pixels: errs });
         Ok(Rendered { frame, stderr, camera_rays, edge_pixels })
     }
 
@@ -355,7 +355,7 @@ impl Renderer {
         let pix = (j * cam.width as usize + i) as u64;
         let smp = RowSampler::new(0x7a6f_6e61_6c00 ^ self.sampling.seed.wrapping_mul(0x9e37_79b9_7f4a_7c15), pix);
         // The baked mode has no seed: its edge pixels' positions are fixed.
-        let baked = self.hybrid.as_ref().is_some_and(|h| h.bake.is_some());
+        let baked = self.hybrid.as_ref().is_some_and(|h| h.baked.is_some());
         let edge_smp = jitter.then(|| RowSampler::new(0x6564_6765 ^ if baked { 0 } else { self.sampling.seed }, pix));
         ps.pixel.fill(0.0);
         ps.var.fill(0.0);
@@ -369,7 +369,7 @@ impl Renderer {
                 };
                 let ray = cam.ray(u, v);
                 let id = match (&self.hybrid, ps.hybrid.as_mut()) {
-                    (Some(hy), Some(hs)) if hy.bake.is_some() => self.seen_id(hy.radiance_baked(&self.tracer, &ray, &mut ps.sample, hs)),
+                    (Some(hy), Some(hs)) if hy.baked.is_some() => self.seen_id(hy.radiance_baked(&self.tracer, &ray, &mut ps.sample, hs)),
                     (Some(hy), Some(hs)) => {
                         let hit = hy.radiance(&self.tracer, &ray, &smp, q * stride, &mut ps.sample, hs);
                         add_variance(&hs.contrib, k, nb, &mut ps.var);

@@ -143,8 +143,10 @@ struct Inputs {
     elements_hash: InputHash,
     solution_hashes: Vec<InputHash>,
     solution_files: Vec<PathBuf>,
-    /// The `baked` mode's bake, checked against the elements and `discretisation.bake`.
-    bake: Option<(crate::bake::Bake, InputHash)>,
+    /// The `baked` mode's bake, checked against the elements and `discretisation.bake` (taken
+    /// out for the renderer), and its input hash.
+    bake: Option<crate::bake::Bake>,
+    bake_hash: Option<InputHash>,
 }
 
 fn read_inputs(scene: &LoadedScene, args: &RenderArgs) -> Result<Inputs, RenderError> {
@@ -214,7 +216,8 @@ fn read_inputs(scene: &LoadedScene, args: &RenderArgs) -> Result<Inputs, RenderE
     } else {
         None
     };
-    Ok(Inputs { elements_hash, elements: ef.elements, radiosity, rest, solution_hashes, solution_files, bake })
+    let (bake, bake_hash) = bake.unzip();
+    Ok(Inputs { elements_hash, elements: ef.elements, radiosity, rest, solution_hashes, solution_files, bake, bake_hash })
 }
 
 /// The hash of everything every frame depends on except its camera.
@@ -223,7 +226,7 @@ fn run_hash(inputs: &Inputs, scene: &LoadedScene) -> InputHash {
     // v2: the hybrid zone field keeps each zone's mean (images of media scenes changed).
     let mut h = Hasher::new("zonal-render run v2");
     h.hash(&inputs.elements_hash);
-    if let Some((_, b)) = &inputs.bake {
+    if let Some(b) = &inputs.bake_hash {
         h.hash(b);
     }
     for s in &inputs.solution_hashes {
@@ -257,7 +260,8 @@ pub fn run_stage(args: &RenderArgs) -> Result<RenderSummary, RenderError> {
     let scene = LoadedScene::load(&args.scene)?;
     let settings = scene.scene.discretisation.render.clone();
     let views = views(&scene, args.cameras.as_deref())?;
-    let inputs = read_inputs(&scene, args)?;
+    let mut inputs = read_inputs(&scene, args)?;
+    let bake = inputs.bake.take();
     let run = run_hash(&inputs, &scene);
     // Frame hashes, and the whole render's hash over them.
     let mut all = Hasher::new("zonal-render v1");
@@ -331,7 +335,7 @@ pub fn run_stage(args: &RenderArgs) -> Result<RenderSummary, RenderError> {
     // Everything frame-independent, once: the BVH and the corner radiosities.
     let setup = Instant::now();
     let sampling = Sampling::from(&settings);
-    let renderer = if let Some((bake, _)) = inputs.bake.clone() {
+    let renderer = if let Some(bake) = bake {
         let medium = FineMedium::from_scene(&scene).map_err(|e| RenderError::Input(format!("{e}")))?;
         Renderer::baked(&inputs.elements, &inputs.radiosity, &inputs.rest, medium, sampling, bake)?
     } else if hybrid {
