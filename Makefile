@@ -10,7 +10,7 @@
 #   make test | bench | stability | study SCENE=... | clean
 #   make FARM=slurm [SHARDS=8] [FRAMES_PER_TASK=10] [SBATCH_FLAGS='--partition=p --time=2:00:00']
 #                                     factor row shards and frame ranges as Slurm job arrays
-#                                     (tools/farm/slurm; README "Farm (Slurm)")
+#                                     (tools/farm/slurm; docs/farm.md)
 
 SCENE   ?= scenes/cornell-fog.json
 NAME    := $(basename $(notdir $(SCENE)))

@@ -121,7 +121,7 @@ fn hierarchical_matches_dense_on_cornell_fog_at_0_04_m() {
 /// RMS (their direct light 15 %) from dense at 2048 rays, and hierarchical, with the same rays,
 /// 1.08 % from dense (1.83 % before the medium between two sets of patches counted in the
 /// admissibility), beyond this file's 1 % limit; the image is 0.10 % block relMAE from the dense
-/// one. README, Hierarchical factors.
+/// one. docs/stages.md, Hierarchical factors.
 fn coarse_floor(v: &mut serde_json::Value) {
     for s in v["surfaces"].as_array_mut().unwrap() {
         s.as_object_mut().unwrap().remove("patch_size");

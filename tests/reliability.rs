@@ -1,4 +1,4 @@
-//! Interrupted, concurrent and disk-full runs (README, Reliability).
+//! Interrupted, concurrent and disk-full runs (docs/reliability.md).
 //!
 //! - Every stage is `SIGKILL`ed at each of its write events (the `ZONAL_TEST_KILL_AT` hook of
 //!   `zonal_format::atomic`) and at delays spread over its measured uninterrupted duration

@@ -12,7 +12,7 @@ struct Args {
     #[command(flatten)]
     run: zonal_renderer::RenderArgs,
     /// Skip the CRC check of the input artifacts (for a huge file you trust; it costs one read
-    /// of each input, see README "Reliability").
+    /// of each input, see docs/reliability.md).
     #[arg(long)]
     no_verify: bool,
 }

@@ -10,7 +10,7 @@ struct Args {
     #[command(flatten)]
     run: zonal_solve::Request,
     /// Skip the CRC check of the input artifacts (for a huge file you trust; it costs one read
-    /// of each input, see README "Reliability").
+    /// of each input, see docs/reliability.md).
     #[arg(long)]
     no_verify: bool,
 }
