@@ -28,11 +28,14 @@ fn pipeline_vs_reference(dir: &Path, name: &str) -> serde_json::Value {
     run_ok(dir, "zonal-render", &["--scene", s, "--elements", "elements.zel", "--solutions", ".", "--images", "images", "--report", "images/main.report.json", "--cameras", "main.json", "--quiet"]);
     let rep = read_json(&dir.join("images/main.report.json"));
     assert_eq!(rep["mode"], "baked");
-    // 2 x 2 rays a pixel, and 6 x 6 more for every edge pixel (the room's edges, the light).
+    // Baked: 1 ray a pixel, and 6 x 6 more for every edge pixel of high contrast (the light's
+    // outline), 3 x 3 for the others (the room's edges).
     let px = v["cameras"][0]["width"].as_u64().unwrap() * v["cameras"][0]["height"].as_u64().unwrap();
     let edges = rep["edge_pixels"].as_u64().unwrap();
-    assert!(edges > 0 && edges < px / 4, "{edges} edge pixels of {px}");
-    assert_eq!(rep["rays"].as_u64().unwrap(), 4 * px + 36 * edges);
+    let full = rep["edge_pixels_full"].as_u64().unwrap();
+    assert!(edges > 0 && edges < px / 4 && full > 0 && full < edges, "{edges} edge pixels ({full} full) of {px}");
+    assert_eq!(rep["low_contrast_edge_samples_per_axis"], 3);
+    assert_eq!(rep["rays"].as_u64().unwrap(), px + 36 * full + 9 * (edges - full));
     let reference = root().join(format!("tests/data/reference/{name}/main/0000.exr"));
     let stderr = root().join(format!("tests/data/reference/{name}/main/0000.stderr.exr"));
     run_ok(dir, "zonal-compare", &["images/main/0000.exr", reference.to_str().unwrap(), "--stderr", stderr.to_str().unwrap(), "--json", "compare.json", "--quiet"]);

@@ -106,7 +106,7 @@ fn frame_ranges_combine_into_the_whole_render() {
     small_scene(d, 0.725);
     // An ineffective setting, so that the reports carry a left_out entry of their own.
     let mut v = read_json(&d.join("scene.json"));
-    v["discretisation"]["render"] = serde_json::json!({"edge_samples_per_axis": 2});
+    v["discretisation"]["render"] = serde_json::json!({"edge_samples_per_axis": 1});
     std::fs::write(d.join("scene.json"), v.to_string()).unwrap();
     make_ok(d, "whole", &[], None);
     // The solve, then the same render in ranges (no previous report: every frame is rendered).
@@ -155,7 +155,7 @@ fn frame_ranges_combine_into_the_whole_render() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let (whole, joined) = (read_json(&d.join("whole/images/render.report.json")), read_json(Path::new(&report)));
     assert!(whole["left_out"].to_string().contains("edge_samples_per_axis"), "{}", whole["left_out"]);
-    for k in ["input_hash", "frame_hashes", "frames", "frames_rendered", "pixels", "rays", "edge_pixels", "left_out"] {
+    for k in ["input_hash", "frame_hashes", "frames", "frames_rendered", "pixels", "rays", "edge_pixels", "edge_pixels_full", "left_out"] {
         assert_eq!(whole[k], joined[k], "{k}");
     }
     assert_eq!(joined["frame_stats"].as_object().unwrap().len(), 6);

@@ -28,6 +28,8 @@ pub struct GridSegment {
     pub t0: f64,
     /// Ray parameter where the ray leaves the cell (or stops).
     pub t1: f64,
+    /// The cell's indices along x, y, z.
+    pub idx: [u32; 3],
 }
 
 impl ZoneGrid {
@@ -201,7 +203,7 @@ impl GridWalk {
             if t_exit > self.t0 {
                 let [i, j, k] = self.idx;
                 let cell = (i + self.dims[0] * (j + self.dims[1] * k)) as u32;
-                let seg = GridSegment { cell, t0: self.t0, t1: t_exit };
+                let seg = GridSegment { cell, t0: self.t0, t1: t_exit, idx: [i as u32, j as u32, k as u32] };
                 self.t0 = t_exit;
                 return Some(seg);
             }

@@ -369,7 +369,7 @@ pub struct RenderReport {
     pub images: String,
     /// Band names, in band order.
     pub bands: Vec<String>,
-    /// `flat`, `smooth` or `hybrid`.
+    /// `flat`, `smooth`, `hybrid` or `baked`.
     pub mode: String,
     /// `n`: `n^2` stratified rays per pixel.
     pub samples_per_axis: u32,
@@ -379,8 +379,13 @@ pub struct RenderReport {
     pub light_samples: Option<u32>,
     /// Hybrid mode: medium samples per camera ray (null in the other modes).
     pub medium_samples: Option<u32>,
-    /// Pixels rendered again as edge pixels, in this run.
+    /// Pixels rendered again as edge pixels (or, in baked mode, for their contrast), in this run.
     pub edge_pixels: u64,
+    /// Of those, the ones given `edge_samples_per_axis^2` rays (all of them outside baked mode).
+    pub edge_pixels_full: u64,
+    /// Baked mode: the rays per axis of the other edge pixels, whose contrast is low (null in
+    /// the other modes).
+    pub low_contrast_edge_samples_per_axis: Option<u32>,
     /// `scene (own resolution)` (hybrid) or `zones`.
     pub medium: String,
     /// Hybrid mode, per rendered frame `VIEW/NNNN`.

@@ -36,7 +36,7 @@
 //! points of the patch that do not meet a back face) corrects that: patch values enter the vertex
 //! means as `H^rest / o` with weight `A o`, so hidden patches no longer darken their neighbours.
 
-use crate::bake::{Bake, SourceCells, NO_SOURCE, REFINED_SOURCE};
+use crate::bake::{Bake, SourceCells, NO_SOURCE, REFINED_FLAG};
 use crate::field::Field;
 use crate::integrate::linear_segment;
 use crate::RenderError;
@@ -335,6 +335,53 @@ pub struct HybridScratch {
     pub contrib_medium: Vec<f64>,
 }
 
+/// The state of a baked camera ray's march: transmittance and radiance so far per band, the
+/// source at the current piece's entry (`ha`) and exit (`hb`), where the last piece ended and
+/// the zone whose exit value `hb` holds ([`NO_SOURCE`]: none).
+struct March<'a> {
+    tau: &'a mut [f64],
+    out: &'a mut [f64],
+    ha: &'a mut Vec<f64>,
+    hb: &'a mut Vec<f64>,
+    last: f64,
+    carried: u32,
+}
+
+impl March<'_> {
+    /// Adds a piece of length `d` of medium piece `m` with the source linear from `ha` to `hb`
+    /// (`hb` at both ends with `flat`); a grey piece (one Kt in every band) takes one
+    /// exponential.
+    #[inline(always)]
+    fn piece(&mut self, m: &zonal_media::fine::MediumSegment, grey: bool, d: f64, flat: bool) {
+        let first = linear_segment(m.kt[0] * d);
+        let ha: &[f64] = if flat { self.hb } else { self.ha };
+        for b in 0..self.out.len() {
+            let (kt, om) = (m.kt[b], m.albedo[b]);
+            let (wa, wb, t) = if grey { first } else { linear_segment(kt * d) };
+            let em = (1.0 - om) * m.emission[b];
+            self.out[b] += self.tau[b] * ((wa + wb) * em + om * (wa * ha[b] + wb * self.hb[b]));
+            self.tau[b] *= t;
+        }
+    }
+
+    /// A piece without source from where the last one ended to `t` (outside the bake grid).
+    #[inline]
+    fn gap_to(&mut self, m: &zonal_media::fine::MediumSegment, grey: bool, t: f64) {
+        if t > self.last {
+            self.hb.fill(0.0);
+            self.piece(m, grey, t - self.last, true);
+            self.last = t;
+            self.carried = NO_SOURCE;
+        }
+    }
+
+    /// Whether any band still sees through.
+    #[inline]
+    fn alive(&self) -> bool {
+        self.tau.iter().any(|&t| t > 1e-12)
+    }
+}
+
 impl HybridScratch {
     /// Storage for `nb` bands, `k` surface and `km` medium light samples.
     pub fn new(nb: usize, k: usize, km: usize) -> Self {
@@ -550,75 +597,95 @@ impl Hybrid {
         let t_s = hit.map_or(f64::INFINITY, |h| h.t);
         let rest = &self.rest;
         if !self.medium.is_empty() {
-            let (tau, ha, hb, hs) = (&mut s.tau, &mut s.ha, &mut s.hb, &mut s.hs);
-            // H^rest + H_d at a point of a refined bake cell.
-            let refined_at = |c: u32, p: DVec3, out: &mut [f64], tmp: &mut [f64]| {
-                let zg = rest.grid.as_ref().expect("a bake grid comes from the zone grid");
-                rest.zone_b_at(zg, bake.zone_cell(zg, c), p, out);
-                bake.medium_at(c, p, tmp);
-                for (o, t) in out.iter_mut().zip(tmp.iter()) {
-                    *o += t;
-                }
-            };
-            // A grey piece (one Kt in every band) needs one exponential.
-            let add = |m: &zonal_media::fine::MediumSegment, grey: bool, d: f64, ha: &[f64], hb: &[f64], tau: &mut [f64], out: &mut [f64]| {
-                let first = linear_segment(m.kt[0] * d);
-                for b in 0..nb {
-                    let (kt, om) = (m.kt[b], m.albedo[b]);
-                    let (wa, wb, t) = if grey { first } else { linear_segment(kt * d) };
-                    let em = (1.0 - om) * m.emission[b];
-                    out[b] += tau[b] * ((wa + wb) * em + om * (wa * ha[b] + wb * hb[b]));
-                    tau[b] *= t;
-                }
-            };
+            let mut acc = March { tau: &mut s.tau, out, ha: &mut s.ha, hb: &mut s.hb, last: 0.0, carried: NO_SOURCE };
             let g = bake.grid.as_ref();
             self.medium.walk(ray, 0.0, t_s, |m| {
                 let grey = m.kt.iter().all(|&k| k == m.kt[0]);
                 let Some(g) = g else {
-                    ha.fill(0.0);
-                    add(m, grey, m.t1 - m.t0, ha, ha, tau, out);
-                    return tau.iter().any(|&t| t > 1e-12);
+                    acc.hb.fill(0.0);
+                    acc.piece(m, grey, m.t1 - m.t0, true);
+                    return acc.alive();
                 };
-                let mut last = m.t0;
-                let inv = DVec3::ONE / DVec3::from(g.cell);
-                g.walk(ray, m.t0, m.t1, |z| {
-                    if z.t0 > last {
-                        hb.fill(0.0);
-                        add(m, grey, z.t0 - last, hb, hb, tau, out);
-                    }
-                    last = z.t1;
+                acc.last = m.t0;
+                acc.carried = NO_SOURCE;
+                let (inv, cell, gmin) = (DVec3::ONE / DVec3::from(g.cell), DVec3::from(g.cell), g.min());
+                // One bake cell; false once the ray is opaque.
+                let fine = |z: zonal_core::grid::GridSegment, a: &mut March| {
+                    a.gap_to(m, grey, z.t0);
+                    a.last = z.t1;
                     match source.slot[z.cell as usize] {
                         NO_SOURCE => {
-                            hb.fill(0.0);
-                            add(m, grey, z.t1 - z.t0, hb, hb, tau, out);
+                            a.hb.fill(0.0);
+                            a.piece(m, grey, z.t1 - z.t0, true);
+                            a.carried = NO_SOURCE;
                         }
-                        REFINED_SOURCE => {
+                        slot if slot & REFINED_FLAG != 0 => {
                             // Piecewise linear over the refined cell's own nodes.
-                            let k = 2 * bake.level(z.cell);
+                            let r = (slot & !REFINED_FLAG) as usize;
+                            let k = 2 * source.refined_level[r];
+                            let lo = gmin + cell * DVec3::new(z.idx[0] as f64, z.idx[1] as f64, z.idx[2] as f64);
+                            let f = |t: f64| ((ray.at(t) - lo) * inv).clamp(DVec3::ZERO, DVec3::ONE);
                             let dt = (z.t1 - z.t0) / k as f64;
-                            refined_at(z.cell, ray.at(z.t0), ha, hs);
+                            source.refined_at(r, f(z.t0), a.ha);
                             for q in 0..k {
                                 let t1 = if q + 1 == k { z.t1 } else { z.t0 + dt * (q + 1) as f64 };
-                                refined_at(z.cell, ray.at(t1), hb, hs);
-                                add(m, grey, t1 - (z.t0 + dt * q as f64), ha, hb, tau, out);
-                                ha.copy_from_slice(hb);
+                                source.refined_at(r, f(t1), a.hb);
+                                a.piece(m, grey, t1 - (z.t0 + dt * q as f64), false);
+                                std::mem::swap(&mut a.ha, &mut a.hb);
                             }
+                            a.carried = NO_SOURCE;
                         }
                         slot => {
-                            let lo = g.cell_min(z.cell);
+                            let lo = gmin + cell * DVec3::new(z.idx[0] as f64, z.idx[1] as f64, z.idx[2] as f64);
                             let f = |t: f64| ((ray.at(t) - lo) * inv).clamp(DVec3::ZERO, DVec3::ONE);
-                            source.at(slot, f(z.t0), ha);
-                            source.at(slot, f(z.t1), hb);
-                            add(m, grey, z.t1 - z.t0, ha, hb, tau, out);
+                            // The next cell of the same zone starts with this one's exit value
+                            // (the source is continuous inside a zone).
+                            let zone = source.zone[slot as usize];
+                            if a.carried == zone {
+                                std::mem::swap(&mut a.ha, &mut a.hb);
+                            } else {
+                                source.at(slot, f(z.t0), a.ha);
+                            }
+                            source.at(slot, f(z.t1), a.hb);
+                            a.piece(m, grey, z.t1 - z.t0, false);
+                            a.carried = zone;
                         }
                     }
-                    tau.iter().any(|&t| t > 1e-12)
-                });
-                if m.t1 > last {
-                    hb.fill(0.0);
-                    add(m, grey, m.t1 - last, hb, hb, tau, out);
+                    a.alive()
+                };
+                if let Some(mut w) = g.walker(ray, m.t0, m.t1) {
+                    while let Some(z) = w.next_segment() {
+                        // The largest smooth block holding this cell is crossed in one linear
+                        // piece, from where the ray enters it to where it leaves.
+                        let block = source.coarse.as_ref().and_then(|cc| {
+                            let k = cc.factor;
+                            let bi = z.idx.map(|i| i / k);
+                            let slot = cc.slot[cc.grid.linear(bi[0], bi[1], bi[2]) as usize];
+                            (slot != NO_SOURCE).then_some((cc, k, bi, slot))
+                        });
+                        let go = match block {
+                            None => fine(z, &mut acc),
+                            Some((cc, k, bi, slot)) => {
+                                let t1 = w.leave_box(bi.map(|i| k * i), bi.map(|i| k * i + k - 1));
+                                acc.gap_to(m, grey, z.t0);
+                                acc.last = t1;
+                                let lo = cc.grid.min() + DVec3::from(cc.grid.cell) * DVec3::new(bi[0] as f64, bi[1] as f64, bi[2] as f64);
+                                let inv = DVec3::ONE / DVec3::from(cc.grid.cell);
+                                let f = |t: f64| ((ray.at(t) - lo) * inv).clamp(DVec3::ZERO, DVec3::ONE);
+                                cc.at(slot, f(z.t0), acc.ha);
+                                cc.at(slot, f(t1), acc.hb);
+                                acc.piece(m, grey, t1 - z.t0, false);
+                                acc.carried = NO_SOURCE;
+                                acc.alive()
+                            }
+                        };
+                        if !go {
+                            break;
+                        }
+                    }
                 }
-                tau.iter().any(|&t| t > 1e-12)
+                acc.gap_to(m, grey, m.t1);
+                acc.alive()
             });
         }
         if let Some(h) = hit.filter(|h| h.front) {
@@ -683,7 +750,7 @@ mod tests {
     #[test]
     fn direct_light_on_a_plane_matches_the_closed_form() {
         let (e, b, rest) = light_over_plane();
-        let r = Renderer::hybrid(&e, &b, &rest, FineMedium::empty(1), Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 1024, medium_samples: 1024, seed: 0 }).unwrap();
+        let r = Renderer::hybrid(&e, &b, &rest, FineMedium::empty(1), Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 1024, medium_samples: 1024, seed: 0, contrast: f64::INFINITY }).unwrap();
         for &(x, y) in &[(0.5, 0.5), (0.1, 0.2), (0.9, 0.45), (0.35, 0.75)] {
             let ray = Ray::new(DVec3::new(x, y, 0.3), -DVec3::Z);
             let f = point_to_parallel_rectangle(0.3 - x, 0.7 - x, 0.3 - y, 0.7 - y, H);
@@ -697,7 +764,7 @@ mod tests {
         // the closed form to 5e-4.
         let en = e_near();
         let (bn, rn) = (vec![en.patch_emission.clone()], vec![vec![0.0; en.patch_count()]]);
-        let rl = Renderer::hybrid(&en, &bn, &rn, FineMedium::empty(1), Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 4096, medium_samples: 1, seed: 0 }).unwrap();
+        let rl = Renderer::hybrid(&en, &bn, &rn, FineMedium::empty(1), Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 4096, medium_samples: 1, seed: 0, contrast: f64::INFINITY }).unwrap();
         for &(x, y, hh) in &[(0.5, 0.5, 0.005), (0.31, 0.62, 0.005), (0.05, 0.1, 0.005)] {
             let ray = Ray::new(DVec3::new(x, y, H - 0.5 * hh), -DVec3::Z);
             let f = point_to_parallel_rectangle(0.3 - x, 0.7 - x, 0.3 - y, 0.7 - y, hh);
@@ -723,7 +790,7 @@ mod tests {
         let (e, b, rest) = light_over_plane();
         let kt = 1.7;
         let medium = FineMedium::from_boxes(1, vec![([-1.0, -1.0, 0.0], [2.0, 2.0, H], vec![kt], vec![0.0], vec![0.0])]);
-        let r = Renderer::hybrid(&e, &b, &rest, medium, Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 1024, medium_samples: 1024, seed: 0 }).unwrap();
+        let r = Renderer::hybrid(&e, &b, &rest, medium, Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 1024, medium_samples: 1024, seed: 0, contrast: f64::INFINITY }).unwrap();
         let rule = gauss_legendre(48);
         for &(x, y, z0) in &[(0.5, 0.5, 0.3), (0.15, 0.8, 0.5), (0.85, 0.3, 0.2)] {
             let ray = Ray::new(DVec3::new(x, y, z0), -DVec3::Z);
@@ -759,7 +826,7 @@ mod tests {
         let rest = vec![vec![0.0; n]];
         let kt = 0.2;
         let medium = FineMedium::from_boxes(1, vec![([-1.0, -1.0, -1.0], [2.0, 2.0, 2.0], vec![kt], vec![1.0], vec![0.0])]);
-        let r = Renderer::hybrid(&e, &b, &rest, medium, Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 4096, medium_samples: 4096, seed: 0 }).unwrap();
+        let r = Renderer::hybrid(&e, &b, &rest, medium, Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 4096, medium_samples: 4096, seed: 0, contrast: f64::INFINITY }).unwrap();
         // Under the light, horizontal, from x = -1 to x = 2 at y = 0.5, z = 0.4.
         let ray = Ray::new(DVec3::new(-1.0, 0.5, 0.4), DVec3::X);
         let rule = gauss_legendre(48);
@@ -815,7 +882,7 @@ mod constant_field_tests {
             let b = |band: usize| [2.0, 3.0, 5.0][band];
             let rad = radiosity_from(&e, |_, band, _| b(band), |_, band, _| b(band));
             let rest = radiosity_from(&e, |_, band, _| 2.0 * b(band), |_, band, _| 2.0 * b(band));
-            let r = Renderer::hybrid(&e, &rad, &rest, FineMedium::from_zones(&e), Sampling { samples_per_axis: 2, edge_samples_per_axis: 4, light_samples: 2, medium_samples: 2, seed: 0 }).unwrap();
+            let r = Renderer::hybrid(&e, &rad, &rest, FineMedium::from_zones(&e), Sampling { samples_per_axis: 2, edge_samples_per_axis: 4, light_samples: 2, medium_samples: 2, seed: 0, contrast: f64::INFINITY }).unwrap();
             assert!(r.hybrid_parts().unwrap().lights.is_empty());
             let cam = Camera { name: "c".into(), eye: [0.5, 0.5, 2.2], look_at: [0.5, 0.5, 0.5], up: [0.0, 1.0, 0.0], vfov_deg: 40.0, width: 40, height: 40 };
             let f = r.render(&cam).unwrap();
@@ -853,7 +920,7 @@ mod openness_tests {
         let h = 3.0;
         let rest = radiosity_from(&e, |i, _, _| open[i] * h, |_, _, _| 0.0);
         let rad = radiosity_from(&e, |i, b, _| e.patch_emission[i * 3 + b], |_, _, _| 0.0);
-        let r = Renderer::hybrid(&e, &rad, &rest, FineMedium::empty(3), Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 1, medium_samples: 1, seed: 0 }).unwrap();
+        let r = Renderer::hybrid(&e, &rad, &rest, FineMedium::empty(3), Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 1, medium_samples: 1, seed: 0, contrast: f64::INFINITY }).unwrap();
         let smooth = crate::Field::new(&e, &rest, zonal_scene::RenderMode::Smooth).unwrap();
         let (mut worst, mut darker) = (0.0f64, 0.0f64);
         // Rays straight up onto the ceiling just beside the light (x or z in 0.35..0.4 and 0.6..0.65).

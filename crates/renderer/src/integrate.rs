@@ -21,6 +21,21 @@
 /// Below this optical thickness, `g(x)` is evaluated by its Taylor series.
 pub const SERIES_BELOW: f64 = 0.0625;
 
+/// `c_2 .. c_12` of `g(x) = sum_{n>=2} c_n x^(n-1)`, `c_n = (-1)^n (n-1)/n!`.
+const G_SERIES: [f64; 11] = {
+    let mut c = [0.0; 11];
+    let mut fact = 2.0; // n!
+    let mut i = 0;
+    while i < 11 {
+        let n = (i + 2) as f64;
+        let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
+        c[i] = sign * (n - 1.0) / fact;
+        fact *= n + 1.0;
+        i += 1;
+    }
+    c
+};
+
 /// `1 - exp(-x)` for `x >= 0`, without cancellation.
 #[inline]
 pub fn one_minus_exp(x: f64) -> f64 {
@@ -40,17 +55,12 @@ fn exit_weight_from(x: f64, total: f64) -> f64 {
     if x < SERIES_BELOW {
         // g(x) = sum_{n>=2} c_n x^(n-1) with c_n = (-1)^n (n-1)/n!:
         // x/2 - x^2/3 + x^3/8 - x^4/30 + x^5/144 - ... Eleven terms leave a remainder below
-        // 1e-20 relative for x < 1/16.
-        let mut term = 0.5 * x;
-        let mut sum = term;
-        let mut n = 2.0_f64;
-        for _ in 0..10 {
-            // term_{n+1} / term_n = c_{n+1} x / c_n = -x n / ((n+1)(n-1)).
-            term *= -x * (n / (n - 1.0)) / (n + 1.0);
-            sum += term;
-            n += 1.0;
+        // 1e-20 relative for x < 1/16; Horner's rule over the constants [`G_SERIES`].
+        let mut sum = 0.0;
+        for &c in G_SERIES.iter().rev() {
+            sum = sum * x + c;
         }
-        sum
+        sum * x
     } else if x < 745.0 {
         // 1 - exp(-x) - x exp(-x); at x >= 1/16 the cancellation costs at most two digits.
         (total - x * (1.0 - total)) / x
@@ -68,10 +78,40 @@ pub fn linear_weights(x: f64) -> (f64, f64) {
     (wa, wb)
 }
 
+/// `exp(-x) - 1` for `x >= 0`: below [`SERIES_BELOW`] (most cells of a thin medium) by its Taylor
+/// series, 10 terms (remainder below 1e-19 relative), which is several times cheaper than
+/// libm's `expm1`; `expm1` above.
+#[inline]
+pub fn expm1_neg(x: f64) -> f64 {
+    if x < SERIES_BELOW {
+        // -x + x^2/2! - x^3/3! + ... = x * sum_{n>=1} (-x)^(n-1) (-1) / n!
+        let mut sum = 0.0;
+        for &c in EXPM1_SERIES.iter().rev() {
+            sum = sum * -x + c;
+        }
+        -x * sum
+    } else {
+        (-x).exp_m1()
+    }
+}
+
+/// `1/n!` for `n = 1 ..= 10`.
+const EXPM1_SERIES: [f64; 10] = {
+    let mut c = [0.0; 10];
+    let mut fact = 1.0;
+    let mut i = 0;
+    while i < 10 {
+        fact *= (i + 1) as f64;
+        c[i] = 1.0 / fact;
+        i += 1;
+    }
+    c
+};
+
 /// `(w_a, w_b, exp(-x))`: [`linear_weights`] and the segment's transmittance, from one `expm1`.
 #[inline]
 pub fn linear_segment(x: f64) -> (f64, f64, f64) {
-    let em = (-x).exp_m1();
+    let em = expm1_neg(x);
     let total = -em;
     let wb = exit_weight_from(x, total);
     (total - wb, wb, 1.0 + em)
@@ -87,6 +127,18 @@ pub fn flat_segment(x: f64) -> (f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The series agrees with libm's `expm1` to 2 ulp-ish relative below the switch and at it.
+    #[test]
+    fn expm1_series_matches_libm() {
+        for k in 0..=1000 {
+            let x = SERIES_BELOW * k as f64 / 1000.0 * (1.0 - 1e-15);
+            let (a, b) = (expm1_neg(x), (-x).exp_m1());
+            assert!((a - b).abs() <= 4e-16 * b.abs(), "x {x}: {a} vs {b}");
+        }
+        assert_eq!(expm1_neg(0.0), 0.0);
+        assert_eq!(expm1_neg(1.0), (-1.0f64).exp_m1());
+    }
 
     /// Composite Simpson quadrature of `int_0^d Kt B(s) exp(-Kt s) ds` for linear B.
     fn simpson(kt: f64, d: f64, ba: f64, bb: f64) -> f64 {

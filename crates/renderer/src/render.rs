@@ -88,18 +88,21 @@ pub struct Sampling {
     pub medium_samples: u32,
     /// Hybrid mode: the seed of the light samples.
     pub seed: u64,
+    /// Baked mode: pixels that differ from a neighbour by more than this fraction are sampled
+    /// again like edges (infinite: off).
+    pub contrast: f64,
 }
 
 impl From<&zonal_scene::RenderSettings> for Sampling {
     fn from(s: &zonal_scene::RenderSettings) -> Self {
-        Sampling { samples_per_axis: s.samples_per_axis, edge_samples_per_axis: s.edge_samples_per_axis, light_samples: s.light_samples, medium_samples: s.medium_samples, seed: s.seed }
+        Sampling { samples_per_axis: s.samples(), edge_samples_per_axis: s.edge_samples_per_axis, light_samples: s.light_samples, medium_samples: s.medium_samples, seed: s.seed, contrast: s.contrast_threshold }
     }
 }
 
 impl Sampling {
     /// `n x n` samples, no edge refinement, one light sample.
     pub fn uniform(samples_per_axis: u32) -> Self {
-        Sampling { samples_per_axis, edge_samples_per_axis: 0, light_samples: 1, medium_samples: 1, seed: 0 }
+        Sampling { samples_per_axis, edge_samples_per_axis: 0, light_samples: 1, medium_samples: 1, seed: 0, contrast: f64::INFINITY }
     }
 }
 
@@ -114,6 +117,9 @@ pub struct Rendered {
     pub camera_rays: u64,
     /// Pixels sampled again for an edge.
     pub edge_pixels: u64,
+    /// Of those, the ones sampled with all `edge_samples_per_axis^2` (the rest got
+    /// [`low_contrast_samples`]).
+    pub full_edge_pixels: u64,
 }
 
 /// The id of what a camera sample saw: the scene surface hit, or [`MISS`].
@@ -312,34 +318,71 @@ impl Renderer {
             }
         });
         // Pass 2: pixels whose samples saw different things, or that saw something else than a
-        // neighbour (an edge that passes between the samples), again with m x m jittered samples.
-        let mut edge_pixels = 0u64;
+        // neighbour (an edge that passes between the samples), and in baked mode (no noise)
+        // pixels that differ from a neighbour by more than the contrast threshold, again with
+        // jittered samples: m x m where the contrast is above HIGH_CONTRAST, half as many per
+        // axis (at least 2) where it is lower.
+        let (mut edge_pixels, mut full_edge_pixels) = (0u64, 0u64);
+        let mut camera_rays = (w * h) as u64 * (n * n) as u64;
         if m > n {
-            let ids = &ids;
-            let edge = |i: usize, j: usize| {
-                let id = ids[j * w + i];
-                id == MIXED || (i > 0 && ids[j * w + i - 1] != id) || (i + 1 < w && ids[j * w + i + 1] != id) || (j > 0 && ids[(j - 1) * w + i] != id) || (j + 1 < h && ids[(j + 1) * w + i] != id)
+            let baked = self.hybrid.as_ref().is_some_and(|h| h.baked.is_some());
+            let t_smooth = if baked { self.sampling.contrast } else { f64::INFINITY };
+            let (t_hi, m_lo) = if baked { (HIGH_CONTRAST, low_contrast_samples(m)) } else { (0.0, m) };
+            let (ids, px) = (&ids, &pixels);
+            let contrast = |i: usize, j: usize| {
+                let a = &px[(j * w + i) * nb..(j * w + i + 1) * nb];
+                let mut c = 0f64;
+                let mut with = |q: usize| {
+                    for (x, y) in a.iter().zip(&px[q * nb..(q + 1) * nb]) {
+                        let (x, y) = (*x as f64, *y as f64);
+                        c = c.max((x - y).abs() / (0.5 * (x + y)).max(1e-6));
+                    }
+                };
+                if i > 0 { with(j * w + i - 1) }
+                if i + 1 < w { with(j * w + i + 1) }
+                if j > 0 { with((j - 1) * w + i) }
+                if j + 1 < h { with((j + 1) * w + i) }
+                c
             };
-            edge_pixels = pixels
+            let per = |i: usize, j: usize| {
+                let id = ids[j * w + i];
+                let edge = id == MIXED || (i > 0 && ids[j * w + i - 1] != id) || (i + 1 < w && ids[j * w + i + 1] != id) || (j > 0 && ids[(j - 1) * w + i] != id) || (j + 1 < h && ids[(j + 1) * w + i] != id);
+                let c = contrast(i, j);
+                if !edge && c <= t_smooth {
+                    0
+                } else if c > t_hi {
+                    m
+                } else {
+                    m_lo
+                }
+            };
+            let plan: Vec<u32> = (0..w * h).into_par_iter().map(|q| per(q % w, q / w)).collect();
+            let (count, full, rays) = pixels
                 .par_chunks_mut(w * nb)
                 .zip(errs.par_chunks_mut(w * nb))
                 .enumerate()
                 .map(|(j, (row, erow))| {
                     let mut ps = PixelScratch::new(self, nb);
-                    let mut count = 0u64;
-                    for i in (0..w).filter(|&i| edge(i, j)) {
-                        self.shade_pixel(&cam, i, j, m, true, &mut ps);
-                        ps.store(i, nb, row, erow);
-                        count += 1;
+                    let (mut count, mut full, mut rays) = (0u64, 0u64, 0u64);
+                    for i in 0..w {
+                        let k = plan[j * w + i];
+                        if k > n {
+                            self.shade_pixel(&cam, i, j, k, true, &mut ps);
+                            ps.store(i, nb, row, erow);
+                            count += 1;
+                            full += (k == m) as u64;
+                            rays += (k * k) as u64;
+                        }
                     }
-                    count
+                    (count, full, rays)
                 })
-                .sum();
+                .reduce(|| (0, 0, 0), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
+            (edge_pixels, full_edge_pixels) = (count, full);
+            camera_rays += rays;
         }
-        let camera_rays = (w * h) as u64 * (n * n) as u64 + edge_pixels * (m * m) as u64;
         let frame = Frame { width: cam.width, height: cam.height, bands: nb, pixels };
         let stderr = self.hybrid.as_ref().filter(|h| h.baked.is_none()).map(|_| Frame { width: cam.width, height: cam.height, bands: nb, pixels: errs });
-        Ok(Rendered { frame, stderr, camera_rays, edge_pixels })
+        Ok(Rendered { frame, stderr, camera_rays, edge_pixels, full_edge_pixels })
     }
 
     /// Shades pixel `(i, j)` with `per x per` samples (strata centres, or with `jitter` the
@@ -390,6 +433,17 @@ impl Renderer {
         ps.var.iter_mut().for_each(|v| *v *= inv * inv);
         (first.unwrap_or(MISS), mixed)
     }
+}
+
+/// In baked mode an edge or contrast pixel gets all `edge_samples_per_axis` only where it differs
+/// from a neighbour by more than this fraction of their mean (one of them 3x the other), half
+/// as many per axis below it: on the shipped scenes the images stay within 0.01 % block relMAE
+/// of 6 x 6 everywhere with 2.7-4x fewer camera rays (docs/notes/2026-12-25-render-speed.md).
+const HIGH_CONTRAST: f64 = 1.0;
+
+/// The samples per axis of a baked edge pixel below [`HIGH_CONTRAST`]: half of `m`, at least 2.
+pub fn low_contrast_samples(m: u32) -> u32 {
+    m.div_ceil(2).max(2)
 }
 
 /// A pixel's working storage, one per row task.

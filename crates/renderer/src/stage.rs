@@ -232,8 +232,11 @@ fn run_hash(inputs: &Inputs, scene: &LoadedScene) -> InputHash {
     for s in &inputs.solution_hashes {
         h.hash(s);
     }
-    h.json(&inputs.elements.bands).json(&r.mode).u64(r.samples_per_axis as u64).f64s(&[r.png_exposure]);
+    h.json(&inputs.elements.bands).json(&r.mode).u64(r.samples() as u64).f64s(&[r.png_exposure]);
     h.u64(r.edge_samples_per_axis as u64).u64(r.light_samples as u64).u64(r.medium_samples as u64).u64(r.seed);
+    if r.mode == RenderMode::Baked {
+        h.f64s(&[r.contrast_threshold]);
+    }
     h.finish()
 }
 
@@ -348,7 +351,7 @@ pub fn run_stage(args: &RenderArgs) -> Result<RenderSummary, RenderError> {
     let mapping = PngMapping::for_bands(&inputs.elements.bands);
 
     let bar = zonal_stage::progress(todo.len() as u64, "rendering", args.quiet);
-    let (mut pixels, mut rays, mut render_seconds, mut edge_pixels) = (0u64, 0u64, 0.0f64, 0u64);
+    let (mut pixels, mut rays, mut render_seconds, mut edge_pixels, mut full_edge_pixels) = (0u64, 0u64, 0.0f64, 0u64, 0u64);
     let mut stats = BTreeMap::new();
     let mut noise = BTreeMap::new();
     for &(v, i, _) in &todo {
@@ -364,6 +367,7 @@ pub fn run_stage(args: &RenderArgs) -> Result<RenderSummary, RenderError> {
         pixels += n;
         rays += rendered.camera_rays;
         edge_pixels += rendered.edge_pixels;
+        full_edge_pixels += rendered.full_edge_pixels;
         if let Some(se) = &rendered.stderr {
             noise.insert(frame_key(&views[v].name, i), noise_summary(frame, se));
             write_file(&frame_path(&args.images, &views[v].name, i, "stderr.exr"), &exr_bytes(se, &inputs.elements.bands)?)?;
@@ -394,7 +398,7 @@ pub fn run_stage(args: &RenderArgs) -> Result<RenderSummary, RenderError> {
             left_out.push((format!("{hidden} hidden patches from the surface interpolation"), "they see only back faces (e.g. the ceiling above a light): their remainder would darken their visible neighbours".to_string()));
         }
     }
-    let tally = parts::Tally { frames_rendered: todo.len(), pixels, rays, edge_pixels, setup_seconds, render_seconds, stats, noise, left_out };
+    let tally = parts::Tally { frames_rendered: todo.len(), pixels, rays, edge_pixels, full_edge_pixels, setup_seconds, render_seconds, stats, noise, left_out };
     let hashes = jobs[range.clone()].iter().map(|&(v, i, h)| (frame_key(&views[v].name, i), h.hex())).collect::<BTreeMap<_, _>>();
     // The report, last: Make takes it as the target (a --frames run writes its part report).
     let target = if args.frames.is_some() { args.part.as_deref().unwrap_or(&args.report) } else { &args.report };
@@ -419,11 +423,13 @@ fn write_report(ctx: &parts::Context, path: &Path, range: Option<std::ops::Range
         images: args.images.display().to_string(),
         bands: inputs.elements.bands.clone(),
         mode: mode_name(settings.mode),
-        samples_per_axis: settings.samples_per_axis,
+        samples_per_axis: settings.samples(),
         edge_samples_per_axis: settings.edge_samples_per_axis,
         light_samples: hybrid.then_some(settings.light_samples),
         medium_samples: hybrid.then_some(settings.medium_samples),
         edge_pixels: t.edge_pixels,
+        edge_pixels_full: t.full_edge_pixels,
+        low_contrast_edge_samples_per_axis: (settings.mode == RenderMode::Baked).then(|| crate::render::low_contrast_samples(settings.edge_samples_per_axis)),
         medium: if hybrid || settings.mode == RenderMode::Baked { "scene (own resolution)" } else { "zones" }.to_string(),
         noise: t.noise.clone(),
         png_exposure: settings.png_exposure,

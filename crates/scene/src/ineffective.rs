@@ -142,8 +142,12 @@ pub fn for_render(scene: &Scene) -> Vec<Ineffective> {
     if r.mode != RenderMode::Baked && scene.discretisation.bake != crate::BakeSettings::default() {
         note(&mut out, "discretisation.bake", format!("only the \"baked\" render mode reads the bake; this scene's mode is {}", serde_json::to_string(&r.mode).unwrap_or_default()));
     }
-    if r.edge_samples_per_axis != 0 && r.edge_samples_per_axis <= r.samples_per_axis {
-        note(&mut out, format!("{at}.edge_samples_per_axis"), format!("{} is not above samples_per_axis {}: edge-aware sampling is off (give 0 to say so, or more than {})", r.edge_samples_per_axis, r.samples_per_axis, r.samples_per_axis));
+    let n = r.samples();
+    if r.edge_samples_per_axis != 0 && r.edge_samples_per_axis <= n {
+        note(&mut out, format!("{at}.edge_samples_per_axis"), format!("{} is not above samples_per_axis {n}: edge-aware sampling is off (give 0 to say so, or more than {n})", r.edge_samples_per_axis));
+    }
+    if r.mode != RenderMode::Baked && r.contrast_threshold != d.contrast_threshold {
+        note(&mut out, format!("{at}.contrast_threshold"), format!("only the \"baked\" mode samples by contrast; this scene's mode is {}", serde_json::to_string(&r.mode).unwrap_or_default()));
     }
     out
 }

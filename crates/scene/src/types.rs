@@ -906,14 +906,21 @@ pub struct RenderSettings {
     /// Flat, smooth, hybrid or baked (the default).
     #[serde(default)]
     pub mode: RenderMode,
-    /// Stratified sub-pixel samples per pixel along each axis (n x n samples).
-    #[serde(default = "default_spp")]
-    pub samples_per_axis: u32,
+    /// Stratified sub-pixel samples per pixel along each axis (n x n samples); by default 1 in
+    /// baked mode (its contrast finds the detail) and 2 in the others: see
+    /// [`RenderSettings::samples`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub samples_per_axis: Option<u32>,
     /// Pixels whose n x n samples see different surfaces (or a surface and nothing) are sampled
     /// again with this many per axis (edge-aware sampling); 0 or at most `samples_per_axis` turns
     /// it off.
     #[serde(default = "default_edge_spp")]
     pub edge_samples_per_axis: u32,
+    /// Baked mode: pixels whose value differs from a neighbour's by more than this fraction (of
+    /// the two's mean, in any band) are sampled again like edges (detail inside a medium, such
+    /// as a flame's); infinite turns it off.
+    #[serde(default = "default_contrast")]
+    pub contrast_threshold: f64,
     /// Hybrid mode: light samples per camera sample for the direct light at the surface hit.
     #[serde(default = "default_light_samples")]
     pub light_samples: u32,
@@ -929,8 +936,8 @@ pub struct RenderSettings {
     pub png_exposure: f64,
 }
 
-fn default_spp() -> u32 {
-    2
+fn default_contrast() -> f64 {
+    0.2
 }
 fn default_edge_spp() -> u32 {
     6
@@ -947,7 +954,14 @@ fn default_exposure() -> f64 {
 
 impl Default for RenderSettings {
     fn default() -> Self {
-        RenderSettings { mode: Default::default(), samples_per_axis: default_spp(), edge_samples_per_axis: default_edge_spp(), light_samples: default_light_samples(), medium_samples: default_medium_samples(), seed: 0, png_exposure: default_exposure() }
+        RenderSettings { mode: Default::default(), samples_per_axis: None, edge_samples_per_axis: default_edge_spp(), contrast_threshold: default_contrast(), light_samples: default_light_samples(), medium_samples: default_medium_samples(), seed: 0, png_exposure: default_exposure() }
+    }
+}
+
+impl RenderSettings {
+    /// `samples_per_axis` as given, or the mode's default: 1 in baked mode, 2 in the others.
+    pub fn samples(&self) -> u32 {
+        self.samples_per_axis.unwrap_or(if self.mode == RenderMode::Baked { 1 } else { 2 })
     }
 }
 

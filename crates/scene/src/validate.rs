@@ -232,10 +232,13 @@ pub(crate) fn validate(file: &Path, s: &Scene) -> Result<(), SceneError> {
     if d.solve.max_iterations == 0 {
         return Err(cx.err("discretisation.solve.max_iterations", "must be at least 1"));
     }
-    if d.render.samples_per_axis == 0 {
+    if d.render.samples_per_axis == Some(0) {
         return Err(cx.err("discretisation.render.samples_per_axis", "must be at least 1"));
     }
-    if d.render.samples_per_axis > 64 || d.render.edge_samples_per_axis > 64 {
+    if !(d.render.contrast_threshold > 0.0) {
+        return Err(cx.err("discretisation.render.contrast_threshold", format!("must be above 0 (infinite turns it off), got {}", d.render.contrast_threshold)));
+    }
+    if d.render.samples() > 64 || d.render.edge_samples_per_axis > 64 {
         return Err(cx.err("discretisation.render.samples_per_axis", "samples_per_axis and edge_samples_per_axis must be at most 64 (4096 samples per pixel)"));
     }
     let k = &d.bake;

@@ -38,6 +38,7 @@ pub(super) struct Tally {
     pub pixels: u64,
     pub rays: u64,
     pub edge_pixels: u64,
+    pub full_edge_pixels: u64,
     pub setup_seconds: f64,
     pub render_seconds: f64,
     pub stats: BTreeMap<String, FrameStats>,
@@ -112,7 +113,7 @@ pub(super) fn combine(ctx: &Context, jobs: &[(usize, usize, InputHash)], present
     if next != ctx.frames_total {
         return Err(RenderError::Input(format!("--combine: frames {next}..{} are in no part: give every part of the run once", ctx.frames_total)));
     }
-    let mut tally = Tally { frames_rendered: 0, pixels: 0, rays: 0, edge_pixels: 0, setup_seconds: 0.0, render_seconds: 0.0, stats: BTreeMap::new(), noise: BTreeMap::new(), left_out: vec![] };
+    let mut tally = Tally { frames_rendered: 0, pixels: 0, rays: 0, edge_pixels: 0, full_edge_pixels: 0, setup_seconds: 0.0, render_seconds: 0.0, stats: BTreeMap::new(), noise: BTreeMap::new(), left_out: vec![] };
     let mut hashes = BTreeMap::new();
     // The report states the scene's ineffective settings itself: not copied from the parts.
     let ineffective: Vec<(String, String)> = zonal_scene::ineffective::for_render(&ctx.scene.scene).into_iter().map(|n| (n.field.to_string(), format!("does nothing: {}", n.why))).collect();
@@ -134,6 +135,7 @@ pub(super) fn combine(ctx: &Context, jobs: &[(usize, usize, InputHash)], present
         tally.pixels += f.pixels;
         tally.rays += f.rays;
         tally.edge_pixels += f.edge_pixels;
+        tally.full_edge_pixels += f.edge_pixels_full;
         tally.setup_seconds += f.setup_seconds;
         tally.render_seconds += f.render_seconds;
         tally.stats.extend(f.frame_stats.iter().map(|(k, x)| (k.clone(), x.clone())));
