@@ -87,44 +87,32 @@ impl std::str::FromStr for Selection {
     }
 }
 
-/// The stage's settings: zonal-reference's flags themselves (`zonal-reference --help`).
-#[derive(Clone, Debug, clap::Args)]
+/// The stage's settings: zonal-reference's flags (`zonal-reference --help`, parsed by the tool).
+#[derive(Clone, Debug)]
 pub struct ReferenceArgs {
     /// The scene file (cameras and camera paths).
-    #[arg(long)]
     pub scene: PathBuf,
     /// The ELEMENTS artifact (zonal-voxelize): the patches and zone grid traced.
-    #[arg(long)]
     pub elements: PathBuf,
     /// Root of the image folders: IMAGES/<view>/NNNN.exr and NNNN.stderr.exr.
-    #[arg(long)]
     pub images: PathBuf,
     /// Samples per pixel (at least 2).
-    #[arg(long, default_value_t = 64)]
     pub spp: u32,
     /// Render only this camera path file.
-    #[arg(long)]
     pub cameras: Option<PathBuf>,
     /// The report file (default IMAGES/reference.report.json).
-    #[arg(long)]
     pub report: Option<PathBuf>,
     /// Random seed; a run is deterministic for a seed.
-    #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// No progress bar.
-    #[arg(long)]
     pub quiet: bool,
     /// Render no images (with --radiosity: only element radiosities).
-    #[arg(long)]
     pub no_images: bool,
     /// Estimate element radiosities into this JSON file.
-    #[arg(long)]
     pub radiosity: Option<PathBuf>,
     /// Samples per element for --radiosity.
-    #[arg(long, default_value_t = 1024)]
     pub radiosity_samples: u32,
     /// Elements for --radiosity: all, patches, zones, or indices and ranges A..B, comma-separated.
-    #[arg(long, default_value = "all")]
     pub radiosity_elements: Selection,
 }
 

@@ -25,51 +25,38 @@ use crate::{Frame, Sampling};
 use zonal_media::fine::FineMedium;
 use zonal_scene::{Camera, LoadedScene, RenderMode};
 
-/// Command-line inputs of the stage: zonal-render's flags themselves (`zonal-render --help`).
-#[derive(Clone, Debug, clap::Args)]
+/// The inputs of the stage: zonal-render's flags (`zonal-render --help`, parsed by the tool).
+#[derive(Clone, Debug)]
 pub struct RenderArgs {
     /// The scene file (cameras, camera paths and render settings).
-    #[arg(long)]
     pub scene: PathBuf,
     /// The ELEMENTS artifact (zonal-voxelize).
-    #[arg(long)]
     pub elements: PathBuf,
     /// The directory holding solution-<BAND>.zsol for every band (zonal-solve).
-    #[arg(long)]
     pub solutions: PathBuf,
     /// Render only this camera path file (instead of the scene's cameras and camera paths).
-    #[arg(long)]
     pub cameras: Option<PathBuf>,
     /// The BAKE artifact (zonal-bake) of the `baked` mode [default: SOLUTIONS/bake.zbk].
-    #[arg(long)]
     pub bake: Option<PathBuf>,
     /// Root of the image folders: IMAGES/<view>/NNNN.exr and .png.
-    #[arg(long)]
     pub images: PathBuf,
     /// The report file (written last). With --frames it is only read (for the frames it says
     /// are current); with --combine it is written from the parts.
-    #[arg(long)]
     pub report: PathBuf,
     /// Render even when the images are current.
-    #[arg(long)]
     pub force: bool,
     /// No progress bar.
-    #[arg(long)]
     pub quiet: bool,
     /// Render only frames A..B of the run, numbered over all its views in order (a farm task);
     /// writes the part report --part instead of --report.
-    #[arg(long, value_name = "A..B", value_parser = parts::parse_frames, requires = "part", conflicts_with_all = ["combine", "check"])]
     pub frames: Option<std::ops::Range<usize>>,
     /// The part report of a --frames run.
-    #[arg(long, value_name = "FILE", requires = "frames")]
     pub part: Option<PathBuf>,
     /// Join the part reports of --frames runs that together cover every frame into --report
     /// (renders nothing; refuses a missing, stale or overlapping part).
-    #[arg(long, value_name = "PART", num_args = 1.., conflicts_with = "check")]
     pub combine: Vec<PathBuf>,
     /// Print {"up_to_date": BOOL, "frames": N} on stdout and render nothing (a current report is
     /// touched, as a run would).
-    #[arg(long)]
     pub check: bool,
 }
 

@@ -664,12 +664,11 @@ impl Default for Discretisation {
     }
 }
 
-// One type for the scene's `discretisation.formfactors.method`, zonal-formfactors' `--method` and
-// the estimator library's choice (`zonal_formfactor::Method`).
+// One type for the scene's `discretisation.formfactors.method`, zonal-formfactors' `--method` (its
+// command line parses the same names) and the estimator library's choice (`zonal_formfactor::Method`).
 /// The form-factor estimator.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
-#[value(rename_all = "snake_case")]
 pub enum FormFactorMethod {
     /// Stratified ray shooting through a BVH and the zone grid (default).
     #[default]
@@ -760,9 +759,8 @@ pub struct FormFactorSettings {
 }
 
 /// `discretisation.formfactors.exchange`: how the exchange areas are stored.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
-#[value(rename_all = "snake_case")]
 pub enum ExchangeStorage {
     /// Dense where the N x N matrices take at most `AUTO_DENSE_BYTES` and fit the memory
     /// budget, else hierarchical (default).
@@ -817,12 +815,11 @@ impl Default for FormFactorSettings {
     }
 }
 
-// One type for the scene's `discretisation.solve.method`, zonal-solve's `--method` and the
-// solver library's choice (`zonal_solver::Method`).
+// One type for the scene's `discretisation.solve.method`, zonal-solve's `--method` (its command
+// line parses the same names) and the solver library's choice (`zonal_solver::Method`).
 /// The linear solver.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "kebab-case")]
-#[value(rename_all = "kebab-case")]
 pub enum SolveMethod {
     /// Conjugate gradients where they apply, else Gauss-Seidel (default).
     #[default]

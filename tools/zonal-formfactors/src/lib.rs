@@ -8,7 +8,9 @@ use zonal_format::factors::{Factors, FactorsInfo};
 use zonal_format::report::Report;
 use zonal_format::reports::{FactorsSummary, FormFactorsReport, MergeReport, SmoothingReport};
 use zonal_format::{Hasher, InputHash, Kind};
+use clap::builder::{EnumValueParser, TypedValueParser};
 use zonal_formfactor::{Method, RawRows, Settings};
+use zonal_scene::ExchangeStorage;
 
 pub mod hier;
 
@@ -25,10 +27,10 @@ pub struct RunArgs {
     #[arg(short = 'o', long = "output")]
     pub output: Option<PathBuf>,
     /// Estimator (default: the scene's discretisation.formfactors.method).
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = EnumValueParser::<MethodArg>::new().map(Method::from))]
     pub method: Option<zonal_scene::FormFactorMethod>,
     /// How the factors are stored (default: the scene's discretisation.formfactors.exchange).
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = EnumValueParser::<ExchangeArg>::new().map(ExchangeStorage::from))]
     pub exchange: Option<zonal_scene::ExchangeStorage>,
     /// Compute only rows A..B (a shard, unsmoothed; join shards with `merge`).
     #[arg(long)]
@@ -46,6 +48,69 @@ pub struct RunArgs {
     /// Skip the CRC check of the elements (for a huge file you trust).
     #[arg(long)]
     pub no_verify: bool,
+}
+
+// The command line's names for the scene's enums (the scene library does not parse command
+// lines); `From` both ways is an exhaustive match, and a test checks the names are the scene's.
+/// `--method`: [`zonal_scene::FormFactorMethod`] on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[value(rename_all = "snake_case")]
+enum MethodArg {
+    /// Stratified ray shooting through a BVH and the zone grid (default).
+    Rays,
+    /// The seed's hemi-cube with depth and attenuation buffers.
+    Hemicube,
+}
+
+impl From<MethodArg> for Method {
+    fn from(m: MethodArg) -> Method {
+        match m {
+            MethodArg::Rays => Method::Rays,
+            MethodArg::Hemicube => Method::Hemicube,
+        }
+    }
+}
+
+impl From<Method> for MethodArg {
+    fn from(m: Method) -> MethodArg {
+        match m {
+            Method::Rays => MethodArg::Rays,
+            Method::Hemicube => MethodArg::Hemicube,
+        }
+    }
+}
+
+/// `--exchange`: [`zonal_scene::ExchangeStorage`] on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[value(rename_all = "snake_case")]
+enum ExchangeArg {
+    /// Dense where the N x N matrices take at most `AUTO_DENSE_BYTES` and fit the memory
+    /// budget, else hierarchical (default).
+    Auto,
+    /// Every pair of elements (f32 [M, N, N]).
+    Dense,
+    /// Blocks of clusters, O(N log N) (docs/model.md section 9).
+    Hierarchical,
+}
+
+impl From<ExchangeArg> for ExchangeStorage {
+    fn from(x: ExchangeArg) -> ExchangeStorage {
+        match x {
+            ExchangeArg::Auto => ExchangeStorage::Auto,
+            ExchangeArg::Dense => ExchangeStorage::Dense,
+            ExchangeArg::Hierarchical => ExchangeStorage::Hierarchical,
+        }
+    }
+}
+
+impl From<ExchangeStorage> for ExchangeArg {
+    fn from(x: ExchangeStorage) -> ExchangeArg {
+        match x {
+            ExchangeStorage::Auto => ExchangeArg::Auto,
+            ExchangeStorage::Dense => ExchangeArg::Dense,
+            ExchangeStorage::Hierarchical => ExchangeArg::Hierarchical,
+        }
+    }
 }
 
 pub(crate) const TOOL: &str = "zonal-formfactors";
@@ -347,5 +412,18 @@ mod tests {
         assert_eq!(super::round_up_2(0.084), 0.084);
         assert_eq!(super::round_up_2(1.234), 1.3);
         assert_eq!(super::round_up_2(0.0), 0.0);
+    }
+
+    #[test]
+    fn command_line_names_are_the_scene_names() {
+        use clap::ValueEnum;
+        for &m in zonal_scene::FormFactorMethod::ALL {
+            assert_eq!(super::MethodArg::from(m).to_possible_value().unwrap().get_name(), m.name());
+            assert_eq!(super::Method::from(super::MethodArg::from(m)), m);
+        }
+        for x in [zonal_scene::ExchangeStorage::Auto, zonal_scene::ExchangeStorage::Dense, zonal_scene::ExchangeStorage::Hierarchical] {
+            assert_eq!(super::ExchangeArg::from(x).to_possible_value().unwrap().get_name(), x.name());
+            assert_eq!(super::ExchangeStorage::from(super::ExchangeArg::from(x)), x);
+        }
     }
 }

@@ -3,6 +3,7 @@
 //! `main.rs` over [`run`]; [`Request`] is its command line.
 
 use anyhow::{bail, Context};
+use clap::builder::{EnumValueParser, TypedValueParser};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use zonal_format::factors::Factors;
@@ -33,7 +34,7 @@ pub struct Request {
     #[arg(short = 'o', long = "output")]
     pub output: PathBuf,
     /// The linear solver (overrides the scene's `discretisation.solve.method`).
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = EnumValueParser::<MethodArg>::new().map(Method::from))]
     pub method: Option<Method>,
     /// Solve even when the output is current.
     #[arg(long)]
@@ -41,6 +42,44 @@ pub struct Request {
     /// No progress output.
     #[arg(long)]
     pub quiet: bool,
+}
+
+// The command line's names for the scene's `SolveMethod` (the scene library does not parse
+// command lines); `From` both ways is an exhaustive match, and a test checks the names.
+/// `--method`: [`zonal_scene::SolveMethod`] on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[value(rename_all = "kebab-case")]
+enum MethodArg {
+    /// Conjugate gradients where they apply, else Gauss-Seidel (default).
+    Auto,
+    /// Gauss-Seidel (the seed's choice).
+    GaussSeidel,
+    /// Jacobi.
+    Jacobi,
+    /// Conjugate gradients on the symmetric form.
+    Cg,
+}
+
+impl From<MethodArg> for Method {
+    fn from(m: MethodArg) -> Method {
+        match m {
+            MethodArg::Auto => Method::Auto,
+            MethodArg::GaussSeidel => Method::GaussSeidel,
+            MethodArg::Jacobi => Method::Jacobi,
+            MethodArg::Cg => Method::Cg,
+        }
+    }
+}
+
+impl From<Method> for MethodArg {
+    fn from(m: Method) -> MethodArg {
+        match m {
+            Method::Auto => MethodArg::Auto,
+            Method::GaussSeidel => MethodArg::GaussSeidel,
+            Method::Jacobi => MethodArg::Jacobi,
+            Method::Cg => MethodArg::Cg,
+        }
+    }
 }
 
 /// `<artifact>.residuals.csv`.
@@ -230,4 +269,16 @@ fn input_hash(factors: &Factors, geometry: &str, b: usize, band: &str, input: &B
     h.str(s.method.name()).f64s(&[s.limits.tolerance]).u64(s.limits.max_iterations as u64);
     h.str(env!("CARGO_PKG_VERSION"));
     h.finish()
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn command_line_names_are_the_scene_names() {
+        use clap::ValueEnum;
+        for &m in zonal_scene::SolveMethod::ALL {
+            assert_eq!(super::MethodArg::from(m).to_possible_value().unwrap().get_name(), m.name());
+            assert_eq!(super::Method::from(super::MethodArg::from(m)), m);
+        }
+    }
 }
