@@ -13,12 +13,14 @@
 #![deny(missing_docs)]
 
 mod error;
+mod settings;
 mod tagged;
 mod types;
 mod validate;
 
 pub mod ineffective;
 pub use error::SceneError;
+pub use settings::*;
 pub use types::*;
 
 use std::path::{Path, PathBuf};
