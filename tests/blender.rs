@@ -10,7 +10,7 @@ use crate::util::{read_json, root, run_ok, tempdir};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use zonal_core::DVec3;
-use zonal_renderer::camera::PinholeCamera;
+use zonal_image::camera::PinholeCamera;
 
 /// `blender`, or `None` (with a loud message) when ZONAL_SKIP_BLENDER=1 and it is missing.
 fn blender() -> Option<PathBuf> {
@@ -188,7 +188,7 @@ fn a_baked_blender_shot_exports_and_renders_where_blender_puts_it() {
     }
     run_ok(p, "zonal-bake", &["--scene", s, "--elements", "elements.zel", "-o", "bake.zbk", "--quiet"]);
     run_ok(p, "zonal-render", &["--scene", s, "--elements", "elements.zel", "--solutions", ".", "--images", "images", "--report", "images/r.json", "--cameras", "small.json", "--quiet"]);
-    let (w, h, ch) = zonal_renderer::image::read_exr(&p.join("images/small/0001.exr")).unwrap();
+    let (w, h, ch) = zonal_image::files::read_exr(&p.join("images/small/0001.exr")).unwrap();
     assert_eq!((w, h, ch.len()), (192, 108, 3));
     let bbox = |pts: &[serde_json::Value]| {
         let xs: Vec<f64> = pts.iter().map(|q| q[0].as_f64().unwrap() * 0.1).collect();

@@ -3,8 +3,8 @@
 
 use crate::util::{read_json, run, run_ok, tempdir};
 use std::path::Path;
-use zonal_renderer::image::{exr_bytes, write_file};
-use zonal_renderer::Frame;
+use zonal_image::files::{exr_bytes, write_file};
+use zonal_image::Frame;
 
 /// Writes a `w x h` EXR whose band `c` (named `names[c]`) at pixel `(x, y)` is `f(x, y, c)`.
 fn exr(dir: &Path, name: &str, w: u32, h: u32, names: &[&str], f: impl Fn(u32, u32, usize) -> f32) -> String {

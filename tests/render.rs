@@ -226,7 +226,7 @@ fn cornell_clear_through_the_real_pipeline() {
 
 /// Runs voxelize, formfactors, the three solves and render on `scene.json` in `d`; returns the
 /// main camera's first frame as per-band channels.
-fn pipeline_image(d: &Path) -> zonal_renderer::image::ExrChannels {
+fn pipeline_image(d: &Path) -> zonal_image::files::ExrChannels {
     run_ok(d, "zonal-voxelize", &["--scene", "scene.json", "-o", "elements.zel", "--quiet"]);
     run_ok(d, "zonal-formfactors", &["--scene", "scene.json", "--elements", "elements.zel", "-o", "factors.zff", "--quiet"]);
     for band in ["R", "G", "B"] {
@@ -235,7 +235,7 @@ fn pipeline_image(d: &Path) -> zonal_renderer::image::ExrChannels {
     }
     run_ok(d, "zonal-bake", &["--scene", "scene.json", "--elements", "elements.zel", "-o", "bake.zbk", "--quiet"]);
     run_ok(d, "zonal-render", &render_args(&["--quiet"]));
-    zonal_renderer::image::read_exr(&d.join("images/main/0000.exr")).unwrap()
+    zonal_image::files::read_exr(&d.join("images/main/0000.exr")).unwrap()
 }
 
 /// cornell-clear through the real tools, read back from the EXR: with both side walls made the

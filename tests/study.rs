@@ -104,7 +104,7 @@ fn pipeline_with(dir: &Path, scene: &str, bands: &[&str], ff_flags: &[&str]) -> 
 
 /// The channel `band` of frame 0 of `view` in `images`.
 fn image(dir: &Path, images: &str, view: &str, band: &str) -> Vec<f32> {
-    let (_, _, ch) = zonal_renderer::image::read_exr(&dir.join(images).join(view).join("0000.exr")).unwrap();
+    let (_, _, ch) = zonal_image::files::read_exr(&dir.join(images).join(view).join("0000.exr")).unwrap();
     ch.into_iter().find(|(n, _)| n == band).unwrap_or_else(|| panic!("no channel {band}")).1
 }
 
@@ -170,7 +170,7 @@ fn analytic_view_factor_through_the_pipeline() {
     // rho E F(x) / pi with F the closed-form point-to-square view factor, averaged over the
     // pixel's 2 x 2 samples. Tolerance: 4 x 1024 Owen-scrambled light samples per pixel on a
     // smooth integrand, 1e-4 relative (measured 2e-4 at 4 x 256; f32 pixels 1e-7).
-    let cam = zonal_renderer::camera::PinholeCamera::new(&zonal_scene::Camera { name: "side".into(), eye: [0.5, 0.5, 3.0], look_at: [0.5, 0.0, 0.5], up: [0.0, 1.0, 0.0], vfov_deg: 2.0, width: 4, height: 4 }).unwrap();
+    let cam = zonal_image::camera::PinholeCamera::new(&zonal_scene::Camera { name: "side".into(), eye: [0.5, 0.5, 3.0], look_at: [0.5, 0.0, 0.5], up: [0.0, 1.0, 0.0], vfov_deg: 2.0, width: 4, height: 4 }).unwrap();
     for (i, px) in image(d.path(), "images", "side", "R").iter().enumerate() {
         let mut want = 0.0;
         for (a, bb) in [(0, 0), (1, 0), (0, 1), (1, 1)] {

@@ -27,6 +27,8 @@ impl std::error::Error for Shortfall {}
 /// Runs a stage's main function and maps its result to an exit code, printing the error chain.
 pub fn main_wrapper(tool: &str, f: impl FnOnce() -> anyhow::Result<()>) -> ExitCode {
     init_logging();
+    // The format's messages name the tool that remakes an artifact; the tools add the Make target.
+    zonal_format::hints::set(zonal_format::hints::Hints { rerun: make_rerun, elsewhere: " (make OUT=DIR)" });
     match f() {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -43,6 +45,18 @@ pub fn main_wrapper(tool: &str, f: impl FnOnce() -> anyhow::Result<()>) -> ExitC
                 ExitCode::from(2)
             }
         }
+    }
+}
+
+/// The tool and the Make target that re-create an artifact of `kind` (the tools are run by the
+/// Makefile; the format names only the tool).
+fn make_rerun(kind: zonal_format::Kind) -> &'static str {
+    use zonal_format::Kind;
+    match kind {
+        Kind::Elements => "zonal-voxelize (make voxelize)",
+        Kind::Factors => "zonal-formfactors (make formfactors)",
+        Kind::Solution => "zonal-solve (make solve)",
+        Kind::Bake => "zonal-bake (make bake)",
     }
 }
 

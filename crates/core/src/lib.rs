@@ -16,6 +16,7 @@ pub mod grid;
 pub mod hierarchy;
 pub mod memory;
 pub mod sampling;
+pub mod sobol;
 pub mod special;
 
 pub use elements::{group_bands, ElementRef, Elements, NO_VERTEX, VACUUM};

@@ -1,7 +1,7 @@
 //! The numerics of sampling that every estimator shares: the SplitMix64 mixer and generator
 //! (Steele, Lea & Flood 2014) and the warps of the unit square to the sphere, the cosine-weighted
 //! hemisphere and the disk. The form factors' scrambled Sobol' sequences
-//! (`zonal_formfactor::sampling`), the hybrid renderer and the path tracer (`zonal_mc`) draw
+//! ([`crate::sobol`]), the hybrid renderer and the path tracer (`zonal_mc`) draw
 //! their random numbers and directions from here, so one change reaches all of them.
 
 use crate::DVec3;

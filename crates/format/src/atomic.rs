@@ -153,7 +153,7 @@ fn explain(e: std::io::Error) -> std::io::Error {
     if is_disk_full(&e) {
         std::io::Error::new(
             std::io::ErrorKind::StorageFull,
-            format!("cannot write: the disk is full ({e}); free space on that filesystem or write the output elsewhere (make OUT=DIR); the previous file, if any, is unchanged"),
+            format!("cannot write: the disk is full ({e}); free space on that filesystem or write the output elsewhere{}; the previous file, if any, is unchanged", crate::hints::elsewhere()),
         )
     } else {
         e

@@ -76,13 +76,13 @@ impl Kind {
             Kind::Bake => 1,
         }
     }
-    /// The stage that makes this kind (named in error messages).
-    pub fn stage(self) -> &'static str {
+    /// The tool that writes this kind (named in error messages, see [`crate::hints`]).
+    pub fn producer(self) -> &'static str {
         match self {
-            Kind::Elements => "zonal-voxelize (make voxelize)",
-            Kind::Factors => "zonal-formfactors (make formfactors)",
-            Kind::Solution => "zonal-solve (make solve)",
-            Kind::Bake => "zonal-bake (make bake)",
+            Kind::Elements => "zonal-voxelize",
+            Kind::Factors => "zonal-formfactors",
+            Kind::Solution => "zonal-solve",
+            Kind::Bake => "zonal-bake",
         }
     }
     fn from_tag(t: &[u8]) -> Option<Kind> {

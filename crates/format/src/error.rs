@@ -36,7 +36,7 @@ pub enum FormatErrorKind {
         found: String,
     },
     /// The format version is not the one this build reads.
-    #[error("format version {found} of {kind}, but this build of zonal reads version {supported}; rerun {} to re-create it", kind.stage())]
+    #[error("format version {found} of {kind}, but this build of zonal reads version {supported}; rerun {} to re-create it", crate::hints::rerun(*kind))]
     WrongVersion {
         /// Kind of artifact.
         kind: Kind,
@@ -49,7 +49,7 @@ pub enum FormatErrorKind {
     #[error("byte-order mark {0:#010x} is not little-endian 0x01020304; the file is foreign or corrupt")]
     ByteOrder(u32),
     /// The file is shorter (or longer) than its header says.
-    #[error("file is {actual} bytes but its header says {expected}: truncated or corrupt; rerun {}", kind.stage())]
+    #[error("file is {actual} bytes but its header says {expected}: truncated or corrupt; rerun {}", crate::hints::rerun(*kind))]
     Truncated {
         /// Kind of artifact.
         kind: Kind,
@@ -59,7 +59,7 @@ pub enum FormatErrorKind {
         actual: u64,
     },
     /// The artifact was made from other inputs than the ones now given.
-    #[error("stale: made from inputs with hash {found}, but the current inputs hash to {expected}; rerun {}", kind.stage())]
+    #[error("stale: made from inputs with hash {found}, but the current inputs hash to {expected}; rerun {}", crate::hints::rerun(*kind))]
     Stale {
         /// Kind of artifact.
         kind: Kind,
@@ -69,7 +69,7 @@ pub enum FormatErrorKind {
         expected: String,
     },
     /// The metadata block or a section is malformed.
-    #[error("corrupt {kind} artifact: {detail}; rerun {}", kind.stage())]
+    #[error("corrupt {kind} artifact: {detail}; rerun {}", crate::hints::rerun(*kind))]
     Corrupt {
         /// Kind of artifact.
         kind: Kind,
@@ -77,7 +77,7 @@ pub enum FormatErrorKind {
         detail: String,
     },
     /// The data checksum does not match (only checked by `verify`).
-    #[error("data checksum {found:#010x} does not match the header's {expected:#010x}: corrupt; rerun {}", kind.stage())]
+    #[error("data checksum {found:#010x} does not match the header's {expected:#010x}: corrupt; rerun {}", crate::hints::rerun(*kind))]
     Checksum {
         /// Kind of artifact.
         kind: Kind,
@@ -90,7 +90,7 @@ pub enum FormatErrorKind {
 
 fn expected_kind(k: &Option<Kind>) -> String {
     match k {
-        Some(k) => format!("; expected a {k} file made by {}", k.stage()),
+        Some(k) => format!("; expected a {k} file made by {}", crate::hints::rerun(*k)),
         None => format!("; zonal-inspect reads {}", Kind::ALL.map(|k| k.name()).join(", ")),
     }
 }

@@ -125,6 +125,18 @@ pub struct HierData<'a> {
     pub members: &'a [f64],
 }
 
+/// The cluster tree and the blocks of a hierarchical file, decoded ([`Factors::hier_tree`]).
+#[derive(Clone, Debug)]
+pub struct HierTree {
+    /// The cluster tree, checked by [`zonal_core::hierarchy::Tree::new`].
+    pub tree: zonal_core::hierarchy::Tree,
+    /// The blocks `(a, b)` as stored (not checked against the tree: see
+    /// `zonal_core::hierarchy::check_blocks`).
+    pub blocks: Vec<[u32; 2]>,
+    /// `info.hierarchy.share_depth`.
+    pub share_depth: u32,
+}
+
 /// Writes a hierarchical factors file: `info.hierarchy` and the sections `weight`, `escape`
 /// ([M, rows]), `tree_child`, `tree_element`, `blocks`, `block_sums` (`schemas/factors.md`).
 #[allow(clippy::too_many_arguments)] // one argument per section group and header field
@@ -244,6 +256,15 @@ impl Factors {
                 all.get(m * per..(m + 1) * per)?
             },
         })
+    }
+    /// The tree and blocks of a hierarchical file (`None` for a dense one): the one decoder of
+    /// `tree_child`, `tree_element` and `blocks`; `Err` says why the tree is not one.
+    pub fn hier_tree(&self) -> Option<Result<HierTree, String>> {
+        let h = self.hierarchy.as_ref()?;
+        let d = self.hier_data(0)?;
+        let child: Vec<[u32; 2]> = d.tree_child.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
+        let blocks: Vec<[u32; 2]> = d.blocks.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
+        Some(zonal_core::hierarchy::Tree::new(self.n(), child, d.tree_element.to_vec()).map(|tree| HierTree { tree, blocks, share_depth: h.share_depth }))
     }
     /// Matrix `m` as [rows, N] f32, row-major (empty for a hierarchical file).
     pub fn g(&self, m: usize) -> &[f32] {

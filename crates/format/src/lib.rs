@@ -30,6 +30,7 @@ pub mod elements;
 pub mod error;
 pub mod factors;
 pub mod hash;
+pub mod hints;
 pub mod lock;
 pub mod report;
 pub mod reports;

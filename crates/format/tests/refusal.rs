@@ -77,7 +77,7 @@ fn truncated_file_is_refused_naming_the_stage() {
             let e = open(kind, &p, &hash("a")).unwrap_err();
             assert!(e.contains("truncated") || e.contains("bad magic") || e.contains("bytes but its header says"), "{kind} cut at {cut}: {e}");
             if cut > 16 {
-                assert!(e.contains(kind.stage()), "{kind} cut at {cut}: {e}");
+                assert!(e.contains(kind.producer()), "{kind} cut at {cut}: {e}");
             }
         }
     }
@@ -94,7 +94,7 @@ fn wrong_version_is_refused_with_both_versions() {
         std::fs::write(&p, &bytes).unwrap();
         let e = open(kind, &p, &hash("a")).unwrap_err();
         assert!(e.contains(&format!("format version 99 of {kind}, but this build of zonal reads version {}", kind.version())), "{e}");
-        assert!(e.contains(kind.stage()), "{e}");
+        assert!(e.contains(kind.producer()), "{e}");
     }
 }
 
@@ -106,7 +106,7 @@ fn stale_input_hash_is_refused() {
         write(kind, &p, hash("old inputs"));
         let e = open(kind, &p, &hash("new inputs")).unwrap_err();
         assert!(e.contains("stale: made from inputs with hash"), "{e}");
-        assert!(e.contains(kind.stage()), "{e}");
+        assert!(e.contains(kind.producer()), "{e}");
         assert!(e.contains(&p.display().to_string()), "the message names the file: {e}");
     }
 }

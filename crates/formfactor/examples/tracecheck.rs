@@ -5,7 +5,8 @@
 mod common;
 use common::quads;
 use zonal_core::{DVec3, Elements, Ray};
-use zonal_formfactor::sampling::{cosine_direction, RowSampler};
+use zonal_core::sampling::cosine_direction;
+use zonal_core::sobol::RowSampler;
 fn main() {
     let d: f64 = std::env::args().nth(1).unwrap().parse().unwrap();
     let k = 16;

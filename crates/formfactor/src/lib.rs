@@ -11,7 +11,6 @@
 //!   every row's summation rule; [`merge`] joins shards (`--rows`) before smoothing, so that a
 //!   sharded run gives bit-identical factors to an unsharded one.
 //! - [`analytic`]: closed-form configuration factors and exact polygon factors, for tests.
-//! - [`sampling`]: Owen-scrambled Sobol' points and the maps onto patches, hemispheres, spheres.
 //!
 //! Matrices: one per distinct set of zone extinctions across bands ([`band_matrices`]); grey media
 //! (or no media) need one.
@@ -23,7 +22,6 @@ pub mod analytic;
 pub mod hemicube;
 pub mod hierarchy;
 pub mod rays;
-pub mod sampling;
 pub mod smooth;
 mod transport;
 #[cfg(test)]

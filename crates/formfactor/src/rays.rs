@@ -19,7 +19,8 @@
 //! `exp_m1`, so that `Kt l` from 1e-6 and below (no cancellation) to 1e4 and above (`tau` goes to
 //! zero, the walk stops) keeps full relative precision in every deposit.
 
-use crate::sampling::{cosine_direction, sphere_direction, PatchSampler, RowSampler};
+use zonal_core::sampling::{cosine_direction, sphere_direction};
+use zonal_core::sobol::{PatchSampler, RowSampler};
 use crate::transport::{drive_rows, row_weights, NoShortcut, RowCounts, Scratch, Shortcut, Transport};
 use crate::{assemble, RawRows, Settings, Stats};
 use std::ops::Range;

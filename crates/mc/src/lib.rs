@@ -11,8 +11,9 @@
 //!   roulette).
 //! - [`render`]: images with per-pixel standard errors, element radiosity estimates, in parallel.
 //!   The camera (docs/scenes.md's exact film-to-ray mapping) and the EXR layout are zonal-render's
-//!   ([`zonal_renderer::camera::PinholeCamera`], [`zonal_renderer::image::exr_bytes`]): one piece
-//!   of code for both, so that the images compare pixel for pixel.
+//!   too, from zonal-image ([`zonal_image::camera::PinholeCamera`],
+//!   [`zonal_image::files::exr_bytes`]): one piece of code for both, so that the images compare
+//!   pixel for pixel.
 //! - [`closed`]: closed-form answers (van de Hulst's slab, `1 - 2 E3(tau)`, emitting paths).
 //! - [`stage`]: the `zonal-reference` tool's work (views, EXR files, radiosity JSON, report).
 //! - [`rng::Rng`]: seeded, per-sample streams: results are deterministic for a seed.

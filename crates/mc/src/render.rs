@@ -3,8 +3,8 @@
 //! Every pixel (and every element) draws its samples from its own random stream keyed by the
 //! seed and its coordinates, so results do not depend on the number of threads.
 
-use zonal_renderer::camera::PinholeCamera;
-use zonal_renderer::Frame as Image;
+use zonal_image::camera::PinholeCamera;
+use zonal_image::Frame as Image;
 use crate::rng::Rng;
 use crate::world::{Spec, Start, World, MAX_GROUP};
 use rayon::prelude::*;

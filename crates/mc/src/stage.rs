@@ -13,10 +13,9 @@ use crate::world::World;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use zonal_format::reports::{ReferenceFrame, ReferenceMedium, ReferenceRadiosity, ReferenceReport};
-use zonal_renderer::camera::PinholeCamera;
-use zonal_renderer::image::{exr_bytes, write_file};
-use zonal_renderer::stage::frame_path;
-use zonal_renderer::RenderError;
+use zonal_image::camera::PinholeCamera;
+use zonal_image::files::{exr_bytes, frame_path, write_file};
+use zonal_image::ImageError;
 use zonal_scene::{Camera, LoadedScene};
 
 /// Why the reference failed.
@@ -37,7 +36,7 @@ pub enum ReferenceError {
     Media(#[from] zonal_media::MediaError),
     /// Writing an image.
     #[error(transparent)]
-    Image(#[from] RenderError),
+    Image(#[from] ImageError),
     /// Writing a file.
     #[error("{}: {source}", path.display())]
     Io {
@@ -181,7 +180,7 @@ pub fn run(a: &ReferenceArgs) -> Result<ReferenceSummary, ReferenceError> {
         let whence = a.cameras.as_deref().unwrap_or(&scene.path);
         for (name, frames) in &vs {
             for (fi, c) in frames.iter().enumerate() {
-                zonal_renderer::image::check_frame_memory(c.width, c.height, nb, &budget, &format!("{}: view {name:?} frame {fi}", whence.display())).map_err(|e| ReferenceError::Input(e.to_string()))?;
+                zonal_image::files::check_frame_memory(c.width, c.height, nb, &budget, &format!("{}: view {name:?} frame {fi}", whence.display())).map_err(|e| ReferenceError::Input(e.to_string()))?;
             }
         }
         let pb = zonal_stage::progress(total, "reference", a.quiet);

@@ -11,7 +11,7 @@
 
 use std::time::Instant;
 use zonal_core::DVec3;
-use zonal_renderer::image::{exr_bytes, png_bytes, PngMapping};
+use zonal_image::files::{exr_bytes, png_bytes, PngMapping};
 use zonal_renderer::synthetic::{cornell, radiosity_from};
 use zonal_renderer::Renderer;
 use zonal_scene::{Camera, RenderMode};

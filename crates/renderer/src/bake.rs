@@ -34,7 +34,7 @@ use rayon::prelude::*;
 use std::f64::consts::PI;
 use zonal_core::sampling::mix64;
 use zonal_core::{DVec3, Elements, ZoneGrid, VACUUM};
-use zonal_formfactor::sampling::RowSampler;
+use zonal_core::sobol::RowSampler;
 use zonal_media::fine::FineMedium;
 use zonal_trace::Tracer;
 

@@ -9,9 +9,9 @@
 //!   zone-corner means, interpolated; linear along the ray inside a zone).
 //! - [`integrate`]: the closed-form segment integrals (constant and linear B), stable for every
 //!   optical thickness.
-//! - [`camera::PinholeCamera`]: the exact camera model of `docs/scenes.md`.
-//! - [`image`]: the EXR (one `f32` channel per band) and the sRGB PNG preview
-//!   (`schemas/images.md`).
+//! - The [`Frame`], the camera ([`camera::PinholeCamera`], the exact model of `docs/scenes.md`)
+//!   and the image files (EXR, PNG, `schemas/images.md`) are zonal-image's, shared with the
+//!   Monte Carlo reference.
 //! - [`stage`]: the `zonal-render` stage: inputs, input hash, skip, image files, report
 //!   (`schemas/render-report.md`).
 //! - [`synthetic`]: hand-built element sets for tests and benchmarks.
@@ -28,7 +28,6 @@ pub mod bake;
 pub mod camera;
 pub mod field;
 pub mod hybrid;
-pub mod image;
 pub mod integrate;
 pub mod render;
 pub mod stage;
@@ -61,7 +60,7 @@ pub enum RenderError {
         /// The error.
         source: std::io::Error,
     },
-    /// Encoding or decoding an image failed.
-    #[error("{0}")]
-    Image(String),
+    /// An image could not be encoded or written.
+    #[error(transparent)]
+    Image(#[from] zonal_image::ImageError),
 }

@@ -20,44 +20,13 @@ use crate::hybrid::{Hybrid, HybridScratch};
 use crate::RenderError;
 use rayon::prelude::*;
 use std::f64::consts::{FRAC_1_PI, PI};
-use zonal_formfactor::sampling::RowSampler;
+use zonal_core::sobol::RowSampler;
 use zonal_media::fine::FineMedium;
 use zonal_core::{Elements, Ray, VACUUM};
 use zonal_scene::{Camera, RenderMode};
 use zonal_trace::{Hit, Tracer};
 
-/// One rendered frame: linear radiance (W m^-2 sr^-1), pixel-major, band-fastest, rows from the
-/// top: band `b` of pixel `(i, j)` is at `(j * width + i) * bands + b`.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Frame {
-    /// Width in pixels.
-    pub width: u32,
-    /// Height in pixels.
-    pub height: u32,
-    /// Number of bands.
-    pub bands: usize,
-    /// The pixel values.
-    pub pixels: Vec<f32>,
-}
-
-impl Frame {
-    /// Band `b` of pixel `(i, j)`.
-    pub fn get(&self, i: u32, j: u32, b: usize) -> f32 {
-        self.pixels[(j as usize * self.width as usize + i as usize) * self.bands + b]
-    }
-
-    /// Per band: `(min, max, mean)` over the pixels.
-    pub fn stats(&self) -> Vec<(f64, f64, f64)> {
-        let n = (self.pixels.len() / self.bands.max(1)).max(1) as f64;
-        (0..self.bands)
-            .map(|b| {
-                let it = self.pixels.iter().skip(b).step_by(self.bands).map(|&v| v as f64);
-                let (lo, hi, sum) = it.fold((f64::INFINITY, f64::NEG_INFINITY, 0.0), |(lo, hi, s), v| (lo.min(v), hi.max(v), s + v));
-                (lo, hi, sum / n)
-            })
-            .collect()
-    }
-}
+pub use zonal_image::Frame;
 
 /// Per-ray working storage (one per band), reused across the rays of a row.
 struct Scratch {

@@ -13,7 +13,7 @@
 //! recorded in the previous report's `frame_hashes` and whose EXR and PNG both exist is not
 //! rendered again (so adding a camera path to a scene renders only the new path).
 
-use crate::image::{exr_bytes, png_bytes, write_file, PngMapping};
+use zonal_image::files::{exr_bytes, frame_path, png_bytes, write_file, PngMapping};
 use crate::{RenderError, Renderer};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -75,11 +75,6 @@ pub struct RenderSummary {
     pub pixels: u64,
     /// Camera rays cast in this run.
     pub rays: u64,
-}
-
-/// The path of frame `index` of `view` under `images`, with extension `ext`.
-pub fn frame_path(images: &Path, view: &str, index: usize, ext: &str) -> PathBuf {
-    images.join(view).join(format!("{index:04}.{ext}"))
 }
 
 /// One view to render: folder name and frames.
@@ -313,7 +308,7 @@ pub fn run_stage(args: &RenderArgs) -> Result<RenderSummary, RenderError> {
     for &(v, i, _) in &todo {
         let cam = &views[v].frames[i];
         let what = format!("{}: view {:?} frame {i}", whence.display(), views[v].name);
-        crate::image::check_frame_memory(cam.width, cam.height, inputs.elements.band_count(), &budget, &what)?;
+        zonal_image::files::check_frame_memory(cam.width, cam.height, inputs.elements.band_count(), &budget, &what)?;
     }
     // A frame about to be overwritten must not stay listed as current if this run is killed.
     if todo.iter().any(|&(v, i, _)| old_frames.contains_key(&frame_key(&views[v].name, i))) {
@@ -441,7 +436,7 @@ fn write_report(ctx: &parts::Context, path: &Path, range: Option<std::ops::Range
     }
     let mut text = serde_json::to_string_pretty(&rep.to_json(ctx.start.elapsed().as_secs_f64())).map_err(|e| RenderError::Input(format!("report: {e}")))?;
     text.push('\n');
-    write_file(path, text.as_bytes())
+    Ok(write_file(path, text.as_bytes())?)
 }
 
 /// The noise of a frame's stochastic part: mean relative standard error per pixel, and the

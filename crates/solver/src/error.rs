@@ -5,6 +5,10 @@
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum SolveError {
+    /// A hierarchical factors file that cannot be used as it is; the message names the file and
+    /// the fix.
+    #[error("{0}")]
+    Factors(String),
     /// An input array has the wrong length.
     #[error("{what} has {got} entries, expected {want} (the elements and factors files do not belong together: re-run zonal-formfactors on these elements)")]
     Shape {

@@ -19,6 +19,7 @@
 
 mod error;
 pub mod exchange;
+pub mod hierarchical;
 pub mod methods;
 pub mod synthetic;
 pub mod system;

@@ -23,7 +23,7 @@ use anyhow::{ensure, Context, Result};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use zonal_compare::metrics::{compare, Image};
+use zonal_image::metrics::{compare, Image};
 
 /// Block size of the block relMAE (zonal-compare's default).
 const BLOCK: usize = 8;
@@ -61,7 +61,7 @@ fn p(x: &Path) -> Result<&str> {
 
 /// An EXR as zonal-render and zonal-reference write it (channels sorted by name).
 fn read(path: &Path) -> Result<Image> {
-    let (w, h, channels) = zonal_renderer::image::read_exr(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let (w, h, channels) = zonal_image::files::read_exr(path).with_context(|| format!("{}: cannot read", path.display()))?;
     let (bands, planes) = channels.into_iter().unzip();
     Ok(Image { width: w as usize, height: h as usize, bands, planes })
 }
@@ -155,7 +155,7 @@ fn main() -> Result<()> {
     let images = d.join("images");
     let cams = d.join(&path_file);
     let t_render = tools.run("zonal-render", &["--scene", p(&sc)?, "--elements", p(&el)?, "--solutions", p(d)?, "--images", p(&images)?, "--report", p(&images.join(format!("{PATH}.report.json")))?, "--cameras", p(&cams)?])?;
-    let rendered = (0..n_frames).filter(|&k| zonal_renderer::stage::frame_path(&images, PATH, k, "exr").exists()).count();
+    let rendered = (0..n_frames).filter(|&k| zonal_image::files::frame_path(&images, PATH, k, "exr").exists()).count();
     ensure!(rendered == n_frames, "zonal-render wrote {rendered} of {n_frames} frames");
     let setup = t_vox + t_ff + t_solve_sum + t_bake;
     let total = setup + t_render;
@@ -168,7 +168,7 @@ fn main() -> Result<()> {
     let truth = read(&ref_exr)?;
     let truth_se = read(&ref_se_exr)?;
     same_layout(&truth_se, &truth, "converged reference vs its standard errors")?;
-    let ours = read(&zonal_renderer::stage::frame_path(&images, PATH, 0, "exr"))?;
+    let ours = read(&zonal_image::files::frame_path(&images, PATH, 0, "exr"))?;
     same_layout(&ours, &truth, "our frame 0 vs the converged reference")?;
     let m = compare(&ours, &truth, Some(&truth_se), BLOCK);
     let eps_z = m.block_rel_mae;
@@ -189,8 +189,8 @@ fn main() -> Result<()> {
     let mut runs = vec![];
     for (spp, seed) in [(n0, 11), (4 * n0, 12)] {
         let (t, out) = reference(spp, seed, &format!("{spp}spp"))?;
-        let img = read(&zonal_renderer::stage::frame_path(&out, FRAME0, 0, "exr"))?;
-        let se = read(&zonal_renderer::stage::frame_path(&out, FRAME0, 0, "stderr.exr"))?;
+        let img = read(&zonal_image::files::frame_path(&out, FRAME0, 0, "exr"))?;
+        let se = read(&zonal_image::files::frame_path(&out, FRAME0, 0, "stderr.exr"))?;
         same_layout(&img, &truth, "reference frame 0 vs the converged reference")?;
         same_layout(&se, &truth, "reference standard errors vs the converged reference")?;
         // The prediction depends on the run's own image and standard errors only; the measured

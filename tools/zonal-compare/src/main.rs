@@ -13,7 +13,7 @@
 //! channel mismatch, a non-finite value, a negative standard error).
 use anyhow::{bail, Context, Result};
 use clap::Parser;
-use zonal_compare::metrics::{self, Comparison, Image};
+use zonal_image::metrics::{self, Comparison, Image};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -52,7 +52,7 @@ struct Args {
 /// Reads an EXR into planes in the file's channel order (sorted by name), refusing non-finite
 /// values (and negative ones where `nonnegative`).
 fn read(path: &Path, what: &str, nonnegative: bool) -> Result<Image> {
-    let (w, h, channels) = zonal_renderer::image::read_exr(path).with_context(|| format!("cannot read the {what}"))?;
+    let (w, h, channels) = zonal_image::files::read_exr(path).with_context(|| format!("cannot read the {what}"))?;
     let (w, h) = (w as usize, h as usize);
     if w == 0 || h == 0 || channels.is_empty() {
         bail!("{}: the {what} has no pixels or no channels ({w}x{h}, {} channels)", path.display(), channels.len());
@@ -146,7 +146,7 @@ fn write(path: &Path, bytes: &[u8]) -> Result<()> {
     if let Some(d) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(d).with_context(|| format!("{}: cannot create the folder", d.display()))?;
     }
-    zonal_renderer::image::write_file(path, bytes)?;
+    zonal_image::files::write_file(path, bytes)?;
     Ok(())
 }
 

@@ -3,7 +3,6 @@
 
 use anyhow::{anyhow, bail, Context, Result};
 use std::path::{Path, PathBuf};
-use zonal_core::hierarchy::Tree;
 use zonal_core::memory::{human, Budget};
 use zonal_format::factors::{Factors, FactorsInfo, HierData, HierInfo};
 use zonal_format::report::Report;
@@ -294,12 +293,9 @@ fn sharing_defect(hier: &Hierarchy, layout: &zonal_core::hierarchy::Members, g: 
 
 /// The tree and blocks of an opened hierarchical file, checked.
 pub fn read_hierarchy(path: &Path, fa: &Factors) -> Result<Hierarchy> {
-    let d = fa.hier_data(0).ok_or_else(|| anyhow!("{}: not a hierarchical factors file", path.display()))?;
-    let child: Vec<[u32; 2]> = d.tree_child.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
-    let tree = Tree::new(fa.n(), child, d.tree_element.to_vec()).map_err(|w| anyhow!("{}: the cluster tree is corrupt: {w}; re-run zonal-formfactors", path.display()))?;
-    let blocks: Vec<[u32; 2]> = d.blocks.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
-    let share_depth = fa.hierarchy.as_ref().map_or(zonal_core::hierarchy::SHARE_LEAVES, |h| h.share_depth);
-    Ok(Hierarchy { tree, blocks, near_blocks: 0, depth: 0, share_depth })
+    let h = fa.hier_tree().ok_or_else(|| anyhow!("{}: not a hierarchical factors file", path.display()))?;
+    let h = h.map_err(|w| anyhow!("{}: the cluster tree is corrupt: {w}; re-run zonal-formfactors", path.display()))?;
+    Ok(Hierarchy { tree: h.tree, blocks: h.blocks, near_blocks: 0, depth: 0, share_depth: h.share_depth })
 }
 
 /// `zonal-formfactors merge` of hierarchical shards.

@@ -68,7 +68,7 @@ pub fn run(target: &str, input: &[u8], dir: &Path) -> Result<bool, String> {
                 let _ = f.settings();
                 // Hierarchical factors: the solve's checks and one product through the operator.
                 for m in 0..f.info.matrices as usize {
-                    if let Ok(Some(op)) = zonal_solve::block_operator(&file, &f, m) {
+                    if let Ok(Some(op)) = zonal_solver::hierarchical::block_operator(&file, &f, m) {
                         let x = vec![1.0; op.n()];
                         let mut y = vec![0.0; op.n()];
                         op.apply(&x, &mut y);

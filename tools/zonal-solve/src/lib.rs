@@ -133,7 +133,7 @@ pub fn run(req: &Request) -> anyhow::Result<()> {
 
     let m = factors.matrix_of_band(b);
     zonal_solver::system::check_weights(el, b, factors.weight(m)).with_context(|| format!("{}: band {}", req.factors.display(), req.band))?;
-    let op = block_operator(&req.factors, &factors, m)?;
+    let op = zonal_solver::hierarchical::block_operator(&req.factors, &factors, m)?;
     let x = match &op {
         Some(op) => zonal_solver::Exchange::hierarchical(op, factors.escape(m)),
         None => zonal_solver::Exchange::new(factors.n(), factors.g(m), factors.weight(m), factors.escape(m)),
@@ -236,26 +236,6 @@ pub fn run(req: &Request) -> anyhow::Result<()> {
         log::info!("band {}: {} in {} iterations, residual {:.2e}, energy balance {:.2e}, {:.3} s", req.band, o.method.name(), o.iterations, o.relative_residual, en.energy_balance_error, solve_seconds);
     }
     Ok(())
-}
-
-/// The block operator of matrix `m` of hierarchical factors (`None` for dense ones): the tree
-/// and the blocks checked, the blocks' exchange areas from their integer sums.
-pub fn block_operator(path: &Path, factors: &Factors, m: usize) -> anyhow::Result<Option<zonal_core::hierarchy::BlockOperator>> {
-    let Some(d) = factors.hier_data(m) else { return Ok(None) };
-    let child: Vec<[u32; 2]> = d.tree_child.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
-    let tree = zonal_core::hierarchy::Tree::new(factors.n(), child, d.tree_element.to_vec()).map_err(|w| anyhow::anyhow!("{}: the cluster tree is corrupt: {w}; re-run zonal-formfactors", path.display()))?;
-    let blocks: Vec<[u32; 2]> = d.blocks.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
-    zonal_core::hierarchy::check_blocks(&tree, &blocks, false).map_err(|w| anyhow::anyhow!("{}: the blocks are corrupt: {w}; re-run zonal-formfactors", path.display()))?;
-    if !d.complete {
-        anyhow::bail!("{}: holds only some rows' deposits (a shard): merge the shards first with `zonal-formfactors merge`", path.display());
-    }
-    if d.values.iter().chain(d.members).any(|v| !(v.is_finite() && *v >= 0.0)) {
-        anyhow::bail!("{}: a block's exchange area or a member's share is negative or not finite; re-run zonal-formfactors", path.display());
-    }
-    let g: Vec<f64> = d.values.to_vec();
-    let depth = factors.hierarchy.as_ref().map_or(zonal_core::hierarchy::SHARE_LEAVES, |h| h.share_depth);
-    let op = zonal_core::hierarchy::BlockOperator::new(tree, blocks, g, d.members.to_vec(), factors.weight(m).to_vec(), depth).map_err(|w| anyhow::anyhow!("{}: {w}; re-run zonal-formfactors", path.display()))?;
-    Ok(Some(op))
 }
 
 fn short(h: &str) -> &str {

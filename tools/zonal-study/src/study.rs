@@ -3,7 +3,7 @@
 
 use crate::metrics::{break_even, element_errors, element_rel_rms_corrected, k_views, rel_mae, rel_rmse_corrected, rmse, time_at_error, Point};
 use crate::plot::{Labels, Series};
-use zonal_compare::metrics::{compare, Image};
+use zonal_image::metrics::{compare, Image};
 use anyhow::{bail, Context};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
@@ -141,7 +141,7 @@ fn p(x: &Path) -> &str {
 
 /// An EXR as zonal-compare's image: one plane per band, in `bands` order.
 fn read_image(path: &Path, bands: &[String]) -> anyhow::Result<Image> {
-    let (w, h, ch) = zonal_renderer::image::read_exr(path)?;
+    let (w, h, ch) = zonal_image::files::read_exr(path)?;
     let mut img = Image { width: w as usize, height: h as usize, bands: bands.to_vec(), planes: vec![] };
     for name in bands {
         let (_, v) = ch.iter().find(|(c, _)| c == name).with_context(|| format!("{}: no channel {name}", path.display()))?;
@@ -249,8 +249,8 @@ pub fn run(a: &StudyArgs) -> anyhow::Result<()> {
     let ref_spp = a.reference_spp.unwrap_or(if a.quick { REFERENCE_SPP_QUICK } else { REFERENCE_SPP });
     let conv = a.out.join("reference-converged");
     let t_conv = tools.run("zonal-reference", &["--scene", p(&fine_scene), "--elements", p(&fine_el), "--images", p(&conv), "--spp", &ref_spp.to_string(), "--seed", "1"])?;
-    let ref_img = read_image(&zonal_renderer::stage::frame_path(&conv, &view, 0, "exr"), &bands)?;
-    let ref_se = read_image(&zonal_renderer::stage::frame_path(&conv, &view, 0, "stderr.exr"), &bands)?;
+    let ref_img = read_image(&zonal_image::files::frame_path(&conv, &view, 0, "exr"), &bands)?;
+    let ref_se = read_image(&zonal_image::files::frame_path(&conv, &view, 0, "stderr.exr"), &bands)?;
     // The converged reference's own noise (zonal-compare's prediction from its standard errors):
     // the block and pixel relMAE an exact image would show against it. Errors near it are not
     // resolved.
@@ -260,7 +260,7 @@ pub fn run(a: &StudyArgs) -> anyhow::Result<()> {
     for (k, spp) in spp_ladder(a.quick).into_iter().enumerate() {
         let d = a.out.join(format!("reference-{spp}"));
         let secs = tools.run("zonal-reference", &["--scene", p(&fine_scene), "--elements", p(&fine_el), "--images", p(&d), "--spp", &spp.to_string(), "--seed", &(100 + k).to_string()])?;
-        let img = read_image(&zonal_renderer::stage::frame_path(&d, &view, 0, "exr"), &bands)?;
+        let img = read_image(&zonal_image::files::frame_path(&d, &view, 0, "exr"), &bands)?;
         let e = image_errors(&img, &ref_img, &ref_se)?;
         ref_points.push(Point { seconds: secs, error: e.block_rel_mae });
         rows.push(json!({"method": "reference", "spp": spp, "seconds_total": secs, "image_rmse": e.rmse, "image_rel_mae": e.rel_mae, "image_block_rel_mae": e.block_rel_mae,
@@ -303,7 +303,7 @@ pub fn run(a: &StudyArgs) -> anyhow::Result<()> {
             renders.push(("smooth", d.join("images-smooth"), *ts));
         }
         for (mode, images, t_render) in renders {
-            let img = read_image(&zonal_renderer::stage::frame_path(&images, &view, 0, "exr"), &bands)?;
+            let img = read_image(&zonal_image::files::frame_path(&images, &view, 0, "exr"), &bands)?;
             let e = image_errors(&img, &ref_img, &ref_se)?;
             let total = setup + t_render;
             let row = json!({"method": "zonal", "estimator": lv.estimator, "render_mode": mode, "level": i, "patch_size": lv.patch_size, "zone_size": lv.zone_size, "rays_per_element": rays, "hemicube_resolution": res,

@@ -22,7 +22,8 @@
 //! d = 1; 3.1 joint) from its weak hashed permutation. Neither is biased (means over 48 seeds
 //! within 3e-5 of the exact factors).
 
-use glam::DVec3;
+use crate::sampling::mix64;
+use crate::DVec3;
 
 /// Number of Sobol' dimensions available.
 pub const DIMS: usize = 5;
@@ -90,8 +91,6 @@ fn lk_permutation(mut x: u32, seed: u32) -> u32 {
 pub fn owen_scramble(x: u32, seed: u32) -> u32 {
     lk_permutation(x.reverse_bits(), seed).reverse_bits()
 }
-
-pub use zonal_core::sampling::{concentric_disk, cosine_direction, mix64, sphere_direction};
 
 /// The scrambled sample points of one row: `(seed, row)` fixes every point.
 ///
@@ -199,6 +198,7 @@ impl PatchSampler {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sampling::{cosine_direction, sphere_direction};
 
     /// The smallest `t` for which the first `2^m` points of `dims` form a (t, m, s)-net in base 2:
     /// every elementary interval of volume `2^(t-m)` holds exactly `2^t` points.
