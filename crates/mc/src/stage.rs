@@ -13,10 +13,9 @@ use crate::world::World;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use zonal_format::reports::{ReferenceFrame, ReferenceMedium, ReferenceRadiosity, ReferenceReport};
-use zonal_renderer::camera::PinholeCamera;
-use zonal_renderer::image::{exr_bytes, write_file};
-use zonal_renderer::stage::frame_path;
-use zonal_renderer::RenderError;
+use zonal_image::camera::PinholeCamera;
+use zonal_image::files::{exr_bytes, frame_path, write_file};
+use zonal_image::ImageError;
 use zonal_scene::{Camera, LoadedScene};
 
 /// Why the reference failed.
@@ -37,7 +36,7 @@ pub enum ReferenceError {
     Media(#[from] zonal_media::MediaError),
     /// Writing an image.
     #[error(transparent)]
-    Image(#[from] RenderError),
+    Image(#[from] ImageError),
     /// Writing a file.
     #[error("{}: {source}", path.display())]
     Io {
@@ -87,44 +86,32 @@ impl std::str::FromStr for Selection {
     }
 }
 
-/// The stage's settings: zonal-reference's flags themselves (`zonal-reference --help`).
-#[derive(Clone, Debug, clap::Args)]
+/// The stage's settings: zonal-reference's flags (`zonal-reference --help`, parsed by the tool).
+#[derive(Clone, Debug)]
 pub struct ReferenceArgs {
     /// The scene file (cameras and camera paths).
-    #[arg(long)]
     pub scene: PathBuf,
     /// The ELEMENTS artifact (zonal-voxelize): the patches and zone grid traced.
-    #[arg(long)]
     pub elements: PathBuf,
     /// Root of the image folders: IMAGES/<view>/NNNN.exr and NNNN.stderr.exr.
-    #[arg(long)]
     pub images: PathBuf,
     /// Samples per pixel (at least 2).
-    #[arg(long, default_value_t = 64)]
     pub spp: u32,
     /// Render only this camera path file.
-    #[arg(long)]
     pub cameras: Option<PathBuf>,
     /// The report file (default IMAGES/reference.report.json).
-    #[arg(long)]
     pub report: Option<PathBuf>,
     /// Random seed; a run is deterministic for a seed.
-    #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// No progress bar.
-    #[arg(long)]
     pub quiet: bool,
     /// Render no images (with --radiosity: only element radiosities).
-    #[arg(long)]
     pub no_images: bool,
     /// Estimate element radiosities into this JSON file.
-    #[arg(long)]
     pub radiosity: Option<PathBuf>,
     /// Samples per element for --radiosity.
-    #[arg(long, default_value_t = 1024)]
     pub radiosity_samples: u32,
     /// Elements for --radiosity: all, patches, zones, or indices and ranges A..B, comma-separated.
-    #[arg(long, default_value = "all")]
     pub radiosity_elements: Selection,
 }
 
@@ -193,7 +180,7 @@ pub fn run(a: &ReferenceArgs) -> Result<ReferenceSummary, ReferenceError> {
         let whence = a.cameras.as_deref().unwrap_or(&scene.path);
         for (name, frames) in &vs {
             for (fi, c) in frames.iter().enumerate() {
-                zonal_renderer::image::check_frame_memory(c.width, c.height, nb, &budget, &format!("{}: view {name:?} frame {fi}", whence.display())).map_err(|e| ReferenceError::Input(e.to_string()))?;
+                zonal_image::files::check_frame_memory(c.width, c.height, nb, &budget, &format!("{}: view {name:?} frame {fi}", whence.display())).map_err(|e| ReferenceError::Input(e.to_string()))?;
             }
         }
         let pb = zonal_stage::progress(total, "reference", a.quiet);

@@ -13,7 +13,7 @@
 //! recorded in the previous report's `frame_hashes` and whose EXR and PNG both exist is not
 //! rendered again (so adding a camera path to a scene renders only the new path).
 
-use crate::image::{exr_bytes, png_bytes, write_file, PngMapping};
+use zonal_image::files::{exr_bytes, frame_path, png_bytes, write_file, PngMapping};
 use crate::{RenderError, Renderer};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -25,51 +25,38 @@ use crate::{Frame, Sampling};
 use zonal_media::fine::FineMedium;
 use zonal_scene::{Camera, LoadedScene, RenderMode};
 
-/// Command-line inputs of the stage: zonal-render's flags themselves (`zonal-render --help`).
-#[derive(Clone, Debug, clap::Args)]
+/// The inputs of the stage: zonal-render's flags (`zonal-render --help`, parsed by the tool).
+#[derive(Clone, Debug)]
 pub struct RenderArgs {
     /// The scene file (cameras, camera paths and render settings).
-    #[arg(long)]
     pub scene: PathBuf,
     /// The ELEMENTS artifact (zonal-voxelize).
-    #[arg(long)]
     pub elements: PathBuf,
     /// The directory holding solution-<BAND>.zsol for every band (zonal-solve).
-    #[arg(long)]
     pub solutions: PathBuf,
     /// Render only this camera path file (instead of the scene's cameras and camera paths).
-    #[arg(long)]
     pub cameras: Option<PathBuf>,
     /// The BAKE artifact (zonal-bake) of the `baked` mode [default: SOLUTIONS/bake.zbk].
-    #[arg(long)]
     pub bake: Option<PathBuf>,
     /// Root of the image folders: IMAGES/<view>/NNNN.exr and .png.
-    #[arg(long)]
     pub images: PathBuf,
     /// The report file (written last). With --frames it is only read (for the frames it says
     /// are current); with --combine it is written from the parts.
-    #[arg(long)]
     pub report: PathBuf,
     /// Render even when the images are current.
-    #[arg(long)]
     pub force: bool,
     /// No progress bar.
-    #[arg(long)]
     pub quiet: bool,
     /// Render only frames A..B of the run, numbered over all its views in order (a farm task);
     /// writes the part report --part instead of --report.
-    #[arg(long, value_name = "A..B", value_parser = parts::parse_frames, requires = "part", conflicts_with_all = ["combine", "check"])]
     pub frames: Option<std::ops::Range<usize>>,
     /// The part report of a --frames run.
-    #[arg(long, value_name = "FILE", requires = "frames")]
     pub part: Option<PathBuf>,
     /// Join the part reports of --frames runs that together cover every frame into --report
     /// (renders nothing; refuses a missing, stale or overlapping part).
-    #[arg(long, value_name = "PART", num_args = 1.., conflicts_with = "check")]
     pub combine: Vec<PathBuf>,
     /// Print {"up_to_date": BOOL, "frames": N} on stdout and render nothing (a current report is
     /// touched, as a run would).
-    #[arg(long)]
     pub check: bool,
 }
 
@@ -88,11 +75,6 @@ pub struct RenderSummary {
     pub pixels: u64,
     /// Camera rays cast in this run.
     pub rays: u64,
-}
-
-/// The path of frame `index` of `view` under `images`, with extension `ext`.
-pub fn frame_path(images: &Path, view: &str, index: usize, ext: &str) -> PathBuf {
-    images.join(view).join(format!("{index:04}.{ext}"))
 }
 
 /// One view to render: folder name and frames.
@@ -329,7 +311,7 @@ pub fn run_stage(args: &RenderArgs) -> Result<RenderSummary, RenderError> {
     for &(v, i, _) in &todo {
         let cam = &views[v].frames[i];
         let what = format!("{}: view {:?} frame {i}", whence.display(), views[v].name);
-        crate::image::check_frame_memory(cam.width, cam.height, inputs.elements.band_count(), &budget, &what)?;
+        zonal_image::files::check_frame_memory(cam.width, cam.height, inputs.elements.band_count(), &budget, &what)?;
     }
     // A frame about to be overwritten must not stay listed as current if this run is killed.
     if todo.iter().any(|&(v, i, _)| old_frames.contains_key(&frame_key(&views[v].name, i))) {
@@ -460,7 +442,7 @@ fn write_report(ctx: &parts::Context, path: &Path, range: Option<std::ops::Range
     }
     let mut text = serde_json::to_string_pretty(&rep.to_json(ctx.start.elapsed().as_secs_f64())).map_err(|e| RenderError::Input(format!("report: {e}")))?;
     text.push('\n');
-    write_file(path, text.as_bytes())
+    Ok(write_file(path, text.as_bytes())?)
 }
 
 /// The noise of a frame's stochastic part: mean relative standard error per pixel, and the

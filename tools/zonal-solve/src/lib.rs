@@ -3,6 +3,7 @@
 //! `main.rs` over [`run`]; [`Request`] is its command line.
 
 use anyhow::{bail, Context};
+use clap::builder::{EnumValueParser, TypedValueParser};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use zonal_format::factors::Factors;
@@ -33,7 +34,7 @@ pub struct Request {
     #[arg(short = 'o', long = "output")]
     pub output: PathBuf,
     /// The linear solver (overrides the scene's `discretisation.solve.method`).
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = EnumValueParser::<MethodArg>::new().map(Method::from))]
     pub method: Option<Method>,
     /// Solve even when the output is current.
     #[arg(long)]
@@ -41,6 +42,44 @@ pub struct Request {
     /// No progress output.
     #[arg(long)]
     pub quiet: bool,
+}
+
+// The command line's names for the scene's `SolveMethod` (the scene library does not parse
+// command lines); `From` both ways is an exhaustive match, and a test checks the names.
+/// `--method`: [`zonal_scene::SolveMethod`] on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[value(rename_all = "kebab-case")]
+enum MethodArg {
+    /// Conjugate gradients where they apply, else Gauss-Seidel (default).
+    Auto,
+    /// Gauss-Seidel (the seed's choice).
+    GaussSeidel,
+    /// Jacobi.
+    Jacobi,
+    /// Conjugate gradients on the symmetric form.
+    Cg,
+}
+
+impl From<MethodArg> for Method {
+    fn from(m: MethodArg) -> Method {
+        match m {
+            MethodArg::Auto => Method::Auto,
+            MethodArg::GaussSeidel => Method::GaussSeidel,
+            MethodArg::Jacobi => Method::Jacobi,
+            MethodArg::Cg => Method::Cg,
+        }
+    }
+}
+
+impl From<Method> for MethodArg {
+    fn from(m: Method) -> MethodArg {
+        match m {
+            Method::Auto => MethodArg::Auto,
+            Method::GaussSeidel => MethodArg::GaussSeidel,
+            Method::Jacobi => MethodArg::Jacobi,
+            Method::Cg => MethodArg::Cg,
+        }
+    }
 }
 
 /// `<artifact>.residuals.csv`.
@@ -94,7 +133,7 @@ pub fn run(req: &Request) -> anyhow::Result<()> {
 
     let m = factors.matrix_of_band(b);
     zonal_solver::system::check_weights(el, b, factors.weight(m)).with_context(|| format!("{}: band {}", req.factors.display(), req.band))?;
-    let op = block_operator(&req.factors, &factors, m)?;
+    let op = zonal_solver::hierarchical::block_operator(&req.factors, &factors, m)?;
     let x = match &op {
         Some(op) => zonal_solver::Exchange::hierarchical(op, factors.escape(m)),
         None => zonal_solver::Exchange::new(factors.n(), factors.g(m), factors.weight(m), factors.escape(m)),
@@ -199,26 +238,6 @@ pub fn run(req: &Request) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The block operator of matrix `m` of hierarchical factors (`None` for dense ones): the tree
-/// and the blocks checked, the blocks' exchange areas from their integer sums.
-pub fn block_operator(path: &Path, factors: &Factors, m: usize) -> anyhow::Result<Option<zonal_core::hierarchy::BlockOperator>> {
-    let Some(d) = factors.hier_data(m) else { return Ok(None) };
-    let child: Vec<[u32; 2]> = d.tree_child.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
-    let tree = zonal_core::hierarchy::Tree::new(factors.n(), child, d.tree_element.to_vec()).map_err(|w| anyhow::anyhow!("{}: the cluster tree is corrupt: {w}; re-run zonal-formfactors", path.display()))?;
-    let blocks: Vec<[u32; 2]> = d.blocks.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
-    zonal_core::hierarchy::check_blocks(&tree, &blocks, false).map_err(|w| anyhow::anyhow!("{}: the blocks are corrupt: {w}; re-run zonal-formfactors", path.display()))?;
-    if !d.complete {
-        anyhow::bail!("{}: holds only some rows' deposits (a shard): merge the shards first with `zonal-formfactors merge`", path.display());
-    }
-    if d.values.iter().chain(d.members).any(|v| !(v.is_finite() && *v >= 0.0)) {
-        anyhow::bail!("{}: a block's exchange area or a member's share is negative or not finite; re-run zonal-formfactors", path.display());
-    }
-    let g: Vec<f64> = d.values.to_vec();
-    let depth = factors.hierarchy.as_ref().map_or(zonal_core::hierarchy::SHARE_LEAVES, |h| h.share_depth);
-    let op = zonal_core::hierarchy::BlockOperator::new(tree, blocks, g, d.members.to_vec(), factors.weight(m).to_vec(), depth).map_err(|w| anyhow::anyhow!("{}: {w}; re-run zonal-formfactors", path.display()))?;
-    Ok(Some(op))
-}
-
 fn short(h: &str) -> &str {
     &h[..h.len().min(16)]
 }
@@ -230,4 +249,16 @@ fn input_hash(factors: &Factors, geometry: &str, b: usize, band: &str, input: &B
     h.str(s.method.name()).f64s(&[s.limits.tolerance]).u64(s.limits.max_iterations as u64);
     h.str(env!("CARGO_PKG_VERSION"));
     h.finish()
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn command_line_names_are_the_scene_names() {
+        use clap::ValueEnum;
+        for &m in zonal_scene::SolveMethod::ALL {
+            assert_eq!(super::MethodArg::from(m).to_possible_value().unwrap().get_name(), m.name());
+            assert_eq!(super::Method::from(super::MethodArg::from(m)), m);
+        }
+    }
 }
