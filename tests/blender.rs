@@ -4,27 +4,22 @@
 //! `density_grid` and cells), and rendered by the real pipeline.
 //!
 //! Needs `blender` on PATH (Debian 12: `apt-get install -y --no-install-recommends blender`, 3.4;
-//! `.ci/run` installs it). Without it these tests fail saying so, unless `ZONAL_SKIP_BLENDER=1`.
+//! `make setup` installs it). Without it these tests are skipped, loudly and recorded
+//! (`util::need`); with `ZONAL_REQUIRE_ALL=1` (CI) they fail; `ZONAL_SKIP_BLENDER=1` skips them.
 
-use crate::util::{read_json, root, run_ok, tempdir};
+use crate::util::{need, pretend_missing, read_json, root, run_ok, tempdir, Missing};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use zonal_core::DVec3;
 use zonal_renderer::camera::PinholeCamera;
 
-/// `blender`, or `None` (with a loud message) when ZONAL_SKIP_BLENDER=1 and it is missing.
+/// `blender` on PATH, or `None` when the test is skipped without it (`util::need`).
 fn blender() -> Option<PathBuf> {
-    let found = std::env::var_os("PATH").and_then(|p| std::env::split_paths(&p).map(|d| d.join("blender")).find(|b| b.is_file()));
-    match found {
-        Some(b) => Some(b),
-        None if std::env::var("ZONAL_SKIP_BLENDER").as_deref() == Ok("1") => {
-            eprintln!("\n*** SKIPPED: blender is not installed and ZONAL_SKIP_BLENDER=1: the Blender exporter is NOT tested ***\n");
-            None
-        }
-        None => panic!(
-            "blender is not installed: the Blender exporter tests need it (Debian/Ubuntu: `apt-get install -y --no-install-recommends blender`; .ci/run installs it), or set ZONAL_SKIP_BLENDER=1 to skip them"
-        ),
-    }
+    let probe = || {
+        let found = std::env::var_os("PATH").and_then(|p| std::env::split_paths(&p).map(|d| d.join("blender")).find(|b| b.is_file()));
+        found.filter(|_| !pretend_missing("blender")).ok_or_else(|| Missing::setup("blender is not installed", "apt-get install -y --no-install-recommends blender"))
+    };
+    need(probe, "ZONAL_SKIP_BLENDER")
 }
 
 /// Runs `blender -b [blend] [--factory-startup] -P script -- args` in `dir`.
@@ -312,24 +307,21 @@ fn the_exporter_refuses_what_it_cannot_export_naming_the_object() {
 }
 
 /// The Python that has PyPI's `bpy` (Blender 5.x as a module): `ZONAL_BPY_PYTHON`, else
-/// `target/bpy-venv/bin/python` (where `.ci/run` installs it), else `python3`. `None` (loudly)
-/// when none has it and ZONAL_SKIP_BPY=1.
+/// `target/bpy-venv/bin/python` (where `make setup` installs it), else `python3`; `None` when the
+/// test is skipped without it (`util::need`).
 fn bpy_python() -> Option<PathBuf> {
-    let mut tries: Vec<PathBuf> = std::env::var_os("ZONAL_BPY_PYTHON").map(PathBuf::from).into_iter().collect();
-    tries.push(root().join("target/bpy-venv/bin/python"));
-    tries.push(PathBuf::from("python3"));
-    // bpy makes a session directory under $TMPDIR on import and leaves it: give it one that goes.
-    let probe = tempdir("bpy-probe");
-    for p in tries {
-        if Command::new(&p).args(["-c", "import bpy"]).env("TMPDIR", probe.path()).output().is_ok_and(|o| o.status.success()) {
-            return Some(p);
-        }
-    }
-    if std::env::var("ZONAL_SKIP_BPY").as_deref() == Ok("1") {
-        eprintln!("\n*** SKIPPED: PyPI's bpy is not installed and ZONAL_SKIP_BPY=1: the camera export under Blender 5.x is NOT tested ***\n");
-        return None;
-    }
-    panic!("PyPI's bpy (Blender 5.x as a Python module, CPython 3.11) is not installed: `python3 -m venv target/bpy-venv && target/bpy-venv/bin/pip install bpy` (.ci/run does this), or set ZONAL_SKIP_BPY=1 to skip this check")
+    let probe = || {
+        let mut tries: Vec<PathBuf> = std::env::var_os("ZONAL_BPY_PYTHON").map(PathBuf::from).into_iter().collect();
+        tries.push(root().join("target/bpy-venv/bin/python"));
+        tries.push(PathBuf::from("python3"));
+        // bpy makes a session directory under $TMPDIR on import and leaves it: give it one that goes.
+        let probe = tempdir("bpy-probe");
+        let has_bpy = |p: &PathBuf| Command::new(p).args(["-c", "import bpy"]).env("TMPDIR", probe.path()).output().is_ok_and(|o| o.status.success());
+        let what = "PyPI's bpy (Blender 5.x as a Python module, CPython 3.11) is not installed";
+        let cmd = "python3 -m venv target/bpy-venv && target/bpy-venv/bin/pip install bpy";
+        tries.into_iter().find(has_bpy).filter(|_| !pretend_missing("bpy")).ok_or_else(|| Missing::setup(what, cmd))
+    };
+    need(probe, "ZONAL_SKIP_BPY")
 }
 
 /// The camera export under PyPI's bpy (5.x) on the .blend Blender 3.4 made: the same camera path

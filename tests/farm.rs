@@ -12,7 +12,7 @@
 //! failed frame range leaves no report; the rerun redoes only what failed and again equals the
 //! local run; make killed while its jobs wait cancels them. The daemons are stopped by their process ids, also when the test fails (Drop).
 
-use crate::util::{bin, read_json, root, run, run_ok, tempdir};
+use crate::util::{bin, need, pretend_missing, read_json, root, run, run_ok, tempdir, Missing};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -190,24 +190,23 @@ fn find_tool(name: &str) -> Option<PathBuf> {
     std::env::split_paths(&path).chain(["/usr/sbin", "/sbin", "/usr/bin"].map(PathBuf::from)).map(|d| d.join(name)).find(|p| p.is_file())
 }
 
-/// Whether the Slurm test can run: the tools are installed and we are root. Missing tools fail
-/// the test with the fix, unless ZONAL_SKIP_SLURM=1 asks to skip it (loudly).
+/// The Slurm test's daemons (munged, slurmctld, slurmd) when it can run here: the tools are
+/// installed and we are root (it starts the daemons). `None` when the test is skipped (`util::need`).
 fn slurm_tools() -> Option<[PathBuf; 3]> {
-    let skip = std::env::var("ZONAL_SKIP_SLURM").is_ok_and(|v| v == "1");
-    let missing: Vec<&str> = ["munged", "slurmctld", "slurmd", "sbatch", "sinfo", "squeue", "scancel"].into_iter().filter(|t| find_tool(t).is_none()).collect();
-    let uid = Command::new("id").arg("-u").output().map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string()).unwrap_or_default();
-    let why = if !missing.is_empty() {
-        format!("{} not installed: install Slurm and munge (Debian: apt-get install -y slurm-wlm munge; .ci/run does)", missing.join(", "))
-    } else if uid != "0" {
-        format!("it starts slurmctld and slurmd, which needs root (uid is {uid:?}); run the tests as root (CI does)")
-    } else {
-        return Some(["munged", "slurmctld", "slurmd"].map(|t| find_tool(t).unwrap()));
+    let probe = || {
+        let tools = ["munged", "slurmctld", "slurmd", "sbatch", "sinfo", "squeue", "scancel"];
+        let missing: Vec<&str> = tools.into_iter().filter(|t| pretend_missing("slurm") || find_tool(t).is_none()).collect();
+        let uid = Command::new("id").arg("-u").output().map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string()).unwrap_or_default();
+        if !missing.is_empty() {
+            Err(Missing::setup(format!("{} not installed (Slurm and munge)", missing.join(", ")), "apt-get install -y --no-install-recommends slurm-wlm munge"))
+        } else if uid != "0" {
+            let what = format!("it starts slurmctld and slurmd, which needs root (uid is {uid:?})");
+            Err(Missing { what, enable: "the tests as root".into() })
+        } else {
+            Ok(["munged", "slurmctld", "slurmd"].map(|t| find_tool(t).unwrap()))
+        }
     };
-    if skip {
-        eprintln!("\n*** SKIPPED the Slurm farm test (ZONAL_SKIP_SLURM=1): {why} ***\n");
-        return None;
-    }
-    panic!("the Slurm farm test cannot run: {why}; or set ZONAL_SKIP_SLURM=1 to skip it");
+    need(probe, "ZONAL_SKIP_SLURM")
 }
 
 /// SIGTERM to one process id (the shell's builtin `kill`: a kill binary may not be installed).

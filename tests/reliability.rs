@@ -11,7 +11,7 @@
 //! - Two `make`s at once on one `OUT`; a stage waiting for a held lock; `ZONAL_NO_WAIT`.
 //! - A full disk (a 4 MB tmpfs, mounted here as root).
 
-use crate::util::{bin, root, tempdir};
+use crate::util::{bin, need, pretend_missing, root, tempdir, Missing};
 use std::collections::BTreeMap;
 use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
@@ -434,10 +434,6 @@ impl Drop for Tmpfs {
 /// stay byte for byte and current (the old scene finds them up to date).
 #[test]
 fn a_full_disk_is_said_and_leaves_the_previous_artifact() {
-    if std::env::var("ZONAL_SKIP_TMPFS").is_ok_and(|v| v == "1") {
-        eprintln!("[reliability] SKIPPED a_full_disk_is_said_and_leaves_the_previous_artifact: ZONAL_SKIP_TMPFS=1 (it mounts a tmpfs and needs root)");
-        return;
-    }
     let tmp = tempdir("reliability-disk");
     let d = tmp.path();
     let coarse = |dir: &Path, patch: f64| {
@@ -448,9 +444,17 @@ fn a_full_disk_is_said_and_leaves_the_previous_artifact() {
         std::fs::write(dir.join("scene.json"), serde_json::to_string_pretty(&v).unwrap()).unwrap();
     };
     let out = d.join("out");
-    let _fs = Tmpfs::mount(&out, "4m").unwrap_or_else(|e| {
-        panic!("cannot mount a 4 MB tmpfs on {} ({e}): run the tests as root (CI does), or set ZONAL_SKIP_TMPFS=1 to skip this test", out.display())
-    });
+    // A missing `mount` is installed by `make setup`; a refused mount needs root (and, in a
+    // container, CAP_SYS_ADMIN), which no install gives.
+    let which = |t: &str| std::env::var_os("PATH").is_some_and(|p| std::env::split_paths(&p).any(|d| d.join(t).is_file()));
+    let mount = || {
+        if pretend_missing("tmpfs") || !which("mount") || !which("umount") {
+            return Err(Missing::setup("mount or umount is not installed", "apt-get install -y mount"));
+        }
+        let why = |e| format!("cannot mount a 4 MB tmpfs on {} ({e}): it needs root and CAP_SYS_ADMIN", out.display());
+        Tmpfs::mount(&out, "4m").map_err(|e| Missing { what: why(e), enable: "the tests as root, outside an unprivileged container".into() })
+    };
+    let Some(_fs) = need(mount, "ZONAL_SKIP_TMPFS") else { return };
     coarse(d, 0.25);
     make_ok(d, &out);
     let factors = std::fs::read(out.join("factors.zff")).unwrap();

@@ -53,3 +53,76 @@ pub fn elements_hash_for(scene: &Path) -> zonal_format::InputHash {
     let s = zonal_scene::LoadedScene::load(scene).unwrap_or_else(|e| panic!("{e}"));
     zonal_cli::inputs::elements_input_hash(&s).unwrap_or_else(|e| panic!("{e:#}"))
 }
+
+/// The test running on this thread (libtest names each test's thread after it).
+fn current_test() -> String {
+    std::thread::current().name().unwrap_or("?").to_string()
+}
+
+/// Whether `ZONAL_PRETEND_MISSING` (a comma list: `blender`, `bpy`, `slurm`, `tmpfs`) asks to act
+/// as if `what` were not installed: how `make setup`'s absence on a fresh machine is checked here
+/// without uninstalling anything.
+pub fn pretend_missing(what: &str) -> bool {
+    std::env::var("ZONAL_PRETEND_MISSING").is_ok_and(|v| v.split(',').any(|w| w.trim() == what))
+}
+
+/// Whether the variable is set to 1.
+fn env_is_1(var: &str) -> bool {
+    std::env::var(var).as_deref() == Ok("1")
+}
+
+/// Why a test cannot run here: what is missing, and the command that installs or allows it.
+pub struct Missing {
+    pub what: String,
+    pub enable: String,
+}
+
+impl Missing {
+    /// Missing where `make setup` installs it, or `cmd` by hand.
+    pub fn setup(what: impl Into<String>, cmd: &str) -> Missing {
+        Missing { what: what.into(), enable: format!("'make setup' (or '{cmd}')") }
+    }
+}
+
+/// What a test needs from the machine: `probe` finds it or says what is [`Missing`]; `skip_var`
+/// is the test's own `ZONAL_SKIP_...`. `None` means the test returns, skipped: said on stderr
+/// (written so that libtest does not capture it) and recorded as one line in `ZONAL_SKIP_FILE`
+/// (default `target/test-skips.txt`; `make test` clears it first and sums it up at the end). A
+/// missing need fails the test instead with `ZONAL_REQUIRE_ALL=1` (CI). `skip_var=1` skips the
+/// test always, recorded the same way: an explicit opt-out that holds in CI too.
+pub fn need<T>(probe: impl FnOnce() -> Result<T, Missing>, skip_var: &str) -> Option<T> {
+    let test = current_test();
+    if env_is_1(skip_var) {
+        record_skip(&test, &format!("{skip_var}=1"), &format!("'unset {skip_var}'"));
+        return None;
+    }
+    match probe() {
+        Ok(t) => Some(t),
+        Err(Missing { what, enable }) if env_is_1("ZONAL_REQUIRE_ALL") => {
+            panic!("{test}: {what}; run {enable} to enable it (ZONAL_REQUIRE_ALL=1 runs every test; {skip_var}=1 opts this one out)")
+        }
+        Err(Missing { what, enable }) => {
+            record_skip(&test, &what, &enable);
+            None
+        }
+    }
+}
+
+fn record_skip(test: &str, why: &str, enable: &str) {
+    use std::io::Write;
+    let line = format!("SKIPPED {test}: {why}; run {enable} to enable it\n");
+    let _ = std::io::stderr().lock().write_all(line.as_bytes());
+    let file = std::env::var_os("ZONAL_SKIP_FILE").map(PathBuf::from).unwrap_or_else(|| root().join("target/test-skips.txt"));
+    let _ = std::fs::create_dir_all(file.parent().unwrap_or(Path::new(".")));
+    // One write of one short line to a file opened for appending: lines of tests running at once
+    // do not interleave.
+    let rec = format!("{test}\t{why}\t{enable}\n");
+    match std::fs::OpenOptions::new().create(true).append(true).open(&file) {
+        Ok(mut f) => {
+            let _ = f.write_all(rec.as_bytes());
+        }
+        Err(e) => {
+            let _ = writeln!(std::io::stderr(), "(cannot record the skip in {}: {e})", file.display());
+        }
+    }
+}
