@@ -115,10 +115,12 @@ else
 	$(BIN)/zonal-render --scene $(SCENE) --elements $(ELEMENTS) --solutions $(OUT) --images $(OUT)/images --report $@ $(CAMERA_FLAGS) $(STAGE_FLAGS)
 endif
 
-# Tests run optimised (release profile: one build serves the tools and the tests).
+# Tests run optimised (release profile: one build serves the tools and the tests). A test whose
+# tool is missing is skipped, named, with the command that enables it (ZONAL_REQUIRE_ALL=1 fails
+# it instead, as CI does); tools/check/test sums up what ran and what was skipped.
 test:
 	$(CARGO) build --release --workspace --bins
-	ZONAL_BIN_DIR=$(CURDIR)/$(BIN) $(CARGO) test --release --workspace
+	ZONAL_BIN_DIR=$(CURDIR)/$(BIN) CARGO=$(CARGO) tools/check/test
 
 bench:
 	$(CARGO) build --release --workspace --bins
