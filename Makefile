@@ -7,7 +7,7 @@
 #   make SCENE=scenes/x.json [OUT=d]  any scene
 #   make voxelize|formfactors|solve|bake|render SCENE=...   (bake: only read by the baked render)
 #   make render SCENE=... CAMERAS=path.json   another camera path from the existing solve
-#   make test | bench | stability | study SCENE=... | clean
+#   make test | test-all | bench | stability | study SCENE=... | clean
 #   make FARM=slurm [SHARDS=8] [FRAMES_PER_TASK=10] [SBATCH_FLAGS='--partition=p --time=2:00:00']
 #                                     factor row shards and frame ranges as Slurm job arrays
 #                                     (tools/farm/slurm; docs/farm.md)
@@ -71,7 +71,7 @@ RENDER_REPORT := $(OUT)/images/$(basename $(notdir $(CAMERAS))).report.json
 CAMERA_FLAGS  := --cameras $(CAMERAS)
 endif
 
-.PHONY: all demo build voxelize formfactors solve bake render test bench stability study clean fuzz
+.PHONY: all demo build voxelize formfactors solve bake render test test-all bench stability study clean fuzz
 
 all: render
 
@@ -117,10 +117,15 @@ endif
 
 # Tests run optimised (release profile: one build serves the tools and the tests). A test whose
 # tool is missing is skipped, named, with the command that enables it (ZONAL_REQUIRE_ALL=1 fails
-# it instead, as CI does); tools/check/test sums up what ran and what was skipped.
+# it instead, as CI does); tools/check/test sums up what ran and what was skipped. test-all adds
+# the slow tier (ZONAL_TEST_ALL=1: the big-scene tests).
 test:
 	$(CARGO) build --release --workspace --bins
 	ZONAL_BIN_DIR=$(CURDIR)/$(BIN) CARGO=$(CARGO) tools/check/test
+
+test-all:
+	$(CARGO) build --release --workspace --bins
+	ZONAL_TEST_ALL=1 ZONAL_BIN_DIR=$(CURDIR)/$(BIN) CARGO=$(CARGO) tools/check/test
 
 bench:
 	$(CARGO) build --release --workspace --bins

@@ -7,7 +7,7 @@
 //! most 2 % where the reference's own pixel noise allows it): the measured values, which include
 //! the reference's noise, are in the comments.
 
-use crate::util::{read_json, root, run_ok, tempdir};
+use crate::util::{read_json, root, run_ok, slow_tier, tempdir};
 use std::path::Path;
 
 /// Runs the pipeline for `scenes/<name>.json`'s main camera in `dir` and returns zonal-compare's
@@ -152,8 +152,12 @@ fn baked_cornell_fog(dir: &Path) {
 /// 2 %; this keeps the gains); pixel: the reference's noise plus 2 %. (At 0.1 m zones the camera
 /// still sees the 0.05 m detail, but the solve's zone-averaged smoke and flame send too much
 /// light to the walls: block 3.9 %; 4.1 % with a 0.25 m floor, 5.1 % before the zone means.)
+/// Slow tier (`make test-all`): 239 s on 2 shared cores (docs/notes/2026-12-25-test-tiers.md).
 #[test]
 fn blender_fire_matches_the_path_tracer() {
+    if !slow_tier() {
+        return;
+    }
     let d = tempdir("accuracy-fire");
     let c = pipeline_vs_reference(d.path(), "blender-fire");
     let ref_pixel_noise = c["noise"]["pixel_rel_mae"].as_f64().unwrap();
@@ -166,8 +170,12 @@ fn blender_fire_matches_the_path_tracer() {
 /// 1.8 % (reference noise 0.05 % / 0.37 %); the whole pipeline 253 s of stage time and at most
 /// 5.9 GiB (factors) here. The limits: 2 % block relMAE, 8 GiB per stage (time is
 /// measured by `make bench`, not asserted).
+/// Slow tier (`make test-all`): 715 s on 2 shared cores (docs/notes/2026-12-25-test-tiers.md).
 #[test]
 fn blender_smoke_128_at_its_own_resolution_matches_the_path_tracer() {
+    if !slow_tier() {
+        return;
+    }
     let d = tempdir("accuracy-smoke-128");
     let c = pipeline_vs_reference(d.path(), "blender-smoke-128");
     assert!(measure(&c, "block_rel_mae") <= 0.02, "{c}");

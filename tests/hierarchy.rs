@@ -2,7 +2,7 @@
 //! radiosities and rendered images on cornell-fog and blender-fire, shards and merge, `auto`, and
 //! the refusals.
 
-use crate::util::{read_json, root, run, run_ok, tempdir};
+use crate::util::{read_json, root, run, run_ok, slow_tier, tempdir};
 use std::path::Path;
 use zonal_format::factors::Factors;
 
@@ -94,8 +94,12 @@ fn matches_dense(dir: &Path, scene: &str, limit: f64) -> f64 {
 /// cornell-fog at its own settings (0.05 m, 512 rays, 10,016 elements). Measured: patches
 /// 0.015-0.021 %, zones 0.28 % (dense itself is 0.37 % / 2.6 % from dense at 4096 rays); image
 /// 0.049 % block relMAE; direct flux -0.06 %.
+/// Slow tier (`make test-all`): 197 s on 2 shared cores (docs/notes/2026-12-25-test-tiers.md).
 #[test]
 fn hierarchical_matches_dense_on_cornell_fog() {
+    if !slow_tier() {
+        return;
+    }
     let t = tempdir("hier-fog");
     let s = scene_variant(t.path(), "cornell-fog", |_| {});
     matches_dense(t.path(), &s, 0.01);
@@ -106,8 +110,12 @@ fn hierarchical_matches_dense_on_cornell_fog() {
 /// floor's direct light was 16 % low, the image 1.4 % block relMAE from the path tracer at
 /// 0.035 m. Emitting patches now get clusters of their own. Measured: patches 0.11 %, zones
 /// 0.63 %, direct flux +0.1 %.
+/// Slow tier (`make test-all`): 276 s on 2 shared cores (docs/notes/2026-12-25-test-tiers.md).
 #[test]
 fn hierarchical_matches_dense_on_cornell_fog_at_0_04_m() {
+    if !slow_tier() {
+        return;
+    }
     let t = tempdir("hier-fog-004");
     let s = scene_variant(t.path(), "cornell-fog", |v| {
         v["discretisation"]["patch_size"] = 0.04.into();
@@ -132,8 +140,12 @@ fn coarse_floor(v: &mut serde_json::Value) {
 /// patches 0.10 %, zones 0.28 % (band 0); image 0.071 % block relMAE; direct flux +0.14 %
 /// (0.16 %, 0.43 % and 0.089 % with the floor a face of the room's box, before emitting zones got
 /// parts of their own).
+/// Slow tier (`make test-all`): 115 s on 2 shared cores (docs/notes/2026-12-25-test-tiers.md).
 #[test]
 fn hierarchical_matches_dense_on_blender_fire_at_0_1_m() {
+    if !slow_tier() {
+        return;
+    }
     let t = tempdir("hier-fire");
     let s = scene_variant(t.path(), "blender-fire", |v| {
         v["discretisation"]["zone_size"] = 0.1.into();
@@ -152,8 +164,12 @@ fn hierarchical_matches_dense_on_blender_fire_at_0_1_m() {
 /// -0.16 % (R, G, B; the blue band has the least flame light and the most of the ceiling's, which
 /// the smoke shadows: see [`coarse_floor`]); image 0.077 % block relMAE (0.33 % before). Limits:
 /// image 0.15 %, bias 0.1 %, absorbed power 0.25 % per band.
+/// Slow tier (`make test-all`): 406 s on 2 shared cores (docs/notes/2026-12-25-test-tiers.md).
 #[test]
 fn hierarchical_matches_dense_on_blender_fire_with_its_flame() {
+    if !slow_tier() {
+        return;
+    }
     let t = tempdir("hier-fire-005");
     let s = scene_variant(t.path(), "blender-fire", coarse_floor);
     matches_dense(t.path(), &s, 0.01);

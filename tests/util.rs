@@ -108,6 +108,17 @@ pub fn need<T>(probe: impl FnOnce() -> Result<T, Missing>, skip_var: &str) -> Op
     }
 }
 
+/// Whether this slow test runs: `ZONAL_TEST_ALL=1` (`make test-all`, CI) runs the slow tier;
+/// otherwise the test is skipped, said and recorded as [`need`] does. Which tests are slow and
+/// their times: CONTRIBUTING.md and each test's comment.
+pub fn slow_tier() -> bool {
+    if env_is_1("ZONAL_TEST_ALL") {
+        return true;
+    }
+    record_skip(&current_test(), "slow tier", "'make test-all'");
+    false
+}
+
 fn record_skip(test: &str, why: &str, enable: &str) {
     use std::io::Write;
     let line = format!("SKIPPED {test}: {why}; run {enable} to enable it\n");
