@@ -7,6 +7,7 @@
 #   make SCENE=scenes/x.json [OUT=d]  any scene
 #   make voxelize|formfactors|solve|bake|render SCENE=...   (bake: only read by the baked render)
 #   make render SCENE=... CAMERAS=path.json   another camera path from the existing solve
+#   make setup                        install what the tests need (tools/check/setup)
 #   make test | test-all | bench | stability | study SCENE=... | clean
 #   make FARM=slurm [SHARDS=8] [FRAMES_PER_TASK=10] [SBATCH_FLAGS='--partition=p --time=2:00:00']
 #                                     factor row shards and frame ranges as Slurm job arrays
@@ -39,7 +40,10 @@ export SBATCH_FLAGS SBATCH_ARRAY_FLAGS SBATCH_MERGE_FLAGS
 
 # The scene's bands and the files it refers to (resolved against the scene's folder), read by
 # zonal-inspect (built first, quietly, unless NO_BUILD=1: Make needs them to know the targets).
+# Not for the goals that read no scene (make setup runs before there is a cargo to build with).
 INSPECT := $(BIN)/zonal-inspect
+SCENE_GOALS := $(filter-out setup test test-all clean,$(or $(MAKECMDGOALS),all))
+ifneq ($(SCENE_GOALS),)
 ifneq ($(wildcard $(SCENE)),)
 ifeq ($(NO_BUILD),)
 ifeq ($(wildcard $(INSPECT)),)
@@ -56,6 +60,7 @@ endif
 SCENE_FILES := $(shell $(INSPECT) --files $(SCENE))
 MODE        := $(shell $(INSPECT) --render-mode $(SCENE))
 endif
+endif
 
 ELEMENTS  := $(OUT)/elements.zel
 FACTORS   := $(OUT)/factors.zff
@@ -71,7 +76,7 @@ RENDER_REPORT := $(OUT)/images/$(basename $(notdir $(CAMERAS))).report.json
 CAMERA_FLAGS  := --cameras $(CAMERAS)
 endif
 
-.PHONY: all demo build voxelize formfactors solve bake render test test-all bench stability study clean fuzz
+.PHONY: all demo build voxelize formfactors solve bake render setup test test-all bench stability study clean fuzz
 
 all: render
 
@@ -114,6 +119,11 @@ ifeq ($(FARM),slurm)
 else
 	$(BIN)/zonal-render --scene $(SCENE) --elements $(ELEMENTS) --solutions $(OUT) --images $(OUT)/images --report $@ $(CAMERA_FLAGS) $(STAGE_FLAGS)
 endif
+
+# Installs Blender, Slurm, munge, mount and PyPI's bpy where missing and allowed (apt as root,
+# pip into target/bpy-venv); otherwise prints the commands. CONTRIBUTING.md, "Tests".
+setup:
+	tools/check/setup
 
 # Tests run optimised (release profile: one build serves the tools and the tests). A test whose
 # tool is missing is skipped, named, with the command that enables it (ZONAL_REQUIRE_ALL=1 fails
