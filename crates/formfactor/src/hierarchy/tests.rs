@@ -1,6 +1,5 @@
 use super::build::*;
 use super::estimate::*;
-use super::shares::*;
 use super::*;
 use crate::validation::Builder;
 use zonal_core::ZoneGrid;
