@@ -380,7 +380,7 @@ pub fn run_stage(args: &RenderArgs) -> Result<RenderSummary, RenderError> {
             left_out.push((format!("{hidden} hidden patches from the surface interpolation"), "they see only back faces (e.g. the ceiling above a light): their remainder would darken their visible neighbours".to_string()));
         }
     }
-    let tally = parts::Tally { frames_rendered: todo.len(), pixels, rays, edge_pixels, full_edge_pixels, setup_seconds, render_seconds, stats, noise, left_out };
+    let tally = parts::RunTotals { frames_rendered: todo.len(), pixels, rays, edge_pixels, full_edge_pixels, setup_seconds, render_seconds, stats, noise, left_out };
     let hashes = jobs[range.clone()].iter().map(|&(v, i, h)| (frame_key(&views[v].name, i), h.hex())).collect::<BTreeMap<_, _>>();
     // The report, last: Make takes it as the target (a --frames run writes its part report).
     let target = if args.frames.is_some() { args.part.as_deref().unwrap_or(&args.report) } else { &args.report };
@@ -392,7 +392,7 @@ pub fn run_stage(args: &RenderArgs) -> Result<RenderSummary, RenderError> {
 const FRAMES_CURRENT: &str = "their images are current (same frame hash in the previous report)";
 
 /// Writes the report (or a part report, with `frames_range`) to `path`.
-fn write_report(ctx: &parts::Context, path: &Path, range: Option<std::ops::Range<usize>>, hashes: BTreeMap<String, String>, t: &parts::Tally) -> Result<(), RenderError> {
+fn write_report(ctx: &parts::Context, path: &Path, range: Option<std::ops::Range<usize>>, hashes: BTreeMap<String, String>, t: &parts::RunTotals) -> Result<(), RenderError> {
     let (args, inputs, settings) = (ctx.args, ctx.inputs, ctx.settings);
     let hybrid = settings.mode == RenderMode::Hybrid;
     let mapping = PngMapping::for_bands(&inputs.elements.bands);

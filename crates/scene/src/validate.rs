@@ -5,12 +5,12 @@ use crate::types::*;
 use std::collections::BTreeSet;
 use std::path::Path;
 
-struct Ctx<'a> {
+struct SceneCheck<'a> {
     file: &'a Path,
     bands: usize,
 }
 
-impl Ctx<'_> {
+impl SceneCheck<'_> {
     fn err(&self, at: impl Into<String>, msg: impl Into<String>) -> SceneError {
         SceneError::new(self.file, at, msg)
     }
@@ -103,11 +103,11 @@ impl Ctx<'_> {
 
 /// Validates one camera of a camera path file.
 pub(crate) fn validate_camera(file: &Path, at: &str, c: &Camera) -> Result<(), SceneError> {
-    Ctx { file, bands: 1 }.camera(at, c)
+    SceneCheck { file, bands: 1 }.camera(at, c)
 }
 
 pub(crate) fn validate(file: &Path, s: &Scene) -> Result<(), SceneError> {
-    let cx = Ctx { file, bands: s.bands.len() };
+    let cx = SceneCheck { file, bands: s.bands.len() };
     if s.bands.is_empty() {
         return Err(cx.err("bands", "a scene needs at least one band"));
     }
@@ -284,7 +284,7 @@ pub(crate) fn validate(file: &Path, s: &Scene) -> Result<(), SceneError> {
     Ok(())
 }
 
-fn view_name<'a>(cx: &Ctx, at: &str, name: &'a str, seen: &mut BTreeSet<&'a str>) -> Result<(), SceneError> {
+fn view_name<'a>(cx: &SceneCheck, at: &str, name: &'a str, seen: &mut BTreeSet<&'a str>) -> Result<(), SceneError> {
     if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-' || c == '.') || name.starts_with('.') {
         return Err(cx.err(at, format!("view name {name:?} must be non-empty ASCII letters, digits, '_', '-' or '.' (it names the image folder)")));
     }
@@ -294,14 +294,14 @@ fn view_name<'a>(cx: &Ctx, at: &str, name: &'a str, seen: &mut BTreeSet<&'a str>
     Ok(())
 }
 
-fn grid_scale(cx: &Ctx, at: &str, g: &GridScale, hi: f64, what: &str) -> Result<(), SceneError> {
+fn grid_scale(cx: &SceneCheck, at: &str, g: &GridScale, hi: f64, what: &str) -> Result<(), SceneError> {
     if g.grid.is_empty() {
         return Err(cx.err(format!("{at}.grid"), "empty grid name"));
     }
     cx.per_band(&format!("{at}.scale"), &g.scale, 0.0, hi, what)
 }
 
-fn grid_value(cx: &Ctx, at: &str, g: &GridValue, hi: f64, what: &str) -> Result<(), SceneError> {
+fn grid_value(cx: &SceneCheck, at: &str, g: &GridValue, hi: f64, what: &str) -> Result<(), SceneError> {
     match g {
         GridValue::Constant(v) => cx.per_band(at, v, 0.0, hi, what),
         GridValue::Grid(gs) => grid_scale(cx, at, gs, hi, what),

@@ -33,7 +33,7 @@ pub(super) struct Context<'a> {
 }
 
 /// What the frames of a report add up to: one run's, or the parts' summed by a combine.
-pub(super) struct Tally {
+pub(super) struct RunTotals {
     pub frames_rendered: usize,
     pub pixels: u64,
     pub rays: u64,
@@ -113,7 +113,7 @@ pub(super) fn combine(ctx: &Context, jobs: &[(usize, usize, InputHash)], present
     if next != ctx.frames_total {
         return Err(RenderError::Input(format!("--combine: frames {next}..{} are in no part: give every part of the run once", ctx.frames_total)));
     }
-    let mut tally = Tally { frames_rendered: 0, pixels: 0, rays: 0, edge_pixels: 0, full_edge_pixels: 0, setup_seconds: 0.0, render_seconds: 0.0, stats: BTreeMap::new(), noise: BTreeMap::new(), left_out: vec![] };
+    let mut tally = RunTotals { frames_rendered: 0, pixels: 0, rays: 0, edge_pixels: 0, full_edge_pixels: 0, setup_seconds: 0.0, render_seconds: 0.0, stats: BTreeMap::new(), noise: BTreeMap::new(), left_out: vec![] };
     let mut hashes = BTreeMap::new();
     // The report states the scene's ineffective settings itself: not copied from the parts.
     let ineffective: Vec<(String, String)> = zonal_scene::ineffective::for_render(&ctx.scene.scene).into_iter().map(|n| (n.field.to_string(), format!("does nothing: {}", n.why))).collect();
