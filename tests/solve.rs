@@ -130,6 +130,20 @@ fn solve_refuses_singular_and_reports_shortfall() {
     let o = run(d, "zonal-solve", &a);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--band Q: the scene has no such band; its bands are R"));
+    // Hierarchical factors in the unreleased layout before parts (no `share_depth`) are refused,
+    // naming the file and the stage to rerun, not read.
+    let info = FactorsInfo { method: "rays".into(), patches: 2, zones: 1, matrices: 1, band_matrix: vec![0], row_start: 0, row_end: 3, elements_geometry_hash: "g".into() };
+    let mut v = serde_json::to_value(&info).unwrap();
+    let hier = serde_json::json!({"nodes": 5, "blocks": 0, "members": 0, "unit": [1.0], "link_ratio": 0.5, "link_tolerance": 0.1, "cluster_cone_deg": 30.0});
+    v.as_object_mut().unwrap().insert("hierarchy".into(), hier);
+    let mut w = zonal_format::ArtifactWriter::new(zonal_format::Kind::Factors, "test", Hasher::new("factors").finish(), &["R".into()]);
+    w.info(v);
+    w.section("weight", &[1, 3], zonal_format::container::Data::F64(&[1.0, 1.0, 2.0])).section("escape", &[1, 3], zonal_format::container::Data::F64(&[0.0; 3]));
+    w.write(&d.join("factors.zff")).unwrap();
+    let o = run(d, "zonal-solve", &args(&[]));
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("factors.zff: FACTORS artifact in an unreleased earlier layout (info.hierarchy has no share_depth") && err.contains("rerun zonal-formfactors (make formfactors)"), "{err}");
 }
 
 /// Real ELEMENTS from zonal-voxelize (a closed box holding a medium, isothermal sources), with

@@ -214,16 +214,17 @@ impl Incidence {
 /// octants (docs/model.md section 9).
 pub const SHARE_DEPTH: u32 = 3;
 
-/// [`Members`] depth of files written before shares were kept per octant: one entry per element.
-pub const SHARE_LEAVES: u32 = u32::MAX;
+/// The deepest parts [`Members`] lays out (the bound of [`Members::part_position`]'s path);
+/// [`BlockOperator::new`] refuses deeper ones, and a factors file may not say more.
+pub const MAX_SHARE_DEPTH: u32 = 16;
 
 /// Where the shares of the far blocks are. A far block `(a, b)` (not two leaves) keeps one share
 /// per *part* of each side: the nodes `depth` levels below the side (or the leaves above that
 /// level), in preorder, first `a`'s, then `b`'s. A near block has none. Entries of all far
 /// blocks follow each other in block order. Within a part, an element's share is the part's
 /// split by weight (`w_i / W_part`), so a far block stands for
-/// `G_ij = G_ab s_p(i) (w_i / W_p(i)) t_q(j) (w_j / W_q(j))`. With depth [`SHARE_LEAVES`], every
-/// part is one element (the layout of files written before).
+/// `G_ij = G_ab s_p(i) (w_i / W_p(i)) t_q(j) (w_j / W_q(j))`. A depth at or below a side's leaves
+/// makes every part one element.
 #[derive(Clone, Debug)]
 pub struct Members {
     /// Per block, its first entry (`u64::MAX` for a near block).
@@ -239,17 +240,13 @@ pub struct Members {
     /// Per entry, its part (a node).
     pub part: Vec<u32>,
     /// Per node `x` and level `k <= depth`: how many parts `x` has `k` levels down,
-    /// `[x * (depth + 1) + k]` (empty for [`SHARE_LEAVES`]).
+    /// `[x * (depth + 1) + k]`.
     parts: Vec<u32>,
     total: u64,
 }
 
-/// Per node `x` and level `k <= depth`: how many parts `x` has `k` levels down (empty for
-/// [`SHARE_LEAVES`]).
+/// Per node `x` and level `k <= depth`: how many parts `x` has `k` levels down.
 fn parts_table(tree: &Tree, depth: u32) -> Vec<u32> {
-    if depth == SHARE_LEAVES {
-        return vec![];
-    }
     let d = depth as usize + 1;
     let mut parts = vec![1u32; tree.len() * d];
     for a in (0..tree.len()).rev() {
@@ -263,19 +260,15 @@ fn parts_table(tree: &Tree, depth: u32) -> Vec<u32> {
     parts
 }
 
-/// The number of parts of side `a` ([`parts_table`], the tree's ranges).
-fn side_len(parts: &[u32], ranges: &[(u32, u32)], depth: u32, a: u32) -> usize {
-    if depth == SHARE_LEAVES {
-        ranges[a as usize].1 as usize
-    } else {
-        parts[a as usize * (depth as usize + 1) + depth as usize] as usize
-    }
+/// The number of parts of side `a` ([`parts_table`]).
+fn side_len(parts: &[u32], depth: u32, a: u32) -> usize {
+    parts[a as usize * (depth as usize + 1) + depth as usize] as usize
 }
 
 /// The entries of block `[a, b]`: both sides' parts for a far block, `None` for two leaves.
-fn block_entries(tree: &Tree, parts: &[u32], ranges: &[(u32, u32)], depth: u32, [a, b]: [u32; 2]) -> Option<u64> {
+fn block_entries(tree: &Tree, parts: &[u32], depth: u32, [a, b]: [u32; 2]) -> Option<u64> {
     let near = tree.is_leaf(a as usize) && tree.is_leaf(b as usize);
-    (!near).then(|| (side_len(parts, ranges, depth, a) + side_len(parts, ranges, depth, b)) as u64)
+    (!near).then(|| (side_len(parts, depth, a) + side_len(parts, depth, b)) as u64)
 }
 
 impl Members {
@@ -291,7 +284,7 @@ impl Members {
         let mut m = Members { offset: Vec::with_capacity(blocks.len()), ranges, rank, order, depth, part: vec![], parts, total: 0 };
         let mut total = 0u64;
         for &block in blocks {
-            match block_entries(tree, &m.parts, &m.ranges, depth, block) {
+            match block_entries(tree, &m.parts, depth, block) {
                 Some(count) => {
                     m.offset.push(total);
                     total += count;
@@ -314,8 +307,8 @@ impl Members {
     /// The entries E that [`Members::new`] lays out for `blocks`, without laying them out (the
     /// memory check before the estimate).
     pub fn entries_for(tree: &Tree, blocks: &[[u32; 2]], depth: u32) -> u64 {
-        let (parts, ranges) = (parts_table(tree, depth), tree.ranges());
-        blocks.iter().filter_map(|&block| block_entries(tree, &parts, &ranges, depth, block)).sum()
+        let parts = parts_table(tree, depth);
+        blocks.iter().filter_map(|&block| block_entries(tree, &parts, depth, block)).sum()
     }
     /// Entries E.
     pub fn entries(&self) -> usize {
@@ -323,7 +316,7 @@ impl Members {
     }
     /// The number of parts of side `a`.
     fn side_len(&self, a: u32) -> usize {
-        side_len(&self.parts, &self.ranges, self.depth, a)
+        side_len(&self.parts, self.depth, a)
     }
     /// Appends the parts of side `a` of `tree` in preorder (`stack`: a buffer).
     fn push_parts(&self, tree: &Tree, a: u32, out: &mut Vec<u32>, stack: &mut Vec<(u32, u32)>) {
@@ -355,9 +348,6 @@ impl Members {
     /// `a`).
     #[inline]
     pub fn part_index(&self, tree: &Tree, a: u32, e: usize) -> usize {
-        if self.depth == SHARE_LEAVES {
-            return (self.rank[e] - self.ranges[a as usize].0) as usize;
-        }
         let d = self.depth as usize + 1;
         let (mut x, mut idx) = (a as usize, 0usize);
         for k in (1..d).rev() {
@@ -379,12 +369,9 @@ impl Members {
     /// per-element arrays (the estimate asks this once per row and part its rays land on).
     #[inline]
     pub fn part_position(&self, tree: &Tree, a: u32, p: u32) -> usize {
-        if self.depth == SHARE_LEAVES {
-            return (self.ranges[p as usize].0 - self.ranges[a as usize].0) as usize;
-        }
         let d = self.depth as usize + 1;
         // The path from p up to a (at most `depth` steps).
-        let mut path = [NONE; 17];
+        let mut path = [NONE; MAX_SHARE_DEPTH as usize + 1];
         let (mut y, mut len) = (p, 0usize);
         while y != a && len < d {
             path[len] = y;
@@ -525,8 +512,11 @@ pub struct BlockOperator {
 impl BlockOperator {
     /// The operator of `blocks` with exchange areas `g` and far-block shares `share` in parts
     /// `depth` levels down over `tree`, for elements of weights `weight`. Refuses arrays of the
-    /// wrong length.
+    /// wrong length and a depth above [`MAX_SHARE_DEPTH`].
     pub fn new(tree: Tree, blocks: Vec<[u32; 2]>, g: Vec<f64>, share: Vec<f64>, weight: Vec<f64>, depth: u32) -> Result<BlockOperator, String> {
+        if depth > MAX_SHARE_DEPTH {
+            return Err(format!("share depth {depth} is above {MAX_SHARE_DEPTH}"));
+        }
         check_weights(&tree, &weight)?;
         let members = Members::new(&tree, &blocks, depth);
         check_values(&blocks, &g, &share, &members)?;
@@ -663,7 +653,8 @@ mod tests {
     }
 
     /// The operator equals the dense matrix it stands for: `(W_i/W_a)(W_j/W_b) G_ab`, with
-    /// shares per element (the layout before parts) and with one part per side (depth 0).
+    /// one part per side (depth 0), one per child (1) and one per element (the deepest, below the
+    /// leaves).
     #[test]
     fn operator_is_the_dense_matrix_of_its_blocks() {
         let blocks = vec![[2, 2], [3, 3], [5, 5], [6, 6], [2, 3], [5, 6], [1, 4]];
@@ -685,7 +676,8 @@ mod tests {
             }
         }
         // The far block (1, 4) shares by weight: W_i / W_a per element, or 1 per side's one part.
-        for (depth, share) in [(SHARE_LEAVES, vec![0.25, 0.75, 0.5, 0.5]), (0, vec![1.0, 1.0]), (1, vec![0.25, 0.75, 0.5, 0.5])] {
+        for (depth, share) in [(MAX_SHARE_DEPTH, vec![0.25, 0.75, 0.5, 0.5]), (0, vec![1.0, 1.0]), (1, vec![0.25, 0.75, 0.5, 0.5])] {
+            assert!(BlockOperator::new(four(), blocks.clone(), g.clone(), share.clone(), w.clone(), MAX_SHARE_DEPTH + 1).is_err());
             let op = BlockOperator::new(four(), blocks.clone(), g.clone(), share, w.clone(), depth).unwrap();
             assert_eq!(op.members.entries(), if depth == 0 { 2 } else { 4 });
             let x = [1.0, -2.0, 0.5, 3.0];
@@ -725,10 +717,8 @@ mod tests {
             m.push_parts(&t, 0, &mut root, &mut vec![]);
             assert_eq!(root, want, "depth {depth}");
             // The count without the layout: a near block has none, a far one both sides' parts.
-            for d in [depth, SHARE_LEAVES] {
-                for blocks in [vec![[1, 4]], vec![[1, 4], [2, 4], [2, 3], [2, 2]]] {
-                    assert_eq!(Members::entries_for(&t, &blocks, d), Members::new(&t, &blocks, d).entries() as u64, "depth {d}");
-                }
+            for blocks in [vec![[1, 4]], vec![[1, 4], [2, 4], [2, 3], [2, 2]]] {
+                assert_eq!(Members::entries_for(&t, &blocks, depth), Members::new(&t, &blocks, depth).entries() as u64, "depth {depth}");
             }
             for e in 0..4 {
                 let side = (e >= 2) as u32;

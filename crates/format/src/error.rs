@@ -68,6 +68,15 @@ pub enum FormatErrorKind {
         /// Hash of the current inputs.
         expected: String,
     },
+    /// The file is of the current version but in a layout that development builds wrote before
+    /// it was settled (never released); this build reads only the settled one.
+    #[error("{kind} artifact in an unreleased earlier layout ({detail}), which this build does not read; rerun {} to re-create it", crate::hints::rerun(*kind))]
+    OldLayout {
+        /// Kind of artifact.
+        kind: Kind,
+        /// What marks the old layout.
+        detail: String,
+    },
     /// The metadata block or a section is malformed.
     #[error("corrupt {kind} artifact: {detail}; rerun {}", crate::hints::rerun(*kind))]
     Corrupt {

@@ -71,13 +71,12 @@ pub const SETTINGS_KEY: &str = "settings";
 /// The `info` key of a hierarchical file ([`HierInfo`]); dense files do not have it.
 pub const HIERARCHY_KEY: &str = "hierarchy";
 
-/// The largest `share_depth` read (besides `zonal_core::hierarchy::SHARE_LEAVES`, one share per
-/// element).
-pub const MAX_SHARE_DEPTH: u32 = 16;
+/// The largest `share_depth` read.
+pub const MAX_SHARE_DEPTH: u32 = zonal_core::hierarchy::MAX_SHARE_DEPTH;
 
-fn share_leaves() -> u32 {
-    zonal_core::hierarchy::SHARE_LEAVES
-}
+/// The `info.hierarchy` key of [`HierInfo::share_depth`]; development builds before parts wrote
+/// files without it, which [`Factors::open`] refuses.
+const SHARE_DEPTH_KEY: &str = "share_depth";
 
 /// The hierarchy of a hierarchical factors file (`info.hierarchy`).
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -90,9 +89,7 @@ pub struct HierInfo {
     /// Far-block share entries E (`zonal_core::hierarchy::Members`): one per part of each far
     /// block's sides.
     pub members: u64,
-    /// Levels below a far block's side at which its shares are kept (its parts); files written
-    /// before parts have one share per element, read as `4294967295` (`u32::MAX`).
-    #[serde(default = "share_leaves")]
+    /// Levels below a far block's side at which its shares are kept (its parts).
     pub share_depth: u32,
     /// Per matrix, the unit of `block_sums` (m^2).
     pub unit: Vec<f64>,
@@ -191,6 +188,10 @@ impl Factors {
         }
         let hierarchy = match a.meta().info.get(HIERARCHY_KEY) {
             None => None,
+            Some(v) if v.as_object().is_some_and(|o| !o.contains_key(SHARE_DEPTH_KEY)) => {
+                let detail = format!("info.hierarchy has no {SHARE_DEPTH_KEY}: one share per element");
+                return Err(FormatError::new(path, FormatErrorKind::OldLayout { kind: Kind::Factors, detail }));
+            }
             Some(v) => Some(serde_json::from_value::<HierInfo>(v.clone()).map_err(|e| corrupt(format!("info.hierarchy: {e}")))?),
         };
         let f = Factors { artifact: a, info, hierarchy };
@@ -203,7 +204,7 @@ impl Factors {
                 if h.unit.len() as u64 != m || h.nodes != n.saturating_mul(2).saturating_sub(1) {
                     return Err(corrupt(format!("info.hierarchy: {} units for {m} matrices, {} nodes for {n} elements", h.unit.len(), h.nodes)));
                 }
-                if h.share_depth > MAX_SHARE_DEPTH && h.share_depth != zonal_core::hierarchy::SHARE_LEAVES {
+                if h.share_depth > MAX_SHARE_DEPTH {
                     return Err(corrupt(format!("info.hierarchy.share_depth {} is above {MAX_SHARE_DEPTH}", h.share_depth)));
                 }
                 f.artifact.u32s("tree_child", Some(&[h.nodes, 2]))?;

@@ -152,3 +152,39 @@ fn failed_write_keeps_the_previous_artifact() {
     assert_eq!(std::fs::read(&p).unwrap(), before);
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "no temporary left behind");
 }
+
+/// A hierarchical factors file in the layout development builds wrote before parts (no
+/// `share_depth`, one share per element) is refused by name, not read as one.
+#[test]
+fn hierarchical_factors_without_share_depth_are_refused() {
+    use zonal_format::container::Data;
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("factors.zff");
+    let info = FactorsInfo { method: "rays".into(), patches: 1, zones: 0, matrices: 1, band_matrix: vec![0], row_start: 0, row_end: 1, elements_geometry_hash: "g".into() };
+    let hier = factors::HierInfo { nodes: 1, blocks: 1, members: 0, share_depth: 3, unit: vec![1.0], link_ratio: 0.5, link_tolerance: 0.1, cluster_cone_deg: 30.0 };
+    let (child, element, blocks) = ([u32::MAX; 2], [0u32], [0u32; 2]);
+    let data = factors::HierData { tree_child: &child, tree_element: &element, blocks: &blocks, values: &[0.5], complete: true, members: &[] };
+    factors::write_hierarchical(&p, "test", hash("a"), &["R".into()], &info, None, &hier, data, &[1.0], &[0.5]).unwrap();
+    let f = factors::Factors::open(&p, Some(&hash("a"))).unwrap();
+    assert_eq!(f.hierarchy.as_ref().map(|h| h.share_depth), Some(3));
+    assert_eq!(f.hier_tree().unwrap().unwrap().share_depth, 3);
+    // The same file with `info.hierarchy` as those builds wrote it.
+    let mut v = serde_json::to_value(&info).unwrap();
+    let mut h = serde_json::to_value(&hier).unwrap();
+    h.as_object_mut().unwrap().remove("share_depth");
+    v.as_object_mut().unwrap().insert("hierarchy".into(), h);
+    let mut w = zonal_format::ArtifactWriter::new(Kind::Factors, "test", hash("a"), &["R".into()]);
+    w.info(v);
+    w.section("weight", &[1, 1], Data::F64(&[1.0])).section("escape", &[1, 1], Data::F64(&[0.5]));
+    w.section("tree_child", &[1, 2], Data::U32(&child)).section("tree_element", &[1], Data::U32(&element)).section("blocks", &[1, 2], Data::U32(&blocks));
+    w.section("block_g", &[1, 1], Data::F64(&[0.5])).section("member_share", &[1, 0], Data::F64(&[]));
+    w.write(&p).unwrap();
+    let e = open(Kind::Factors, &p, &hash("a")).unwrap_err();
+    assert!(e.contains("FACTORS artifact in an unreleased earlier layout (info.hierarchy has no share_depth"), "{e}");
+    assert!(e.contains(&p.display().to_string()) && e.contains("rerun zonal-formfactors"), "{e}");
+    // A depth deeper than the operator lays out is refused as corrupt.
+    let hier = factors::HierInfo { share_depth: factors::MAX_SHARE_DEPTH + 1, ..hier };
+    factors::write_hierarchical(&p, "test", hash("a"), &["R".into()], &info, None, &hier, data, &[1.0], &[0.5]).unwrap();
+    let e = open(Kind::Factors, &p, &hash("a")).unwrap_err();
+    assert!(e.contains("corrupt FACTORS artifact: info.hierarchy.share_depth 17 is above 16"), "{e}");
+}
