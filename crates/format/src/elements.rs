@@ -23,9 +23,7 @@ pub struct ElementsInfo {
     /// or emission does not recompute factors.
     pub geometry_hash: String,
     /// The files the elements were made from (OBJ, VDB), with the length, modification time and
-    /// hash each had: later stages re-hash a file only when its length or time changed. Absent in
-    /// files written before it existed (then every file is re-hashed).
-    #[serde(default)]
+    /// hash each had: later stages re-hash a file only when its length or time changed.
     pub files: Vec<FileStamp>,
 }
 
@@ -101,10 +99,29 @@ fn triples(v: &[f64]) -> Vec<[f64; 3]> {
     v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
 }
 
+/// The `info` key listing the input files ([`ElementsInfo::files`]); development builds wrote
+/// files without it, which the readers refuse.
+const FILES_KEY: &str = "files";
+
+/// What marks `info` (an elements file's) as written in a layout before the settled one, if it
+/// is: no [`FILES_KEY`]. The readers refuse it and [`crate::current::is_current`] does not take
+/// it as current, so rerunning the stage remakes it.
+pub(crate) fn old_layout(info: &serde_json::Value) -> Option<String> {
+    let o = info.as_object()?;
+    (!o.contains_key(FILES_KEY)).then(|| format!("info has no {FILES_KEY}: the input files are not recorded"))
+}
+
+/// The metadata of `a`, the ELEMENTS file at `path`.
+fn info_of(a: &Artifact, path: &Path) -> Result<ElementsInfo, FormatError> {
+    if let Some(detail) = old_layout(&a.meta().info) {
+        return Err(FormatError::new(path, crate::FormatErrorKind::OldLayout { kind: Kind::Elements, detail }));
+    }
+    serde_json::from_value(a.meta().info.clone()).map_err(|err| FormatError::new(path, crate::FormatErrorKind::Corrupt { kind: Kind::Elements, detail: format!("metadata info: {err}") }))
+}
+
 /// The metadata of the ELEMENTS file at `path`, without reading (or checking) its data.
 pub fn read_info(path: &Path) -> Result<ElementsInfo, FormatError> {
-    let a = Artifact::open(path, Some(Kind::Elements))?;
-    serde_json::from_value(a.meta().info.clone()).map_err(|err| FormatError::new(path, crate::FormatErrorKind::Corrupt { kind: Kind::Elements, detail: format!("metadata info: {err}") }))
+    info_of(&Artifact::open(path, Some(Kind::Elements))?, path)
 }
 
 /// Opens `path`; when `expected` is given, refuses a file made from other inputs.
@@ -113,8 +130,7 @@ pub fn read(path: &Path, expected: Option<&InputHash>) -> Result<ElementsFile, F
     if let Some(h) = expected {
         a.check_hash(h)?;
     }
-    let info: ElementsInfo = serde_json::from_value(a.meta().info.clone())
-        .map_err(|err| FormatError::new(path, crate::FormatErrorKind::Corrupt { kind: Kind::Elements, detail: format!("metadata info: {err}") }))?;
+    let info = info_of(&a, path)?;
     let nb = a.meta().bands.len() as u64;
     let (p, z, v) = (info.patches, info.zones, info.vertices);
     let cells = info.grid.map_or(0, |g| g.cell_count() as u64);

@@ -78,6 +78,14 @@ pub const MAX_SHARE_DEPTH: u32 = zonal_core::hierarchy::MAX_SHARE_DEPTH;
 /// files without it, which [`Factors::open`] refuses.
 const SHARE_DEPTH_KEY: &str = "share_depth";
 
+/// What marks `info` (a factors file's) as written in a layout before the settled one, if it is:
+/// a hierarchy without [`SHARE_DEPTH_KEY`]. [`Factors::open`] refuses it and
+/// [`crate::current::is_current`] does not take it as current, so rerunning the stage remakes it.
+pub(crate) fn old_layout(info: &serde_json::Value) -> Option<String> {
+    let h = info.get(HIERARCHY_KEY)?.as_object()?;
+    (!h.contains_key(SHARE_DEPTH_KEY)).then(|| format!("info.hierarchy has no {SHARE_DEPTH_KEY}: one share per element"))
+}
+
 /// The hierarchy of a hierarchical factors file (`info.hierarchy`).
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -186,12 +194,11 @@ impl Factors {
         if info.band_matrix.len() != a.meta().bands.len() || info.band_matrix.iter().any(|&m| m as u64 >= info.matrices) || info.row_start > info.row_end || info.row_end > info.n() {
             return Err(corrupt("band_matrix or row range inconsistent with the counts".into()));
         }
+        if let Some(detail) = old_layout(&a.meta().info) {
+            return Err(FormatError::new(path, FormatErrorKind::OldLayout { kind: Kind::Factors, detail }));
+        }
         let hierarchy = match a.meta().info.get(HIERARCHY_KEY) {
             None => None,
-            Some(v) if v.as_object().is_some_and(|o| !o.contains_key(SHARE_DEPTH_KEY)) => {
-                let detail = format!("info.hierarchy has no {SHARE_DEPTH_KEY}: one share per element");
-                return Err(FormatError::new(path, FormatErrorKind::OldLayout { kind: Kind::Factors, detail }));
-            }
             Some(v) => Some(serde_json::from_value::<HierInfo>(v.clone()).map_err(|e| corrupt(format!("info.hierarchy: {e}")))?),
         };
         let f = Factors { artifact: a, info, hierarchy };
@@ -223,7 +230,8 @@ impl Factors {
         f.artifact.f64s("escape", Some(&[m, r]))?;
         Ok(f)
     }
-    /// The estimator settings recorded by [`write_with_settings`], if any (older files lack them).
+    /// The estimator settings recorded by [`write`], if any (zonal-formfactors always records
+    /// them; files written with `None`, as tests do, lack them).
     pub fn settings(&self) -> Option<&serde_json::Value> {
         self.artifact.meta().info.get(SETTINGS_KEY)
     }

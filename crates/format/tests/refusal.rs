@@ -182,9 +182,36 @@ fn hierarchical_factors_without_share_depth_are_refused() {
     let e = open(Kind::Factors, &p, &hash("a")).unwrap_err();
     assert!(e.contains("FACTORS artifact in an unreleased earlier layout (info.hierarchy has no share_depth"), "{e}");
     assert!(e.contains(&p.display().to_string()) && e.contains("rerun zonal-formfactors"), "{e}");
+    // Not current either, so that rerunning zonal-formfactors remakes it.
+    std::fs::write(zonal_format::report::report_path(&p), "{}").unwrap();
+    assert!(!zonal_format::current::is_current(&p, Kind::Factors, &hash("a")));
+    factors::write_hierarchical(&p, "test", hash("a"), &["R".into()], &info, None, &hier, data, &[1.0], &[0.5]).unwrap();
+    std::fs::write(zonal_format::report::report_path(&p), "{}").unwrap();
+    assert!(zonal_format::current::is_current(&p, Kind::Factors, &hash("a")));
     // A depth deeper than the operator lays out is refused as corrupt.
     let hier = factors::HierInfo { share_depth: factors::MAX_SHARE_DEPTH + 1, ..hier };
     factors::write_hierarchical(&p, "test", hash("a"), &["R".into()], &info, None, &hier, data, &[1.0], &[0.5]).unwrap();
     let e = open(Kind::Factors, &p, &hash("a")).unwrap_err();
     assert!(e.contains("corrupt FACTORS artifact: info.hierarchy.share_depth 17 is above 16"), "{e}");
+}
+
+/// An ELEMENTS file in the layout development builds wrote before the input files were recorded
+/// (no `info.files`) is refused by name, and is not current.
+#[test]
+fn elements_without_files_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("elements.zel");
+    write(Kind::Elements, &p, hash("a"));
+    std::fs::write(zonal_format::report::report_path(&p), "{}").unwrap();
+    assert!(zonal_format::current::is_current(&p, Kind::Elements, &hash("a")));
+    // The key renamed in place (same length: offsets and checksum stay valid).
+    let mut bytes = std::fs::read(&p).unwrap();
+    let at = bytes.windows(8).position(|w| w == b"\"files\":").unwrap();
+    bytes[at + 1..at + 6].copy_from_slice(b"fileZ");
+    std::fs::write(&p, &bytes).unwrap();
+    for e in [open(Kind::Elements, &p, &hash("a")).unwrap_err(), elements::read_info(&p).unwrap_err().to_string()] {
+        assert!(e.contains("ELEMENTS artifact in an unreleased earlier layout (info has no files") && e.contains("rerun zonal-voxelize"), "{e}");
+        assert!(e.contains(&p.display().to_string()), "{e}");
+    }
+    assert!(!zonal_format::current::is_current(&p, Kind::Elements, &hash("a")));
 }
