@@ -84,7 +84,7 @@ fn cornell_fog_matches_the_path_tracer() {
 /// with two light-sample seeds.
 fn hybrid_cornell_fog(dir: &Path) {
     let render = |seed: u64, images: &str| {
-        let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(root().join("scenes/cornell-fog.json")).unwrap()).unwrap();
+        let mut v = crate::fixtures::shipped("cornell-fog");
         v["discretisation"]["render"] = serde_json::json!({"mode": "hybrid", "seed": seed});
         v["camera_paths"] = serde_json::json!([]);
         let scene = format!("{images}.json");
@@ -117,7 +117,7 @@ fn hybrid_cornell_fog(dir: &Path) {
 /// The `baked` mode (`docs/model.md` section 10) on the bake the pipeline made: two runs and two
 /// seeds give the same bytes; a bake made with other settings is refused.
 fn baked_cornell_fog(dir: &Path) {
-    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(root().join("scenes/cornell-fog.json")).unwrap()).unwrap();
+    let mut v = crate::fixtures::shipped("cornell-fog");
     v["camera_paths"] = serde_json::json!([]);
     v["discretisation"]["render"] = serde_json::json!({"mode": "baked"});
     std::fs::write(dir.join("baked.json"), v.to_string()).unwrap();

@@ -12,6 +12,7 @@
 //! failed frame range leaves no report; the rerun redoes only what failed and again equals the
 //! local run; make killed while its jobs wait cancels them. The daemons are stopped by their process ids, also when the test fails (Drop).
 
+use crate::fixtures::{coarse_fog, shipped, write_pretty};
 use crate::util::{bin, read_json, root, run, run_ok, tempdir};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -19,21 +20,18 @@ use std::time::{Duration, Instant};
 
 /// cornell-fog, coarse (145 elements), a 24 x 24 camera and the first 5 frames of dolly-60 at 24 x 24.
 fn small_scene(dir: &Path, white: f64) {
-    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(root().join("scenes/cornell-fog.json")).unwrap()).unwrap();
-    v["discretisation"] = serde_json::json!({"patch_size": 0.25, "zone_size": 0.25, "formfactors": {"rays_per_element": 256}});
+    let mut v = coarse_fog(256, 24);
     v["materials"]["white"]["reflectance"] = serde_json::json!(white);
-    v["cameras"][0]["width"] = 24.into();
-    v["cameras"][0]["height"] = 24.into();
-    let mut path: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(root().join("scenes/dolly-60.json")).unwrap()).unwrap();
+    let mut path = shipped("dolly-60");
     path["name"] = "dolly-5".into();
     path["frames"] = serde_json::Value::Array(path["frames"].as_array().unwrap()[..5].to_vec());
     for f in path["frames"].as_array_mut().unwrap() {
         f["width"] = 24.into();
         f["height"] = 24.into();
     }
-    std::fs::write(dir.join("dolly-5.json"), serde_json::to_string_pretty(&path).unwrap()).unwrap();
+    write_pretty(dir, "dolly-5.json", &path);
     v["camera_paths"] = serde_json::json!([{"name": "dolly-5", "file": "dolly-5.json"}]);
-    std::fs::write(dir.join("scene.json"), serde_json::to_string_pretty(&v).unwrap()).unwrap();
+    write_pretty(dir, "scene.json", &v);
 }
 
 /// `make` in the repository with the tools already built, on `dir/scene.json` into `dir/OUT`:

@@ -81,7 +81,7 @@ fn shards_merge_to_the_unsharded_factors_and_reports_are_complete() {
     let o = run(args("merged.zff", None));
     assert!(String::from_utf8_lossy(&o.stderr).contains("up to date"), "{}", String::from_utf8_lossy(&o.stderr));
     // Shards made with other settings (another seed) do not merge.
-    let mut sc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(scene).unwrap()).unwrap();
+    let mut sc = crate::fixtures::shipped("cornell-fog");
     sc["discretisation"]["formfactors"]["seed"] = serde_json::json!(12345);
     std::fs::write(d.join("seed.json"), serde_json::to_string(&sc).unwrap()).unwrap();
     // The scene's camera paths are files beside it.
@@ -172,13 +172,12 @@ fn hemicube_and_rays_agree_on_cornell_fog() {
     let res = 32;
     let dir = util::tempdir("formfactors-hemicube");
     let d = dir.path();
-    let src = util::root().join("scenes/cornell-fog.json");
-    let mut scene: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&src).unwrap()).unwrap();
+    let mut scene = crate::fixtures::shipped("cornell-fog");
     // 0.1 m patches and zones, 4096 rays per element (the tolerances below are for these).
     scene["discretisation"] = serde_json::json!({"patch_size": 0.1, "zone_size": 0.1, "formfactors": {"rays_per_element": 4096}});
-    std::fs::write(d.join("rays.json"), serde_json::to_string_pretty(&scene).unwrap()).unwrap();
+    crate::fixtures::write_pretty(d, "rays.json", &scene);
     scene["discretisation"]["formfactors"] = serde_json::json!({ "method": "hemicube", "hemicube_resolution": res });
-    std::fs::write(d.join("hemicube.json"), serde_json::to_string_pretty(&scene).unwrap()).unwrap();
+    crate::fixtures::write_pretty(d, "hemicube.json", &scene);
     std::fs::copy(util::root().join("scenes/dolly-60.json"), d.join("dolly-60.json")).unwrap();
     let src = "rays.json";
     util::run_ok(d, "zonal-voxelize", &["--scene", src, "-o", "elements.zel", "--quiet"]);

@@ -103,7 +103,7 @@ fn vdb_files_that_made_vdb_rs_abort_are_refused_by_the_stage() {
         ("guard-36078e3f979222a2.vdb", "flame", "grid \"flame\": has transform \"Uniform\"; vdb-rs 0.6 reads only UniformScaleMap"),
     ] {
         let path = root().join("tests/data/fuzz/vdb").join(file);
-        let mut v = crate::util::read_json(&root().join("scenes/blender-fire.json"));
+        let mut v = crate::fixtures::shipped("blender-fire");
         v["media"][0]["file"] = path.display().to_string().into();
         v["media"][0]["kt"]["grid"] = grid.into();
         v["media"][0].as_object_mut().unwrap().remove("emission");

@@ -8,8 +8,7 @@ use zonal_format::factors::Factors;
 
 /// `scenes/<name>.json` with `edit` applied, its data files made absolute, written into `dir`.
 fn scene_variant(dir: &Path, name: &str, edit: impl Fn(&mut serde_json::Value)) -> String {
-    let src = root().join(format!("scenes/{name}.json"));
-    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&src).unwrap()).unwrap();
+    let mut v = crate::fixtures::shipped(name);
     if let Some(media) = v["media"].as_array_mut() {
         for m in media {
             if let Some(f) = m["file"].as_str() {
@@ -18,9 +17,7 @@ fn scene_variant(dir: &Path, name: &str, edit: impl Fn(&mut serde_json::Value)) 
         }
     }
     edit(&mut v);
-    let p = dir.join(format!("{name}.json"));
-    std::fs::write(&p, serde_json::to_string_pretty(&v).unwrap()).unwrap();
-    p.to_str().unwrap().to_string()
+    crate::fixtures::write_pretty(dir, &format!("{name}.json"), &v)
 }
 
 /// Relative RMS difference of `a` from `b` over `range`.

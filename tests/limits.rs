@@ -8,12 +8,10 @@ use std::process::{Command, Output};
 /// A copy of a shipped scene with `edit` applied, written to `dir/scene.json` (camera paths
 /// dropped: they refer to files beside the original).
 fn scene_from(dir: &Path, name: &str, edit: impl FnOnce(&mut serde_json::Value)) -> String {
-    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(root().join("scenes").join(name)).unwrap()).unwrap();
+    let mut v = crate::fixtures::shipped(name);
     v["camera_paths"] = serde_json::json!([]);
     edit(&mut v);
-    let p = dir.join("scene.json");
-    std::fs::write(&p, serde_json::to_string_pretty(&v).unwrap()).unwrap();
-    p.to_str().unwrap().to_string()
+    crate::fixtures::write_pretty(dir, "scene.json", &v)
 }
 
 fn tool(name: &str, args: &[&str], env: &[(&str, &str)]) -> Output {
@@ -41,7 +39,7 @@ fn refused(o: &Output, want: &[&str]) -> String {
 fn a_million_patches_are_refused_by_the_factors_stage_with_the_ways_out() {
     let tmp = tempdir("limits-patches");
     let d = tmp.path();
-    let scene = scene_from(d, "cornell-clear.json", |v| v["discretisation"]["patch_size"] = 0.002.into());
+    let scene = scene_from(d, "cornell-clear", |v| v["discretisation"]["patch_size"] = 0.002.into());
     let (zel, zff) = (d.join("e.zel"), d.join("f.zff"));
     // 1.26 M patches are made (a few hundred MB) ...
     let o = tool("zonal-voxelize", &["--scene", &scene, "-o", zel.to_str().unwrap(), "--quiet"], &[]);
@@ -89,7 +87,7 @@ fn a_fine_zone_grid_is_refused_before_it_is_filled() {
     let tmp = tempdir("limits-zones");
     let d = tmp.path();
     // The fog box at 1 cm zones: 8 M cells, about 2 GB of grid against a 100 MB budget.
-    let scene = scene_from(d, "cornell-fog.json", |v| v["discretisation"]["zone_size"] = 0.01.into());
+    let scene = scene_from(d, "cornell-fog", |v| v["discretisation"]["zone_size"] = 0.01.into());
     let o = tool("zonal-voxelize", &["--scene", &scene, "-o", d.join("e.zel").to_str().unwrap()], &[("ZONAL_MEMORY_LIMIT", "100M")]);
     refused(&o, &["scene.json", "discretisation.zone_size", "zone grid", "make zone_size larger"]);
     assert!(!d.join("e.zel").exists());
@@ -99,7 +97,7 @@ fn a_fine_zone_grid_is_refused_before_it_is_filled() {
 fn a_huge_camera_is_refused_by_both_renderers_before_allocating() {
     let tmp = tempdir("limits-camera");
     let d = tmp.path();
-    let scene = scene_from(d, "cornell-clear.json", |v| {
+    let scene = scene_from(d, "cornell-clear", |v| {
         v["discretisation"]["patch_size"] = 0.25.into();
         v["discretisation"]["formfactors"]["rays_per_element"] = 64.into();
         v["cameras"][0]["width"] = 100_000.into();
@@ -128,7 +126,7 @@ fn a_huge_camera_is_refused_by_both_renderers_before_allocating() {
 fn merging_shards_beyond_the_budget_is_refused() {
     let tmp = tempdir("limits-merge");
     let d = tmp.path();
-    let scene = scene_from(d, "cornell-clear.json", |v| {
+    let scene = scene_from(d, "cornell-clear", |v| {
         v["discretisation"]["patch_size"] = 0.1.into();
         v["discretisation"]["formfactors"]["rays_per_element"] = 16.into();
     });
@@ -156,7 +154,7 @@ fn merging_shards_beyond_the_budget_is_refused() {
 fn settings_that_do_nothing_are_warned_about_and_reported() {
     let tmp = tempdir("limits-ineffective");
     let d = tmp.path();
-    let scene = scene_from(d, "cornell-fog.json", |v| {
+    let scene = scene_from(d, "cornell-fog", |v| {
         v["discretisation"]["patch_size"] = 0.25.into();
         v["discretisation"]["zone_size"] = 0.25.into();
         v["discretisation"]["formfactors"] = serde_json::json!({"rays_per_element": 64, "hemicube_resolution": 32});

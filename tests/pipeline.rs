@@ -2,20 +2,18 @@
 //! changed reflectance reruns solve and render but not the factors; a changed Kt recomputes the
 //! factors; a new camera path reruns only the render.
 
+use crate::fixtures::{coarse_fog, write_pretty};
 use crate::util::{bin, read_json, root};
 use std::path::Path;
 use std::process::Command;
 
 /// cornell-fog, coarse, with a 24 x 24 camera and no camera path.
 fn small_scene(dir: &Path, reflectance: f64, kt: f64) {
-    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(root().join("scenes/cornell-fog.json")).unwrap()).unwrap();
-    v["discretisation"] = serde_json::json!({"patch_size": 0.25, "zone_size": 0.25, "formfactors": {"rays_per_element": 256}});
+    let mut v = coarse_fog(256, 24);
     v["materials"]["white"]["reflectance"] = serde_json::json!(reflectance);
     v["media"][0]["kt"] = serde_json::json!(kt);
-    v["cameras"][0]["width"] = 24.into();
-    v["cameras"][0]["height"] = 24.into();
     v["camera_paths"] = serde_json::json!([]);
-    std::fs::write(dir.join("scene.json"), serde_json::to_string_pretty(&v).unwrap()).unwrap();
+    write_pretty(dir, "scene.json", &v);
 }
 
 /// Runs make in the repository with the tools already built; returns the recipe lines it ran.

@@ -21,11 +21,8 @@ use std::time::{Duration, Instant, SystemTime};
 /// The coarse cornell-fog: every stage well under a second; a 16 x 16 camera and a 1-frame path.
 /// `change` edits one setting, for the "revert" runs.
 fn scene(change: Option<&str>) -> serde_json::Value {
-    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(root().join("scenes/cornell-fog.json")).unwrap()).unwrap();
-    v["discretisation"] = serde_json::json!({"patch_size": 0.25, "zone_size": 0.25, "formfactors": {"rays_per_element": 1024},
-        "render": {"edge_samples_per_axis": 2, "medium_samples": 2}});
-    v["cameras"][0]["width"] = 16.into();
-    v["cameras"][0]["height"] = 16.into();
+    let mut v = crate::fixtures::coarse_fog(1024, 16);
+    v["discretisation"]["render"] = serde_json::json!({"edge_samples_per_axis": 2, "medium_samples": 2});
     v["camera_paths"] = serde_json::json!([{"name": "orbit", "file": "orbit.json"}]);
     match change {
         None => {}
@@ -44,7 +41,7 @@ fn scene(change: Option<&str>) -> serde_json::Value {
 }
 
 fn write_scene(dir: &Path, change: Option<&str>) {
-    std::fs::write(dir.join("scene.json"), serde_json::to_string_pretty(&scene(change)).unwrap()).unwrap();
+    crate::fixtures::write_pretty(dir, "scene.json", &scene(change));
     std::fs::write(
         dir.join("orbit.json"),
         r#"{"name": "orbit", "frames": [{"eye": [0.6, 0.5, 2.1], "look_at": [0.5, 0.5, 0.5], "vfov_deg": 40, "width": 16, "height": 16}]}"#,

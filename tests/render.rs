@@ -4,15 +4,14 @@
 //! package has no EXR or PNG decoder); here: the folder layout, the file headers and EXR channel
 //! list, the report, the skips, and the refusals.
 
-use crate::util::{read_json, root, run, run_ok, tempdir};
+use crate::util::{read_json, run, run_ok, tempdir};
 use std::path::Path;
 use zonal_format::solution::{self, SolutionInfo};
 use zonal_format::Hasher;
 
 /// cornell-clear with coarse patches, a small main camera and a 3-frame inline camera path.
 fn small_cornell(dir: &Path, width: u32, height: u32) -> serde_json::Value {
-    let text = std::fs::read_to_string(root().join("scenes/cornell-clear.json")).unwrap();
-    let mut s: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let mut s = crate::fixtures::shipped("cornell-clear");
     s["discretisation"]["patch_size"] = 0.25.into();
     s["discretisation"]["formfactors"] = serde_json::json!({"rays_per_element": 1024});
     let cam = |z: f64| serde_json::json!({"eye": [0.5, 0.5, z], "look_at": [0.5, 0.5, 0.5], "vfov_deg": 40, "width": width, "height": height});
@@ -24,7 +23,7 @@ fn small_cornell(dir: &Path, width: u32, height: u32) -> serde_json::Value {
 }
 
 fn write_scene(dir: &Path, s: &serde_json::Value) {
-    std::fs::write(dir.join("scene.json"), serde_json::to_string_pretty(s).unwrap()).unwrap();
+    crate::fixtures::write_pretty(dir, "scene.json", s);
 }
 
 /// Writes `solution-<BAND>.zsol` for the elements in `dir`: B = E + `extra` on patches, `extra`

@@ -50,8 +50,7 @@ fn checked_in_schemas_match_the_types() {
 
 /// Applies `edit` to cornell-fog's JSON and returns the validation error text.
 fn bad(edit: impl FnOnce(&mut serde_json::Value)) -> String {
-    let p = root().join("scenes/cornell-fog.json");
-    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    let mut v = crate::fixtures::shipped("cornell-fog");
     edit(&mut v);
     let text = serde_json::to_string(&v).unwrap();
     match LoadedScene::from_str(Path::new("bad/scene.json"), &text) {
@@ -62,8 +61,7 @@ fn bad(edit: impl FnOnce(&mut serde_json::Value)) -> String {
 
 /// Applies `edit` to blender-fire's JSON (a VDB medium) and returns the validation error text.
 fn bad_fire(edit: impl FnOnce(&mut serde_json::Value)) -> String {
-    let p = root().join("scenes/blender-fire.json");
-    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    let mut v = crate::fixtures::shipped("blender-fire");
     edit(&mut v);
     bad_text(&serde_json::to_string(&v).unwrap())
 }

@@ -243,7 +243,7 @@ fn a_scalar_zone_size_hashes_as_before_and_bad_forms_are_refused() {
     let fog = root().join("scenes/cornell-fog.json");
     assert_eq!(elements_hash_for(&fog).hex(), "b6cd080a3655f2561620bd7bc61f0b2a6db2b0b9a60b9e9bdba0c60ee642563f");
     let d = tempdir("slab-hash");
-    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&fog).unwrap()).unwrap();
+    let mut v = crate::fixtures::shipped("cornell-fog");
     let z = v["discretisation"]["zone_size"].as_f64().unwrap();
     let with = |v: &mut serde_json::Value, zone: serde_json::Value, name: &str| {
         v["discretisation"]["zone_size"] = zone;

@@ -140,7 +140,7 @@ fn blender_smoke_128_dense_factors_are_refused_with_the_ways_out() {
     assert!(!zff.exists());
     // The suggested zone size fits the same budget.
     let zs: f64 = err.split("about ").nth(1).and_then(|x| x.split(' ').next()).and_then(|x| x.parse().ok()).unwrap_or_else(|| panic!("no suggestion in {err}"));
-    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(root().join(SCENE)).unwrap()).unwrap();
+    let mut v = crate::fixtures::shipped("blender-smoke-128");
     v["discretisation"]["zone_size"] = zs.into();
     v["media"][0]["file"] = root().join(VDB).to_str().unwrap().into();
     let coarse = d.join("coarse.json");

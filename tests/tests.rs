@@ -1,5 +1,6 @@
 //! End-to-end tests: the real tools on real scenes, in fresh directories.
 
+mod fixtures;
 mod util;
 
 mod accuracy;
