@@ -71,12 +71,19 @@ pub const SETTINGS_KEY: &str = "settings";
 /// The `info` key of a hierarchical file ([`HierInfo`]); dense files do not have it.
 pub const HIERARCHY_KEY: &str = "hierarchy";
 
-/// The largest `share_depth` read (besides `zonal_core::hierarchy::SHARE_LEAVES`, one share per
-/// element).
-pub const MAX_SHARE_DEPTH: u32 = 16;
+/// The largest `share_depth` read.
+pub const MAX_SHARE_DEPTH: u32 = zonal_core::hierarchy::MAX_SHARE_DEPTH;
 
-fn share_leaves() -> u32 {
-    zonal_core::hierarchy::SHARE_LEAVES
+/// The `info.hierarchy` key of [`HierInfo::share_depth`]; development builds before parts wrote
+/// files without it, which [`Factors::open`] refuses.
+const SHARE_DEPTH_KEY: &str = "share_depth";
+
+/// What marks `info` (a factors file's) as written in a layout before the settled one, if it is:
+/// a hierarchy without [`SHARE_DEPTH_KEY`]. [`Factors::open`] refuses it and
+/// [`crate::current::is_current`] does not take it as current, so rerunning the stage remakes it.
+pub(crate) fn old_layout(info: &serde_json::Value) -> Option<String> {
+    let h = info.get(HIERARCHY_KEY)?.as_object()?;
+    (!h.contains_key(SHARE_DEPTH_KEY)).then(|| format!("info.hierarchy has no {SHARE_DEPTH_KEY}: one share per element"))
 }
 
 /// The hierarchy of a hierarchical factors file (`info.hierarchy`).
@@ -90,9 +97,7 @@ pub struct HierInfo {
     /// Far-block share entries E (`zonal_core::hierarchy::Members`): one per part of each far
     /// block's sides.
     pub members: u64,
-    /// Levels below a far block's side at which its shares are kept (its parts); files written
-    /// before parts have one share per element, read as `4294967295` (`u32::MAX`).
-    #[serde(default = "share_leaves")]
+    /// Levels below a far block's side at which its shares are kept (its parts).
     pub share_depth: u32,
     /// Per matrix, the unit of `block_sums` (m^2).
     pub unit: Vec<f64>,
@@ -189,6 +194,9 @@ impl Factors {
         if info.band_matrix.len() != a.meta().bands.len() || info.band_matrix.iter().any(|&m| m as u64 >= info.matrices) || info.row_start > info.row_end || info.row_end > info.n() {
             return Err(corrupt("band_matrix or row range inconsistent with the counts".into()));
         }
+        if let Some(detail) = old_layout(&a.meta().info) {
+            return Err(FormatError::new(path, FormatErrorKind::OldLayout { kind: Kind::Factors, detail }));
+        }
         let hierarchy = match a.meta().info.get(HIERARCHY_KEY) {
             None => None,
             Some(v) => Some(serde_json::from_value::<HierInfo>(v.clone()).map_err(|e| corrupt(format!("info.hierarchy: {e}")))?),
@@ -203,7 +211,7 @@ impl Factors {
                 if h.unit.len() as u64 != m || h.nodes != n.saturating_mul(2).saturating_sub(1) {
                     return Err(corrupt(format!("info.hierarchy: {} units for {m} matrices, {} nodes for {n} elements", h.unit.len(), h.nodes)));
                 }
-                if h.share_depth > MAX_SHARE_DEPTH && h.share_depth != zonal_core::hierarchy::SHARE_LEAVES {
+                if h.share_depth > MAX_SHARE_DEPTH {
                     return Err(corrupt(format!("info.hierarchy.share_depth {} is above {MAX_SHARE_DEPTH}", h.share_depth)));
                 }
                 f.artifact.u32s("tree_child", Some(&[h.nodes, 2]))?;
@@ -222,7 +230,8 @@ impl Factors {
         f.artifact.f64s("escape", Some(&[m, r]))?;
         Ok(f)
     }
-    /// The estimator settings recorded by [`write_with_settings`], if any (older files lack them).
+    /// The estimator settings recorded by [`write`], if any (zonal-formfactors always records
+    /// them; files written with `None`, as tests do, lack them).
     pub fn settings(&self) -> Option<&serde_json::Value> {
         self.artifact.meta().info.get(SETTINGS_KEY)
     }
