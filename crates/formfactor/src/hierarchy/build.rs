@@ -30,7 +30,7 @@ pub(super) struct Node {
     pub(super) emitting_zones: bool,
 }
 
-pub(super) struct Ctx<'a> {
+pub(super) struct BuildInput<'a> {
     pub(super) e: &'a Elements,
     pub(super) center: Vec<DVec3>,
     pub(super) lo: Vec<DVec3>,
@@ -46,7 +46,7 @@ pub(super) struct Ctx<'a> {
     pub(super) depth: usize,
 }
 
-impl Ctx<'_> {
+impl BuildInput<'_> {
     pub(super) fn class(&self, items: &[u32]) -> Class {
         let p = self.e.patch_count() as u32;
         let patches = items.iter().filter(|&&i| i < p).count();
@@ -307,7 +307,7 @@ pub fn build(e: &Elements, s: &Settings, max_blocks: usize) -> Result<Hierarchy,
         kt_max.push(kt);
     }
     let emits: Vec<bool> = (0..n).map(|i| if i < p { e.patch_emits(i) } else { e.zone_emits(i - p) }).collect();
-    let mut ctx = Ctx { e, center, lo, hi, capacity, kt_max, cone_cos: s.cluster_cone_deg.to_radians().cos(), emits, eps, nodes: Vec::with_capacity(2 * n - 1), depth: 0 };
+    let mut ctx = BuildInput { e, center, lo, hi, capacity, kt_max, cone_cos: s.cluster_cone_deg.to_radians().cos(), emits, eps, nodes: Vec::with_capacity(2 * n - 1), depth: 0 };
     let mut items: Vec<u32> = (0..n as u32).collect();
     ctx.node(&mut items, 0);
     let nodes = ctx.nodes;

@@ -7,13 +7,13 @@ use super::*;
 /// be backed by huge pages: the part entries are gigabytes (1.7 GB at 72,000 elements) reached
 /// at scattered places, and with huge pages the estimate took 11 % less time at 10,000 elements
 /// (measured when every row still added its landings itself).
-pub(super) struct Tally(pub(super) Vec<u64>);
+pub(super) struct Counters(pub(super) Vec<u64>);
 
 // The atomics are the integers' own memory.
 const _: () = assert!(std::mem::size_of::<AtomicU64>() == 8 && std::mem::align_of::<AtomicU64>() == std::mem::align_of::<u64>());
 
-impl Tally {
-    pub(super) fn new(len: usize) -> Tally {
+impl Counters {
+    pub(super) fn new(len: usize) -> Counters {
         let v = vec![0u64; len];
         #[cfg(target_os = "linux")]
         {
@@ -27,7 +27,7 @@ impl Tally {
                 unsafe { libc::madvise(lo as *mut libc::c_void, hi - lo, libc::MADV_HUGEPAGE) };
             }
         }
-        Tally(v)
+        Counters(v)
     }
     pub(super) fn cells(&mut self) -> &[AtomicU64] {
         // SAFETY: AtomicU64 has the size and alignment of u64 (asserted above); the integers are
@@ -71,16 +71,16 @@ pub(super) fn estimate_with(e: &Elements, st: &Settings, h: &Hierarchy, rows: Ra
     let l = h.blocks.len();
     let unit = units(e, &crate::band_matrices(e).1);
     let inc = Incidence::new(h.tree.len(), &h.blocks);
-    let mut sums_tally = Tally::new(m * l * 2);
+    let mut sums_tally = Counters::new(m * l * 2);
     let sums = sums_tally.cells();
     let unplaced = AtomicU64::new(0);
     let tree = &h.tree;
     let mem = MemberIndex::new(tree, &h.blocks, h.share_depth);
     let ne = mem.entries();
-    let uniform = if spans { Uniform::new(e, tree, &t.kt, m) } else { None };
-    let mut members_tally = Tally::new(m * ne * 2);
+    let uniform = if spans { UniformNodes::new(e, tree, &t.kt, m) } else { None };
+    let mut members_tally = Counters::new(m * ne * 2);
     let members = members_tally.cells();
-    let shared = Shared { sums, members, blocks: l, entries: ne };
+    let shared = EstimateSums { sums, members, blocks: l, entries: ne };
     let hot = hot_nodes(tree, &mem);
     struct Work {
         s: Scratch,

@@ -19,15 +19,15 @@ pub(super) fn node_depths(tree: &Tree) -> Vec<u32> {
 /// What the rays' path reads of a node, in one record: its depth, and its position among the
 /// parts of each of its first [`HOT_PARTS`] ancestors (where it is one of their parts).
 #[derive(Clone, Copy)]
-pub(super) struct Hot {
+pub(super) struct PathRecord {
     pub(super) depth: u32,
     pub(super) pos: [u8; HOT_PARTS],
 }
 
-/// Share depths up to which [`Hot`] holds part positions (at most 2^4 parts a side).
+/// Share depths up to which [`PathRecord`] holds part positions (at most 2^4 parts a side).
 pub(super) const HOT_PARTS: usize = 4;
 
-pub(super) fn hot_nodes(tree: &Tree, mem: &MemberIndex) -> Vec<Hot> {
+pub(super) fn hot_nodes(tree: &Tree, mem: &MemberIndex) -> Vec<PathRecord> {
     let depth = node_depths(tree);
     // Deeper shares (and files' one share per element) have more parts than a byte holds.
     let d = if mem.depth as usize <= HOT_PARTS { mem.depth as usize } else { 0 };
@@ -42,17 +42,17 @@ pub(super) fn hot_nodes(tree: &Tree, mem: &MemberIndex) -> Vec<Hot> {
                 *slot = mem.part_position(tree, y, x as u32) as u8;
                 y = tree.parent[y as usize];
             }
-            Hot { depth: depth[x], pos }
+            PathRecord { depth: depth[x], pos }
         })
         .collect()
 }
 
 /// The position of part node `p` among the parts of its ancestor `b` ([`Members::part_position`]),
-/// read from `p`'s [`Hot`] record where it holds it.
+/// read from `p`'s [`PathRecord`] record where it holds it.
 ///
 /// [`Members::part_position`]: zonal_core::hierarchy::Members::part_position
 #[inline]
-pub(super) fn part_position(hot: &[Hot], tree: &Tree, mem: &MemberIndex, b: u32, p: u32) -> u32 {
+pub(super) fn part_position(hot: &[PathRecord], tree: &Tree, mem: &MemberIndex, b: u32, p: u32) -> u32 {
     match (hot[p as usize].depth - hot[b as usize].depth) as usize {
         0 => 0,
         d if d <= HOT_PARTS && mem.depth as usize <= HOT_PARTS => hot[p as usize].pos[d - 1] as u32,
@@ -77,12 +77,12 @@ pub(super) struct RowBlocks {
     /// Per element `j`: the local block holding the row's pair with `j` (with its far bit set for a
     /// far block; `NONE` where the chain has none), `j`'s part's position among the parts of the
     /// block's other side, and the box a ray in zone `j` crosses in one step (the smaller of
-    /// that part and the uniform node above `j`, [`Uniform::top`]), as its reach from `j`'s cell
+    /// that part and the uniform node above `j`, [`UniformNodes::top`]), as its reach from `j`'s cell
     /// (none where there is no such node or the block is near). What a span reads, in one load.
     /// Written when a block enters the chain and cleared when it leaves: the blocks of one node
     /// are written once per worker, not once per row (rows in leaf order), and every deposit
     /// finds its block and part in one load instead of a walk up from its leaf.
-    pub(super) cut: Vec<Cut>,
+    pub(super) cut: Vec<CellEntry>,
     /// The chain, root first: its node and its first local block.
     pub(super) frames: Vec<(u32, u32)>,
     /// Per frame: the row's own part index below the frame's node.
@@ -121,46 +121,46 @@ pub(super) struct RowBlocks {
 /// A reach is clamped at [`REACH_MAX`] cells: a box inside a uniform node's and the part's box
 /// is a span too, so a longer span is crossed as several.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub(super) struct Cut(pub(super) u64);
+pub(super) struct CellEntry(pub(super) u64);
 
-/// Bits of a [`Cut`]'s local block. The local blocks of a row's chain are the blocks of its
+/// Bits of a [`CellEntry`]'s local block. The local blocks of a row's chain are the blocks of its
 /// ancestors, whose other sides partition the elements, so there are fewer than the elements
 /// ([`MAX_ELEMENTS`]).
 pub(super) const BLOCK_BITS: u32 = 24;
-/// A [`Cut`] without a block.
+/// A [`CellEntry`] without a block.
 pub(super) const NO_BLOCK: u32 = (1 << BLOCK_BITS) - 1;
-/// The elements a hierarchical estimate takes: every local block fits a [`Cut`].
+/// The elements a hierarchical estimate takes: every local block fits a [`CellEntry`].
 pub const MAX_ELEMENTS: usize = NO_BLOCK as usize;
 pub(super) const FAR_BIT: u64 = 1 << BLOCK_BITS;
 pub(super) const POSITION_SHIFT: u32 = BLOCK_BITS + 1;
 pub(super) const REACH_SHIFT: u32 = POSITION_SHIFT + 3;
-/// The longest reach a [`Cut`] holds, in cells.
+/// The longest reach a [`CellEntry`] holds, in cells.
 pub(super) const REACH_MAX: u32 = 63;
 
 // A part's position among the 2^SHARE_DEPTH parts of a side fits its 3 bits; six reaches fill
 // the rest of the 64.
 const _: () = assert!(SHARE_DEPTH <= 3 && REACH_SHIFT + 6 * 6 == 64 && REACH_MAX == (1 << 6) - 1);
 
-impl Cut {
-    pub(super) const NONE: Cut = Cut(NO_BLOCK as u64);
+impl CellEntry {
+    pub(super) const NONE: CellEntry = CellEntry(NO_BLOCK as u64);
 
     /// Local block `k` (`NONE`: none) of a near block, or of a far one without parts.
     #[inline]
-    pub(super) fn near(k: u32) -> Cut {
+    pub(super) fn near(k: u32) -> CellEntry {
         debug_assert!(k == NONE || k < NO_BLOCK);
-        Cut(k.min(NO_BLOCK) as u64)
+        CellEntry(k.min(NO_BLOCK) as u64)
     }
 
     /// Far local block `k`, the part at `position`, a span reaching `below` and `above` cells
     /// from the zone's cell (clamped at [`REACH_MAX`]; all zero: none).
     #[inline]
-    pub(super) fn far(k: u32, position: u32, below: [u32; 3], above: [u32; 3]) -> Cut {
+    pub(super) fn far(k: u32, position: u32, below: [u32; 3], above: [u32; 3]) -> CellEntry {
         debug_assert!(k < NO_BLOCK && position < 8);
         let mut bits = k as u64 | FAR_BIT | (position as u64) << POSITION_SHIFT;
         for (a, r) in below.into_iter().chain(above).enumerate() {
             bits |= (r.min(REACH_MAX) as u64) << (REACH_SHIFT + 6 * a as u32);
         }
-        Cut(bits)
+        CellEntry(bits)
     }
 
     /// The local block (`None`: none).
@@ -205,14 +205,14 @@ pub(super) fn units_of(amount: f64, unit: f64) -> u64 {
 
 /// The shared sums of one estimate: block sums `[matrix * 2 L + 2 block + side]`, part entries
 /// `[(matrix * E + entry) * 2 + (0 own, 1 landing)]`.
-pub(super) struct Shared<'a> {
+pub(super) struct EstimateSums<'a> {
     pub(super) sums: &'a [AtomicU64],
     pub(super) members: &'a [AtomicU64],
     pub(super) blocks: usize,
     pub(super) entries: usize,
 }
 
-impl Shared<'_> {
+impl EstimateSums<'_> {
     #[inline]
     pub(super) fn add(a: &AtomicU64, q: u64) {
         if q > 0 {
@@ -225,7 +225,7 @@ impl RowBlocks {
     pub(super) fn new(elements: usize, m: usize) -> RowBlocks {
         RowBlocks {
             m,
-            cut: vec![Cut::NONE; elements],
+            cut: vec![CellEntry::NONE; elements],
             frames: vec![],
             own_part: vec![],
             code: vec![],
@@ -248,7 +248,7 @@ impl RowBlocks {
     /// common ancestor with the last row are flushed into `shared` and dropped, the new ones
     /// pushed with their blocks.
     #[allow(clippy::too_many_arguments)]
-    pub(super) fn enter(&mut self, chain: &[u32], h: &Hierarchy, hot: &[Hot], inc: &Incidence, mem: &MemberIndex, shared: &Shared, u: Option<&Uniform>) {
+    pub(super) fn enter(&mut self, chain: &[u32], h: &Hierarchy, hot: &[PathRecord], inc: &Incidence, mem: &MemberIndex, shared: &EstimateSums, u: Option<&UniformNodes>) {
         let common = self.frames.iter().zip(chain).take_while(|(f, a)| f.0 == **a).count();
         self.pop_to(common, shared, mem, hot, u);
         for &a in &chain[common..] {
@@ -289,14 +289,14 @@ impl RowBlocks {
 
     /// Writes local block `k` (other side `b`, its parts' entries `far`) into [`RowBlocks::cut`]
     /// for every element under `b` (`k == NONE` clears them).
-    pub(super) fn mark(&mut self, b: u32, far: (u64, u32), k: u32, mem: &MemberIndex, hot: &[Hot], u: Option<&Uniform>) {
+    pub(super) fn mark(&mut self, b: u32, far: (u64, u32), k: u32, mem: &MemberIndex, hot: &[PathRecord], u: Option<&UniformNodes>) {
         let order = |p: u32| {
             let (first, count) = mem.ranges[p as usize];
             &mem.order[first as usize..(first + count) as usize]
         };
         if k == NONE || far.1 == 0 {
             for &e in order(b) {
-                self.cut[e as usize] = Cut::near(k);
+                self.cut[e as usize] = CellEntry::near(k);
             }
             return;
         }
@@ -325,13 +325,13 @@ impl RowBlocks {
                     }
                     _ => ([0; 3], [0; 3]),
                 };
-                self.cut[e as usize] = Cut::far(k, position as u32, below, above);
+                self.cut[e as usize] = CellEntry::far(k, position as u32, below, above);
             }
         }
     }
 
     /// Flushes and drops the frames from `keep` on.
-    pub(super) fn pop_to(&mut self, keep: usize, shared: &Shared, mem: &MemberIndex, hot: &[Hot], u: Option<&Uniform>) {
+    pub(super) fn pop_to(&mut self, keep: usize, shared: &EstimateSums, mem: &MemberIndex, hot: &[PathRecord], u: Option<&UniformNodes>) {
         if keep >= self.frames.len() {
             return;
         }
@@ -343,12 +343,12 @@ impl RowBlocks {
             let stride = 1 + own.1 as usize + far.1 as usize;
             for mi in 0..m {
                 let base = self.at[k] + mi * stride;
-                Shared::add(&shared.sums[mi * 2 * l + code], self.pool[base]);
+                EstimateSums::add(&shared.sums[mi * 2 * l + code], self.pool[base]);
                 for p in 0..own.1 as usize {
-                    Shared::add(&shared.members[(mi * ne + own.0 as usize + p) * 2], self.pool[base + 1 + p]);
+                    EstimateSums::add(&shared.members[(mi * ne + own.0 as usize + p) * 2], self.pool[base + 1 + p]);
                 }
                 for p in 0..far.1 as usize {
-                    Shared::add(&shared.members[(mi * ne + far.0 as usize + p) * 2 + 1], self.pool[base + 1 + own.1 as usize + p]);
+                    EstimateSums::add(&shared.members[(mi * ne + far.0 as usize + p) * 2 + 1], self.pool[base + 1 + own.1 as usize + p]);
                 }
             }
             self.mark(self.other[k], far, NONE, mem, hot, u);

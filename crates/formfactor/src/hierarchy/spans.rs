@@ -1,4 +1,4 @@
-//! Spans of uniform medium: the tree's nodes whose cells share one Kt ([`Uniform`]), and a
+//! Spans of uniform medium: the tree's nodes whose cells share one Kt ([`UniformNodes`]), and a
 //! row's shortcut across them ([`RowCut`]).
 
 use super::*;
@@ -13,7 +13,7 @@ pub(super) const SPAN_TAU: f64 = 1e-9;
 /// [`SPAN_TAU`] over the box's diagonal). A ray crosses such a node's box in one step
 /// (`tau (1 - exp(-Kt l))` over the whole chord, what the cells one by one sum to), so that in a
 /// homogeneous medium the rays' cost no longer grows with the number of cells they cross.
-pub(super) struct Uniform {
+pub(super) struct UniformNodes {
     /// Per node: the index box of its cells (lowest and highest cell along x, y, z).
     pub(super) bounds: Vec<([u32; 3], [u32; 3])>,
     /// Per element: the highest uniform node above its leaf and that node's depth (`NONE` for a
@@ -23,10 +23,10 @@ pub(super) struct Uniform {
     pub(super) cell: Vec<[u32; 3]>,
 }
 
-impl Uniform {
+impl UniformNodes {
     /// The spans of `tree` over the zones of `e` (Kt `[zone * m + matrix]`), or `None` where no
     /// node with children is uniform (no ray could take a span).
-    pub(super) fn new(e: &Elements, tree: &Tree, kt: &[f64], m: usize) -> Option<Uniform> {
+    pub(super) fn new(e: &Elements, tree: &Tree, kt: &[f64], m: usize) -> Option<UniformNodes> {
         let grid = e.grid?;
         let (nn, p) = (tree.len(), e.patch_count());
         let (mut lo, mut hi) = (vec![[u32::MAX; 3]; nn], vec![[0u32; 3]; nn]);
@@ -80,7 +80,7 @@ impl Uniform {
         let top = tree.leaf.iter().map(|&l| top_node[l as usize]).map(|t| if t == NONE || tree.is_leaf(t as usize) { [NONE, 0] } else { [t, depth[t as usize]] }).collect();
         let cell = (0..e.element_count()).map(|el| if el < p { [0; 3] } else { grid.coords(e.zone_cell[el - p]) }).collect();
         let bounds = lo.into_iter().zip(hi).collect();
-        Some(Uniform { bounds, top, cell })
+        Some(UniformNodes { bounds, top, cell })
     }
 }
 

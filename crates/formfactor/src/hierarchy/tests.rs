@@ -132,7 +132,7 @@ fn shadow_spread_is_the_optical_depths_spread() {
     let node = |lo: [f64; 3], hi: [f64; 3]| Node { child: [NONE, NONE], element: NONE, lo: DVec3::from(lo), hi: DVec3::from(hi), class: Class::Cone, capacity: 0.0, kt_max: 0.0, emitting_zones: false };
     let (floor, ceiling) = (node([0.25, 0.01, 0.25], [0.75, 0.01, 0.75]), node([0.25, 0.99, 0.25], [0.75, 0.99, 0.75]));
     let kt_of = |e: &Elements| -> Vec<f64> { (0..e.element_count()).map(|i| if i < e.patch_count() { 0.0 } else { e.kt(i - e.patch_count(), 0) }).collect() };
-    // Uniform: the centre and the lo-lo and hi-hi lines are 0.98 long, the mixed ones cross
+    // UniformNodes: the centre and the lo-lo and hi-hi lines are 0.98 long, the mixed ones cross
     // the boxes' diagonals: sqrt(0.5^2 + 0.98^2 + 0.5^2).
     let want = 1.5 * ((0.5f64 * 0.5 + 0.98 * 0.98 + 0.5 * 0.5).sqrt() - 0.98);
     let got = shadow_spread(&b.e, &kt_of(&b.e), &floor, &ceiling);
@@ -152,21 +152,21 @@ fn shadow_spread_is_the_optical_depths_spread() {
 
 #[test]
 fn cut_entries_keep_block_part_and_reach() {
-    assert_eq!(std::mem::size_of::<Cut>(), 8);
-    assert_eq!(Cut::NONE.block(), None);
-    assert_eq!(Cut::near(NONE), Cut::NONE);
-    let near = Cut::near(NO_BLOCK - 1);
+    assert_eq!(std::mem::size_of::<CellEntry>(), 8);
+    assert_eq!(CellEntry::NONE.block(), None);
+    assert_eq!(CellEntry::near(NONE), CellEntry::NONE);
+    let near = CellEntry::near(NO_BLOCK - 1);
     assert_eq!((near.block(), near.is_far(), near.span()), (Some(NO_BLOCK - 1), false, None));
     for (k, position) in [(0, 0), (1, 7), (NO_BLOCK - 1, 5), (123_456, 3)] {
         let (below, above) = ([0, 17, 63], [62, 1, 0]);
-        let c = Cut::far(k, position, below, above);
+        let c = CellEntry::far(k, position, below, above);
         assert_eq!((c.block(), c.is_far(), c.position(), c.span()), (Some(k), true, position, Some((below, above))));
         // No reach: no span, but the block and part stay.
-        let c = Cut::far(k, position, [0; 3], [0; 3]);
+        let c = CellEntry::far(k, position, [0; 3], [0; 3]);
         assert_eq!((c.block(), c.is_far(), c.position(), c.span()), (Some(k), true, position, None));
     }
     // Longer reaches are clamped (a smaller box is a span too), each axis on its own.
-    let c = Cut::far(9, 2, [64, 300, 5], [u32::MAX, 63, 70]);
+    let c = CellEntry::far(9, 2, [64, 300, 5], [u32::MAX, 63, 70]);
     assert_eq!(c.span(), Some(([63, 63, 5], [63, 63, 63])));
     assert_eq!((c.block(), c.position()), (Some(9), 2));
 }
@@ -174,7 +174,7 @@ fn cut_entries_keep_block_part_and_reach() {
 #[test]
 fn spans_give_the_cells_sums_in_fewer_steps() {
     let (e, s, h) = fog();
-    assert!(Uniform::new(&e, &h.tree, &Transport::new(&e).0.kt, 1).is_some(), "the fog is one uniform medium: spans expected");
+    assert!(UniformNodes::new(&e, &h.tree, &Transport::new(&e).0.kt, 1).is_some(), "the fog is one uniform medium: spans expected");
     let (with, without) = spans_against_cells(&e, &s, &h);
     assert!(with < without, "{with} steps with spans, {without} without");
 }
@@ -213,7 +213,7 @@ fn spans_give_the_cells_sums_in_uneven_media_with_vacuum() {
     let h = build(&b.e, &s, usize::MAX).expect("hierarchy");
     let (t, _) = Transport::new(&b.e);
     assert_eq!(t.m, 2, "two band matrices");
-    let u = Uniform::new(&b.e, &h.tree, &t.kt, t.m).expect("the corner is uniform");
+    let u = UniformNodes::new(&b.e, &h.tree, &t.kt, t.m).expect("the corner is uniform");
     assert!(u.top.iter().any(|t| t[0] == NONE) && u.top.iter().any(|t| t[0] != NONE));
     let (with, without) = spans_against_cells(&b.e, &s, &h);
     assert!(with < without, "{with} steps with spans, {without} without");
