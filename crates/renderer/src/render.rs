@@ -287,10 +287,10 @@ impl Renderer {
             }
         });
         // Pass 2: pixels whose samples saw different things, or that saw something else than a
-        // neighbour (an edge that passes between the samples), and in baked mode (no noise)
-        // pixels that differ from a neighbour by more than the contrast threshold, again with
-        // jittered samples: m x m where the contrast is above HIGH_CONTRAST, half as many per
-        // axis (at least 2) where it is lower.
+        // neighbour (an edge that passes between the samples), again with m x m jittered
+        // samples. In baked mode (no noise) instead the pixels that differ from a neighbour by
+        // more than the contrast threshold: m x m where the contrast is above HIGH_CONTRAST, half
+        // as many per axis (at least 2) where it is lower.
         let (mut edge_pixels, mut full_edge_pixels) = (0u64, 0u64);
         let mut camera_rays = (w * h) as u64 * (n * n) as u64;
         if m > n {
@@ -317,7 +317,9 @@ impl Renderer {
                 let id = ids[j * w + i];
                 let edge = id == MIXED || (i > 0 && ids[j * w + i - 1] != id) || (i + 1 < w && ids[j * w + i + 1] != id) || (j > 0 && ids[(j - 1) * w + i] != id) || (j + 1 < h && ids[(j + 1) * w + i] != id);
                 let c = contrast(i, j);
-                if !edge && c <= t_smooth {
+                // Baked: the contrast alone decides (an edge between two surfaces about as
+                // bright, as walls behind fog, needs no more rays); elsewhere the edges do.
+                if if baked { c <= t_smooth } else { !edge } {
                     0
                 } else if c > t_hi {
                     m
@@ -404,10 +406,9 @@ impl Renderer {
     }
 }
 
-/// In baked mode an edge or contrast pixel gets all `edge_samples_per_axis` only where it differs
-/// from a neighbour by more than this fraction of their mean (one of them 3x the other), half
-/// as many per axis below it: on the shipped scenes the images stay within 0.01 % block relMAE
-/// of 6 x 6 everywhere with 2.7-4x fewer camera rays (docs/notes/2026-12-25-render-speed.md).
+/// In baked mode a contrast pixel gets all `edge_samples_per_axis` only where it differs from a
+/// neighbour by more than this fraction of their mean (one of them 3x the other), half as many
+/// per axis below it (docs/notes/2026-12-25-render-speed.md).
 const HIGH_CONTRAST: f64 = 1.0;
 
 /// The samples per axis of a baked edge pixel below [`HIGH_CONTRAST`]: half of `m`, at least 2.
