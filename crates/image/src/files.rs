@@ -134,6 +134,8 @@ pub fn png_bytes(frame: &Frame, mapping: PngMapping, exposure: f64) -> Result<Ve
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
         enc.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
+        // A preview: fast deflate (a tenth of a baked frame's time with the default level).
+        enc.set_compression(png::Compression::Fast);
         let mut w = enc.write_header().map_err(|e| ImageError::Codec(format!("encoding PNG: {e}")))?;
         w.write_image_data(&rgb).map_err(|e| ImageError::Codec(format!("encoding PNG: {e}")))?;
         w.finish().map_err(|e| ImageError::Codec(format!("encoding PNG: {e}")))?;
