@@ -155,7 +155,14 @@ impl Renderer {
         self.field.bands
     }
 
+    /// The hybrid parts, to change in a test.
+    #[cfg(test)]
+    pub(crate) fn hybrid_parts_mut(&mut self) -> Option<&mut Hybrid> {
+        self.hybrid.as_mut()
+    }
+
     /// The hybrid mode's parts, if in that mode.
+
     pub fn hybrid_parts(&self) -> Option<&Hybrid> {
         self.hybrid.as_ref()
     }
@@ -165,14 +172,18 @@ impl Renderer {
         self.tracer.closest_hit(ray, 0.0, f64::INFINITY)
     }
 
-    /// Radiance along `ray` (unit direction) into `out`, one value per band (flat and smooth
-    /// modes; in hybrid mode with the first light samples of pixel 0).
+    /// Radiance along `ray` (unit direction) into `out`, one value per band (flat, smooth and
+    /// baked modes; in hybrid mode with the first light samples of pixel 0).
     pub fn radiance(&self, ray: &Ray, out: &mut [f64]) {
         let mut s = Scratch::new(self.bands());
         match &self.hybrid {
             Some(h) => {
                 let mut hs = HybridScratch::new(self.bands(), h.light_samples as usize, h.medium_samples as usize);
-                let _ = h.radiance(&self.tracer, ray, &RowSampler::new(0, 0), 0, out, &mut hs);
+                if h.baked.is_some() {
+                    let _ = h.radiance_baked(&self.tracer, ray, out, &mut hs);
+                } else {
+                    let _ = h.radiance(&self.tracer, ray, &RowSampler::new(0, 0), 0, out, &mut hs);
+                }
             }
             None => {
                 self.radiance_with(ray, out, &mut s);

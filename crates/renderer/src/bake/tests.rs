@@ -164,3 +164,43 @@ fn shared_nodes_agree_and_the_bake_is_deterministic() {
     }
     assert!(checked > 30);
 }
+
+/// The baked march crosses a smooth 2 x 2 x 2 block of bake cells as one piece. Against the same
+/// march cell by cell, a scattering slab (Kt = 1.7, albedo 0.8) under the light seen along camera
+/// rays agrees to 2e-3 relative (the blocks' tolerance is 0.5 % of their largest source, on the
+/// scattered part only; measured 1.6e-4 with 667 smooth blocks), and some blocks are smooth here.
+#[test]
+fn coarse_blocks_match_the_cell_by_cell_march() {
+    let mut e = light_over_plane();
+    let kt = 1.7;
+    crate::synthetic::add_medium(&mut e, [16, 16, 16], [0.0, 0.0, 0.0], [0.0625, 0.0625, H / 16.0], kt);
+    e.zone_albedo.iter_mut().for_each(|a| *a = 0.8);
+    let medium = FineMedium::from_boxes(1, vec![([0.0, 0.0, 0.0], [1.0, 1.0, H], vec![kt], vec![0.8], vec![0.0])]);
+    let tracer = Tracer::new(&e);
+    let settings = BakeSettings { surface_samples: 4, medium_samples: 128, ..Default::default() };
+    let bake = Bake::compute(&e, &tracer, &medium, &settings, &|_| {});
+    let n = e.element_count();
+    let b: Vec<f64> = (0..n).map(|i| if i < e.patch_count() { e.patch_emission[i] } else { 0.0 }).collect();
+    let sampling = crate::Sampling { samples_per_axis: 1, edge_samples_per_axis: 0, light_samples: 1, medium_samples: 1, seed: 0, contrast: f64::INFINITY };
+    let mut r = crate::Renderer::baked(&e, &[b], &[vec![0.0; n]], medium, sampling, bake).unwrap();
+    let smooth = r.hybrid_parts().and_then(|h| h.baked.as_ref()).and_then(|(_, s)| s.coarse.as_ref()).map_or(0, |c| c.slot.iter().filter(|&&s| s != NO_SOURCE).count());
+    let rays: Vec<zonal_core::Ray> = [(0.5, 0.5), (0.1, 0.2), (0.8, 0.35), (0.3, 0.9)]
+        .iter()
+        .flat_map(|&(x, y)| [zonal_core::Ray::new(DVec3::new(x, y, H - 0.01), -DVec3::Z), zonal_core::Ray::new(DVec3::new(x, y, 0.01), DVec3::new(0.3, 0.2, 1.0).normalize())])
+        .collect();
+    let march = |r: &crate::Renderer| -> Vec<f64> {
+        rays.iter().map(|ray| {
+            let mut out = [0.0];
+            r.radiance(ray, &mut out);
+            out[0]
+        }).collect()
+    };
+    let blocks = march(&r);
+    r.hybrid_parts_mut().and_then(|h| h.baked.as_mut()).expect("baked").1.coarse = None;
+    let cells = march(&r);
+    let worst = blocks.iter().zip(&cells).map(|(a, c)| (a / c - 1.0).abs()).fold(0.0, f64::max);
+    eprintln!("{smooth} smooth blocks; blocks against cells: {worst:.1e}");
+    assert!(smooth > 0, "no smooth block: the test checks nothing");
+    assert!(cells.iter().all(|&c| c > 0.0));
+    assert!(worst < 2e-3, "{worst}");
+}
