@@ -447,6 +447,9 @@ pub struct FrameStats {
     pub max: Vec<Option<f64>>,
     /// Mean pixel value per band.
     pub mean: Vec<Option<f64>>,
+    /// The frame's rendering time (s): ray casting and integration, without encoding and
+    /// writing.
+    pub render_seconds: f64,
 }
 
 /// One view of a [`RenderReport`].

@@ -343,7 +343,8 @@ pub fn run_stage(args: &RenderArgs) -> Result<RenderSummary, RenderError> {
             RenderError::Input(m) => RenderError::Input(format!("view {:?} frame {i}: {m}", views[v].name)),
             e => e,
         })?;
-        render_seconds += t.elapsed().as_secs_f64();
+        let frame_seconds = t.elapsed().as_secs_f64();
+        render_seconds += frame_seconds;
         let frame = &rendered.frame;
         let n = cam.width as u64 * cam.height as u64;
         pixels += n;
@@ -361,6 +362,7 @@ pub fn run_stage(args: &RenderArgs) -> Result<RenderSummary, RenderError> {
                 min: st.iter().map(|s| finite(s.0)).collect(),
                 max: st.iter().map(|s| finite(s.1)).collect(),
                 mean: st.iter().map(|s| finite(s.2)).collect(),
+                render_seconds: frame_seconds,
             },
         );
         write_file(&frame_path(&args.images, &views[v].name, i, "exr"), &exr_bytes(frame, &inputs.elements.bands)?)?;
