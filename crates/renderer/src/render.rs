@@ -306,8 +306,7 @@ impl Renderer {
         let mut camera_rays = (w * h) as u64 * (n * n) as u64;
         if m > n {
             let baked = self.hybrid.as_ref().is_some_and(|h| h.baked.is_some());
-            let t_smooth = if baked { self.sampling.contrast } else { f64::INFINITY };
-            let (t_hi, m_lo) = if baked { (HIGH_CONTRAST, low_contrast_samples(m)) } else { (0.0, m) };
+            let (t_contrast, m_lo) = (self.sampling.contrast, low_contrast_samples(m));
             let (ids, px) = (&ids, &pixels);
             let contrast = |i: usize, j: usize| {
                 let a = &px[(j * w + i) * nb..(j * w + i + 1) * nb];
@@ -324,18 +323,19 @@ impl Renderer {
                 if j + 1 < h { with((j + 1) * w + i) }
                 c
             };
+            // Baked: the contrast alone decides (an edge between two surfaces about as bright,
+            // as walls behind fog, needs no more rays); elsewhere the edges do.
             let per = |i: usize, j: usize| {
-                let id = ids[j * w + i];
-                let edge = id == MIXED || (i > 0 && ids[j * w + i - 1] != id) || (i + 1 < w && ids[j * w + i + 1] != id) || (j > 0 && ids[(j - 1) * w + i] != id) || (j + 1 < h && ids[(j + 1) * w + i] != id);
-                let c = contrast(i, j);
-                // Baked: the contrast alone decides (an edge between two surfaces about as
-                // bright, as walls behind fog, needs no more rays); elsewhere the edges do.
-                if if baked { c <= t_smooth } else { !edge } {
-                    0
-                } else if c > t_hi {
-                    m
+                if baked {
+                    match contrast(i, j) {
+                        c if c <= t_contrast => 0,
+                        c if c > HIGH_CONTRAST => m,
+                        _ => m_lo,
+                    }
                 } else {
-                    m_lo
+                    let id = ids[j * w + i];
+                    let edge = id == MIXED || (i > 0 && ids[j * w + i - 1] != id) || (i + 1 < w && ids[j * w + i + 1] != id) || (j > 0 && ids[(j - 1) * w + i] != id) || (j + 1 < h && ids[(j + 1) * w + i] != id);
+                    if edge { m } else { 0 }
                 }
             };
             let plan: Vec<u32> = (0..w * h).into_par_iter().map(|q| per(q % w, q / w)).collect();

@@ -26,23 +26,8 @@ fn target(scene: &str) -> f64 {
     }
 }
 
-/// A fresh folder under the system's temp folder, removed when dropped.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> Result<TempDir> {
-        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH)?.subsec_nanos();
-        let d = std::env::temp_dir().join(format!("zonal-bench-{tag}-{}-{nanos}", std::process::id()));
-        std::fs::create_dir(&d).with_context(|| format!("{}: cannot create", d.display()))?;
-        Ok(TempDir(d))
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
+mod common;
+use common::TempDir;
 
 fn line(scene: &str, mut v: Value) {
     let mut o = serde_json::Map::new();

@@ -34,23 +34,8 @@ const FRAME0: &str = "frame0";
 /// Start-up runs at 2 spp (the median is used).
 const STARTUP_RUNS: usize = 3;
 
-/// A fresh folder under the system's temp folder, removed when dropped.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new() -> Result<TempDir> {
-        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH)?.subsec_nanos();
-        let d = std::env::temp_dir().join(format!("zonal-bench-{}-{nanos}", std::process::id()));
-        std::fs::create_dir(&d).with_context(|| format!("{}: cannot create", d.display()))?;
-        Ok(TempDir(d))
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
+mod common;
+use common::TempDir;
 
 use zonal_cli::Tools;
 
@@ -114,7 +99,7 @@ fn main() -> Result<()> {
     let cpus = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
 
     // 1. The scene and its camera path in a fresh folder.
-    let tmp = TempDir::new()?;
+    let tmp = TempDir::new("dolly")?;
     let d = tmp.0.as_path();
     let scenes = root.join("scenes");
     let scene_src = scenes.join(format!("{scene_name}.json"));
