@@ -356,3 +356,28 @@ fn the_camera_export_runs_under_pypi_bpy_too() {
         }
     }
 }
+
+#[test]
+fn blackbody_colours_match_cycles_blackbody_node() {
+    // zonal computes the blackbody colour from Planck's law and the CIE 1931 observer; Cycles
+    // evaluates a fit to it. Rendered by Cycles itself (an Emission plane of the Blackbody
+    // node's colour), the two agree to 0.2 % of the colour's largest component over 800-10,000 K.
+    let Some(exe) = blender() else { return };
+    let dir = tempdir("blender-blackbody");
+    let temps = [800.0, 1000.0, 1200.0, 1500.0, 1800.0, 2000.0, 2500.0, 3000.0, 4000.0, 6500.0, 10000.0];
+    let mut args = vec!["--out".to_string(), dir.path().display().to_string()];
+    args.extend(temps.iter().map(|t| format!("{t}")));
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let o = blender_ok(&exe, dir.path(), None, "tools/blender/tests/blackbody.py", &args);
+    let text = String::from_utf8_lossy(&o.stdout);
+    let line = text.lines().find_map(|l| l.strip_prefix("BLACKBODY ")).unwrap_or_else(|| panic!("no BLACKBODY line in:\n{text}"));
+    let cycles: serde_json::Value = serde_json::from_str(line).unwrap();
+    for t in temps {
+        let want: Vec<f64> = cycles[format!("{t:.1}")].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+        let ours = zonal_media::blackbody::colour(t);
+        let tol = 2e-3 * want.iter().cloned().fold(0.0, f64::max);
+        for k in 0..3 {
+            assert!((ours[k] - want[k]).abs() <= tol, "T {t} K, band {k}: zonal {ours:?}, Cycles {want:?}");
+        }
+    }
+}

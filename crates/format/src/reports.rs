@@ -124,6 +124,13 @@ pub struct MediumReport {
     pub bounds: Option<[[f64; 3]; 2]>,
     /// A VDB medium's placed voxel edge (m), or null.
     pub voxel_size: Option<f64>,
+    /// Voxels that emit (`radiance`, `blackbody`) below `vacuum_below`, kept at `vacuum_below`.
+    #[serde(default)]
+    pub emitting_voxels_raised: u64,
+    /// Emitting voxels left out (outside the Kt grid's active voxels, or Kt 0 with
+    /// `vacuum_below` 0).
+    #[serde(default)]
+    pub emitting_voxels_left_out: u64,
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -242,7 +242,7 @@ impl FineMedium {
                         m.push_box(h.min, h.max, &kt, &albedo, &emission);
                     }
                 }
-                Medium::Vdb(VdbMedium { file, placement, kt, albedo, emission, vacuum_below, .. }) => {
+                Medium::Vdb(v @ VdbMedium { file, placement, .. }) => {
                     let path = scene.resolve(file);
                     let at =
                         AxisPlacement::new(placement).map_err(|message| MediaError::Scene(zonal_scene::SceneError::new(&scene.path, format!("media[{i}].placement"), message)))?;
@@ -251,7 +251,7 @@ impl FineMedium {
                         std::collections::hash_map::Entry::Vacant(v) => v.insert(VdbFile::open(&path)?),
                     };
                     let mut ms = MediumStats::default();
-                    let vs = VdbSource::open(f, kt, albedo, emission, *vacuum_below, nb, &mut ms)?;
+                    let vs = VdbSource::open(f, v, nb, &mut ms)?;
                     if let Some(piece) = voxel_piece(&vs, &at, nb, vacuum_kt, &path)? {
                         m.push_piece(piece);
                     }
@@ -682,12 +682,13 @@ fn voxel_piece(vs: &VdbSource, at: &AxisPlacement, nb: usize, vacuum_kt: f64, pa
         grid.linear(w[0], w[1], w[2])
     };
     let mut row = vec![0.0; 3 * nb];
+    let mut counts = crate::MediumStats::default();
     vs.visit(|ijk, size, raw| {
         for b in 0..nb {
             row[b] = vs.kscale[b] * raw;
             row[nb + b] = vs.alb.get(b, ijk);
-            row[2 * nb + b] = vs.emi.get(b, ijk);
         }
+        vs.emission_into(ijk, raw, &mut row[2 * nb..])?;
         if row[..nb].iter().all(|&x| x <= 0.0 || x < vacuum_kt) {
             return Ok(());
         }
@@ -704,7 +705,7 @@ fn voxel_piece(vs: &VdbSource, at: &AxisPlacement, nb: usize, vacuum_kt: f64, pa
             }
         }
         Ok(())
-    })?;
+    }, &mut counts)?;
     if rows.is_empty() {
         return Ok(None);
     }

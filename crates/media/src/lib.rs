@@ -36,6 +36,7 @@
 //! voxels).
 #![deny(missing_docs)]
 
+pub mod blackbody;
 pub mod fine;
 pub mod placement;
 pub mod vdb;
@@ -101,6 +102,13 @@ pub struct MediumStats {
     pub bounds: Option<[[f64; 3]; 2]>,
     /// A VDB medium's placed voxel edge (m).
     pub voxel: Option<f64>,
+    /// Voxels that emit (`radiance`, `blackbody`) with a Kt grid value below `vacuum_below`,
+    /// kept at `vacuum_below` so that their light stays (Cycles draws emission whatever the
+    /// density).
+    pub emitting_voxels_raised: u64,
+    /// Emitting voxels left out: outside the Kt grid's active voxels, or at Kt 0 with
+    /// `vacuum_below` 0.
+    pub emitting_voxels_left_out: u64,
 }
 
 /// What [`build`] did, for the report.
@@ -201,12 +209,12 @@ pub fn build(scene: &LoadedScene, e: &mut Elements, budget: &zonal_core::memory:
                     src.push(DVec3::from(h.min), DVec3::from(h.max), |b| ktv[b], |b| alv[b], |b| ev[b], &mut ms);
                 }
             }
-            Medium::Vdb(VdbMedium { file, placement, kt, albedo, emission, vacuum_below, .. }) => {
+            Medium::Vdb(v) => {
                 ms.kind = "vdb";
-                let path = scene.resolve(file);
+                let path = scene.resolve(&v.file);
                 ms.file = Some(path.clone());
-                let at = AxisPlacement::new(placement).map_err(|message| MediaError::Scene(zonal_scene::SceneError::new(&scene.path, format!("media[{i}].placement"), message)))?;
-                vdb_medium(&path, &at, kt, albedo, emission, *vacuum_below, &mut src, &mut ms)?;
+                let at = AxisPlacement::new(&v.placement).map_err(|message| MediaError::Scene(zonal_scene::SceneError::new(&scene.path, format!("media[{i}].placement"), message)))?;
+                vdb_medium(&path, &at, v, &mut src, &mut ms)?;
             }
         }
         for b in 0..nb {
@@ -416,42 +424,153 @@ struct VdbSource<'s> {
     ktg: FloatGrid,
     alb: BandValue,
     emi: BandValue,
+    /// Radiance per unit length (`radiance`), added to `emi` as `pi L / Ka`.
+    rad: BandValue,
+    /// The blackbody field, if any, added like `rad`.
+    bb: Option<BlackbodyField>,
     kscale: Vec<f64>,
     /// Albedo or emission vary per voxel: tiles are visited voxel by voxel.
     expand: bool,
     vacuum_below: f64,
 }
 
+/// A medium's `blackbody`: its temperature grid and Cycles' settings.
+struct BlackbodyField {
+    grid: String,
+    temperature: Sampler,
+    spec: zonal_scene::Temperature,
+    intensity: f64,
+    tint: [f64; 3],
+    table: blackbody::ColourTable,
+}
+
+impl BlackbodyField {
+    fn radiance(&self, ijk: [i32; 3]) -> [f64; 3] {
+        let t = self.spec.kelvin(self.temperature.get(ijk) as f64);
+        if t <= 0.0 && self.intensity >= 1.0 {
+            return [0.0; 3];
+        }
+        self.table.radiance(t, self.intensity, self.tint)
+    }
+}
+
 impl<'s> VdbSource<'s> {
     /// Reads the Kt grid and the grids albedo and emission map (each checked, see [`mapped_grid`]).
-    fn open(
-        f: &mut VdbFile,
-        kt: &zonal_scene::GridScale,
-        albedo: &'s GridValue,
-        emission: &GridValue,
-        vacuum_below: f64,
-        nb: usize,
-        ms: &mut MediumStats,
-    ) -> Result<Self, MediaError> {
-        let ktg = mapped_grid(f, &kt.grid, None, ms)?;
+    fn open(f: &mut VdbFile, v: &'s VdbMedium, nb: usize, ms: &mut MediumStats) -> Result<Self, MediaError> {
+        let ktg = mapped_grid(f, &v.kt.grid, None, ms)?;
         let map = ktg.map;
-        let alb = band_value(f, albedo, nb, &map, ms)?;
-        let emi = band_value(f, emission, nb, &map, ms)?;
-        let kscale: Vec<f64> = kt.scale.resolve(nb);
-        let expand = !(alb.is_constant() && emi.is_constant());
-        Ok(VdbSource { path: f.path().to_path_buf(), albedo_spec: albedo, ktg, alb, emi, kscale, expand, vacuum_below })
+        let alb = band_value(f, &v.albedo, nb, &map, ms)?;
+        let emi = band_value(f, &v.emission, nb, &map, ms)?;
+        let rad = band_value(f, &v.radiance, nb, &map, ms)?;
+        let bb = match &v.blackbody {
+            None => None,
+            Some(b) => {
+                let g = mapped_grid(f, &b.temperature.grid, Some(&map), ms)?;
+                Some(BlackbodyField {
+                    grid: b.temperature.grid.clone(),
+                    temperature: g.sampler(),
+                    spec: b.temperature.clone(),
+                    intensity: b.intensity,
+                    tint: [b.tint.get(0), b.tint.get(1), b.tint.get(2)],
+                    table: blackbody::ColourTable::new(),
+                })
+            }
+        };
+        let kscale: Vec<f64> = v.kt.scale.resolve(nb);
+        let expand = !(alb.is_constant() && emi.is_constant() && rad.is_constant() && bb.is_none());
+        let mut vs = VdbSource { path: f.path().to_path_buf(), albedo_spec: &v.albedo, ktg, alb, emi, rad, bb, kscale, expand, vacuum_below: v.vacuum_below };
+        vs.count_left_out_emission(ms);
+        Ok(vs)
     }
 
-    /// An active item of the Kt grid that is not vacuum (`vacuum_below`, a raw 0, or all scales 0).
+    /// Counts the emitting voxels of the radiance and blackbody grids that no kept Kt voxel
+    /// carries (outside the Kt grid's active voxels, or at raw 0 with `vacuum_below` 0).
+    fn count_left_out_emission(&mut self, ms: &mut MediumStats) {
+        if self.rad.is_constant() && self.bb.is_none() {
+            return;
+        }
+        let kt = self.ktg.sampler();
+        let mut seen = std::collections::HashSet::new();
+        let mut visit = |it: &vdb::Item, emits: &dyn Fn([i32; 3]) -> bool| {
+            for dk in 0..it.size {
+                for dj in 0..it.size {
+                    for di in 0..it.size {
+                        let ijk = [it.index[0] + di, it.index[1] + dj, it.index[2] + dk];
+                        let kept = kt.active(ijk).is_some_and(|raw| self.kept_raw(raw as f64, true).is_some());
+                        if !kept && emits(ijk) && seen.insert(ijk) {
+                            ms.emitting_voxels_left_out += 1;
+                        }
+                    }
+                }
+            }
+        };
+        let nb = self.kscale.len();
+        if let BandValue::Grids(g) = &self.rad {
+            for (s, _) in g {
+                for it in s.items() {
+                    visit(&it, &|ijk| (0..nb).any(|b| self.rad.get(b, ijk) > 0.0));
+                }
+            }
+        }
+        if let Some(bb) = &self.bb {
+            for it in bb.temperature.items() {
+                visit(&it, &|ijk| bb.radiance(ijk).iter().any(|&x| x > 0.0));
+            }
+        }
+    }
+
+    /// The raw Kt value a voxel of raw value `raw` is kept at, or `None` when it is vacuum:
+    /// below `vacuum_below`, 0, or every scale 0, unless it `emits`, when a value below
+    /// `vacuum_below` is raised to it (a raw 0 with `vacuum_below` 0 stays vacuum).
+    fn kept_raw(&self, raw: f64, emits: bool) -> Option<f64> {
+        if self.kscale.iter().all(|&s| s == 0.0) {
+            return None;
+        }
+        if raw >= self.vacuum_below && raw != 0.0 {
+            Some(raw)
+        } else if emits && self.vacuum_below > 0.0 {
+            Some(self.vacuum_below)
+        } else {
+            None
+        }
+    }
+
+    /// An active item of the Kt grid that is kept: by its own value, or a voxel that emits.
     fn kept(&self, it: &vdb::Item) -> bool {
-        let raw = it.value as f64;
-        !(raw < self.vacuum_below || raw == 0.0 || self.kscale.iter().all(|&s| s == 0.0))
+        self.kept_raw(it.value as f64, it.size == 1 && self.emits(it.index)).is_some()
+    }
+
+    /// True when voxel `ijk` has radiance or blackbody emission in some band.
+    fn emits(&self, ijk: [i32; 3]) -> bool {
+        let nb = self.kscale.len();
+        (0..nb).any(|b| self.rad.get(b, ijk) > 0.0) || self.bb.as_ref().is_some_and(|bb| bb.radiance(ijk).iter().any(|&x| x > 0.0))
+    }
+
+    /// Emission E per band of voxel `ijk` kept at raw Kt value `raw`: the `emission` grid plus
+    /// `pi L / Ka` of its radiance and blackbody `L`; refuses `L > 0` where Ka is 0.
+    fn emission_into(&self, ijk: [i32; 3], raw: f64, out: &mut [f64]) -> Result<(), MediaError> {
+        let bb = self.bb.as_ref().map(|bb| bb.radiance(ijk));
+        for (b, o) in out.iter_mut().enumerate() {
+            let l = self.rad.get(b, ijk) + bb.map_or(0.0, |r| r[b]);
+            let ka = (1.0 - self.alb.get(b, ijk)).max(0.0) * self.kscale[b] * raw;
+            if l > 0.0 && ka <= 0.0 {
+                return Err(MediaError::Grid {
+                    file: self.path.clone(),
+                    grid: self.bb.as_ref().map_or_else(|| "radiance".to_string(), |bb| bb.grid.clone()),
+                    message: format!(
+                        "voxel {ijk:?} emits (radiance {l:.4e} in band {b}) but absorbs nothing there (albedo 1 or Kt 0): zonal's zones emit in proportion to what they absorb (E = pi radiance / Ka); give the medium some absorption (an albedo below 1)"
+                    ),
+                });
+            }
+            *o = self.emi.get(b, ijk) + zonal_scene::emission_of_radiance(l, ka);
+        }
+        Ok(())
     }
 
     /// Calls `f(ijk, size, raw)` for every kept voxel, or for a whole tile (`size` > 1) when
     /// albedo and emission are constant; refuses an albedo above 1. Returns the voxels kept and
     /// the voxels left out as vacuum (tiles counted as the voxels they cover).
-    fn visit(&self, mut f: impl FnMut([i32; 3], i32, f64) -> Result<(), MediaError>) -> Result<(u64, u64), MediaError> {
+    fn visit(&self, mut f: impl FnMut([i32; 3], i32, f64) -> Result<(), MediaError>, ms: &mut MediumStats) -> Result<(u64, u64), MediaError> {
         let (mut kept, mut vacuum) = (0u64, 0u64);
         let nb = self.kscale.len();
         let mut one = |ijk: [i32; 3], size: i32, raw: f64| -> Result<(), MediaError> {
@@ -477,7 +596,10 @@ impl<'s> VdbSource<'s> {
                 vacuum += n3;
                 continue;
             }
-            let raw = it.value as f64;
+            let raw = self.kept_raw(it.value as f64, true).expect("kept");
+            if raw != it.value as f64 {
+                ms.emitting_voxels_raised += 1;
+            }
             kept += n3;
             if it.size > 1 && self.expand {
                 // Other grids may vary inside the tile: take it voxel by voxel.
@@ -496,33 +618,30 @@ impl<'s> VdbSource<'s> {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-fn vdb_medium(
-    path: &std::path::Path,
-    at: &AxisPlacement,
-    kt: &zonal_scene::GridScale,
-    albedo: &GridValue,
-    emission: &GridValue,
-    vacuum_below: f64,
-    src: &mut Sources,
-    ms: &mut MediumStats,
-) -> Result<(), MediaError> {
+fn vdb_medium(path: &std::path::Path, at: &AxisPlacement, v: &VdbMedium, src: &mut Sources, ms: &mut MediumStats) -> Result<(), MediaError> {
     let nb = src.nb;
     let mut f = VdbFile::open(path)?;
-    let vs = VdbSource::open(&mut f, kt, albedo, emission, vacuum_below, nb, ms)?;
+    let vs = VdbSource::open(&mut f, v, nb, ms)?;
     let map = vs.ktg.map;
     if map.scale.iter().all(|&x| x == map.scale[0]) {
         ms.voxel = Some(map.scale[0] * at.scale);
     }
     let scale = DVec3::from(map.scale);
     let trans = DVec3::from(map.translation);
-    let (kept, vacuum) = vs.visit(|ijk, size, raw| {
-        // Voxel ijk spans ijk +- 0.5 in index space.
-        let ilo = DVec3::new(ijk[0] as f64, ijk[1] as f64, ijk[2] as f64) - 0.5;
-        let (lo, hi) = at.map_box(ilo * scale + trans, (ilo + size as f64) * scale + trans);
-        src.push(lo, hi, |b| vs.kscale[b] * raw, |b| vs.alb.get(b, ijk), |b| vs.emi.get(b, ijk), ms);
-        Ok(())
-    })?;
+    let mut e = vec![0.0; nb];
+    let mut counts = MediumStats::default();
+    let (kept, vacuum) = vs.visit(
+        |ijk, size, raw| {
+            // Voxel ijk spans ijk +- 0.5 in index space.
+            let ilo = DVec3::new(ijk[0] as f64, ijk[1] as f64, ijk[2] as f64) - 0.5;
+            let (lo, hi) = at.map_box(ilo * scale + trans, (ilo + size as f64) * scale + trans);
+            vs.emission_into(ijk, raw, &mut e)?;
+            src.push(lo, hi, |b| vs.kscale[b] * raw, |b| vs.alb.get(b, ijk), |b| e[b], ms);
+            Ok(())
+        },
+        &mut counts,
+    )?;
+    ms.emitting_voxels_raised += counts.emitting_voxels_raised;
     ms.voxels_kept += kept;
     ms.voxels_vacuum += vacuum;
     Ok(())

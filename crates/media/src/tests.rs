@@ -426,3 +426,140 @@ fn vdb_zone_size_per_axis_holds_whole_voxels_along_each_axis() {
     assert_eq!(e.grid.unwrap().cell, [2.0 * h, 0.07, 2.0 * h]);
     assert!(rel(st.kt_integral_zones[0] + st.kt_integral_left_out[0], st.kt_integral_input[0]) < 1e-12);
 }
+
+/// Per band, the power `sum_k 4 Ka_k E_k V_k` the zones of `e` emit (W).
+fn zone_power(e: &Elements) -> Vec<f64> {
+    let nb = e.band_count();
+    (0..nb)
+        .map(|b| (0..e.zone_count()).map(|k| 4.0 * (1.0 - e.zone_albedo[nb * k + b]) * e.zone_kt[nb * k + b] * e.zone_emission[nb * k + b] * e.zone_volume[k]).sum())
+        .collect()
+}
+
+#[test]
+fn vdb_radiance_and_blackbody_emit_4_pi_l_per_unit_volume_whatever_the_density() {
+    // Cycles' volume emission is radiance L per unit length, not multiplied by the density: the
+    // zones must emit 4 pi L V, summed here voxel by voxel from the grids themselves.
+    let dir = tempfile::tempdir().unwrap();
+    let file = repo().join("scenes/data/fire_zip_full_f030.vdb");
+    let mut f = VdbFile::open(&file).unwrap();
+    let (density, flame) = (f.read_float_grid("density").unwrap().sampler(), f.read_float_grid("flame").unwrap());
+    let h = flame.map.scale[0];
+    let lr = [3.0, 1.5, 0.25];
+    let temp = zonal_scene::Temperature { grid: "flame".into(), offset: 1500.0, scale: 1500.0, above: 0.01 };
+    let (mut want_rad, mut want_bb, mut outside, mut raised) = ([0.0f64; 3], [0.0f64; 3], 0u64, 0u64);
+    for it in &flame.items {
+        assert_eq!(it.size, 1);
+        let v = it.value as f64;
+        let d = density.get(it.index) as f64;
+        // Not active in the density grid (sampler 0) and not kept: left out; below 1e-4: raised.
+        let active = d > 0.0;
+        let bb = crate::blackbody::radiance(temp.kelvin(v), 1.0, [1.0, 0.8, 1.2]);
+        if v > 0.0 && !active {
+            outside += 1;
+            continue;
+        }
+        if (v > 0.0 || bb.iter().any(|&x| x > 0.0)) && d < 1e-4 {
+            raised += 1;
+        }
+        for b in 0..3 {
+            want_rad[b] += 4.0 * std::f64::consts::PI * lr[b] * v * h.powi(3);
+            want_bb[b] += 4.0 * std::f64::consts::PI * bb[b] * h.powi(3);
+        }
+    }
+    let rad = format!(r#", "radiance": {{"grid": "flame", "scale": [{}, {}, {}]}}"#, lr[0], lr[1], lr[2]);
+    let (e, st) = build_ok(&fire_scene(dir.path(), &file, "density", &rad, TURN));
+    let got = zone_power(&e);
+    for b in 0..3 {
+        assert!(rel(got[b], want_rad[b]) < 1e-9, "band {b}: {} vs {}", got[b], want_rad[b]);
+    }
+    assert_eq!((st.media[0].emitting_voxels_left_out, st.media[0].emitting_voxels_raised), (outside, raised));
+    let bb = r#", "blackbody": {"temperature": {"grid": "flame", "offset": 1500, "scale": 1500, "above": 0.01}, "tint": [1.0, 0.8, 1.2]}"#;
+    let (e, _) = build_ok(&fire_scene(dir.path(), &file, "density", bb, TURN));
+    let got = zone_power(&e);
+    for b in 0..3 {
+        // The colour table interpolates (1e-6).
+        assert!(rel(got[b], want_bb[b]) < 1e-5, "band {b}: {} vs {}", got[b], want_bb[b]);
+    }
+    // The fine medium holds the same light voxel by voxel: Ka E = pi L at a flame voxel's centre.
+    let s = fire_scene(dir.path(), &file, "density", &rad, TURN);
+    let fine = crate::FineMedium::from_scene(&s).unwrap();
+    let (mut kt, mut al, mut em) = (vec![0.0; 3], vec![0.0; 3], vec![0.0; 3]);
+    let it = flame.items.iter().find(|it| it.value > 0.5 && density.get(it.index) > 0.01).unwrap();
+    // Local voxel centre i h, placed by TURN: world = origin + (x, z, -y).
+    let c = DVec3::from(it.index.map(|i| i as f64 * h));
+    fine.at(DVec3::new(-1.0, 0.0, 1.0) + DVec3::new(c.x, c.z, -c.y), &mut kt, &mut al, &mut em);
+    for b in 0..3 {
+        let ka = (1.0 - al[b]) * kt[b];
+        assert!(rel(ka * em[b], std::f64::consts::PI * lr[b] * it.value as f64) < 1e-9, "band {b}");
+    }
+}
+
+#[test]
+fn emitting_voxels_below_vacuum_are_raised_and_outside_the_kt_grid_left_out() {
+    // Kt from `flame` with a high vacuum_below, light from `density`: density voxels where the
+    // flame grid is below 0.05 keep their light at Kt 20 x 0.05; those where it has no active
+    // voxel are left out and counted.
+    let dir = tempfile::tempdir().unwrap();
+    let file = repo().join("scenes/data/fire_zip_full_f030.vdb");
+    let mut f = VdbFile::open(&file).unwrap();
+    let (flame, density) = (f.read_float_grid("flame").unwrap().sampler(), f.read_float_grid("density").unwrap());
+    let active: std::collections::HashSet<[i32; 3]> = f.read_float_grid("flame").unwrap().items.iter().map(|i| i.index).collect();
+    let h = density.map.scale[0];
+    let (mut want, mut outside, mut raised) = (0.0f64, 0u64, 0u64);
+    for it in density.items.iter().filter(|i| i.value > 0.0) {
+        if !active.contains(&it.index) {
+            outside += 1;
+            continue;
+        }
+        if (flame.get(it.index) as f64) < 0.05 {
+            raised += 1;
+        }
+        want += 4.0 * std::f64::consts::PI * 2.0 * it.value as f64 * h.powi(3);
+    }
+    assert!(outside > 100 && raised > 100, "{outside} {raised}");
+    let s = scene_in(
+        dir.path(),
+        &format!(
+            r#"{{"type": "vdb", "file": "{}", "placement": {TURN}, "kt": {{"grid": "flame", "scale": 20.0}}, "albedo": 0.5, "vacuum_below": 0.05, "radiance": {{"grid": "density", "scale": 2.0}}}}"#,
+            file.display()
+        ),
+        0.1,
+    );
+    let (e, st) = build_ok(&s);
+    assert_eq!((st.media[0].emitting_voxels_left_out, st.media[0].emitting_voxels_raised), (outside, raised));
+    let got = zone_power(&e);
+    assert!(rel(got[0], want) < 1e-9, "{} vs {want}", got[0]);
+}
+
+#[test]
+fn emission_where_nothing_absorbs_is_refused_with_the_fix() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = repo().join("scenes/data/fire_zip_full_f030.vdb");
+    let s = scene_in(
+        dir.path(),
+        &format!(
+            r#"{{"type": "vdb", "file": "{}", "kt": {{"grid": "density", "scale": 20.0}}, "albedo": 1.0, "vacuum_below": 0.0001, "radiance": {{"grid": "flame", "scale": 1.0}}}}"#,
+            file.display()
+        ),
+        0.1,
+    );
+    let err = build_err(&s);
+    assert!(err.contains("emits") && err.contains("absorbs nothing") && err.contains("albedo below 1"), "{err}");
+}
+
+#[test]
+fn homogeneous_radiance_is_pi_l_over_ka() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = scene_in(dir.path(), r#"{"type": "homogeneous", "min": [0,0,0], "max": [1,1,1], "ka": [0.5, 2.0, 1.0], "ks": 1.0, "radiance": [1.0, 0.5, 0.0]}"#, 0.5);
+    let (e, _) = build_ok(&s);
+    let p = zone_power(&e);
+    for (b, l) in [1.0, 0.5, 0.0].iter().enumerate() {
+        assert!((p[b] - 4.0 * std::f64::consts::PI * l).abs() < 1e-12 * (1.0 + p[b]), "band {b}: {}", p[b]);
+    }
+    // Radiance where Ka is 0 (band G here) is refused by validation, naming the field and band.
+    let text = std::fs::read_to_string(repo().join("scenes/cornell-fog.json")).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["media"][0] = serde_json::json!({"type": "homogeneous", "min": [0.5, 0.5, 0.5], "max": [1, 1, 1], "ka": [0.5, 0.0, 1.0], "ks": 1.0, "radiance": 1.0});
+    let err = LoadedScene::from_str(&repo().join("scenes/cornell-fog.json"), &v.to_string()).expect_err("refused").to_string();
+    assert!(err.contains("media[0].radiance") && err.contains("band 1") && err.contains("absorbs nothing"), "{err}");
+}

@@ -168,17 +168,29 @@ pub struct Sampler {
 }
 
 impl Sampler {
+    /// The active voxels and tiles (in no particular order).
+    pub fn items(&self) -> impl Iterator<Item = Item> + '_ {
+        let voxels = self.voxels.iter().map(|(&index, &value)| Item { index, size: 1, value });
+        let tiles = self.tiles.iter().map(|(&(n, t), &value)| Item { index: t.map(|c| c * n), size: n, value });
+        voxels.chain(tiles)
+    }
+
     /// The value at voxel `ijk`.
     pub fn get(&self, ijk: [i32; 3]) -> f32 {
+        self.active(ijk).unwrap_or(0.0)
+    }
+
+    /// The value at voxel `ijk` if it is active (a voxel or inside a tile), else `None`.
+    pub fn active(&self, ijk: [i32; 3]) -> Option<f32> {
         if let Some(&v) = self.voxels.get(&ijk) {
-            return v;
+            return Some(v);
         }
         for &n in &self.tile_sizes {
             if let Some(&v) = self.tiles.get(&(n, ijk.map(|c| c.div_euclid(n)))) {
-                return v;
+                return Some(v);
             }
         }
-        0.0
+        None
     }
 }
 

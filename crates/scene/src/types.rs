@@ -92,6 +92,13 @@ impl PerBand {
     pub fn resolve(&self, n: usize) -> Vec<f64> {
         (0..n).map(|b| self.get(b)).collect()
     }
+    /// True when every band is 0.
+    pub fn is_zero(&self) -> bool {
+        match self {
+            PerBand::Uniform(v) => *v == 0.0,
+            PerBand::Bands(v) => v.iter().all(|&x| x == 0.0),
+        }
+    }
     /// True when every band has the same value.
     pub fn is_uniform(&self) -> bool {
         match self {
@@ -384,6 +391,11 @@ pub struct HomogeneousMedium {
     /// Emission E (W/m^2); the medium emits 4 Ka E per unit volume.
     #[serde(default)]
     pub emission: PerBand,
+    /// Volume emission as radiance per unit length (W m^-3 sr^-1), not tied to the absorption
+    /// (Cycles' Emission Strength x Emission Color); adds to `emission`. Needs Ka > 0 wherever it
+    /// is not 0 (a zone emits in proportion to what it absorbs: E = pi radiance / Ka).
+    #[serde(default, skip_serializing_if = "PerBand::is_zero")]
+    pub radiance: PerBand,
 }
 
 impl HomogeneousMedium {
@@ -401,7 +413,9 @@ impl HomogeneousMedium {
             }
             _ => return None,
         };
-        Some((kt, albedo, self.emission.resolve(nb)))
+        let (e, l) = (self.emission.resolve(nb), self.radiance.resolve(nb));
+        let emission = (0..nb).map(|b| e[b] + emission_of_radiance(l[b], (1.0 - albedo[b]) * kt[b])).collect();
+        Some((kt, albedo, emission))
     }
 }
 
@@ -424,9 +438,77 @@ pub struct VdbMedium {
     /// Emission E per band: a constant, a scaled grid, or one grid per band.
     #[serde(default)]
     pub emission: GridValue,
+    /// Volume emission as radiance per unit length (W m^-3 sr^-1) per band, not multiplied by
+    /// the density (Cycles' Emission Strength x Emission Color); adds to `emission`.
+    #[serde(default, skip_serializing_if = "GridValue::is_zero")]
+    pub radiance: GridValue,
+    /// Blackbody emission from a temperature field, as Cycles' Principled Volume computes it;
+    /// adds to `emission` (three bands, linear Rec.709 R, G, B).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub blackbody: Option<Blackbody>,
     /// Voxels whose `kt` grid value is below this are vacuum.
     #[serde(default)]
     pub vacuum_below: f64,
+}
+
+/// Blackbody emission, as Cycles' Principled Volume: radiance per unit length
+/// `sigma 1e-6 / pi * mix(1, T^4, intensity) * colour(T) * tint` per band, `sigma` the
+/// Stefan-Boltzmann constant, `colour(T)` the blackbody's linear Rec.709 colour of luminance 1.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Blackbody {
+    /// The temperature field (K).
+    pub temperature: Temperature,
+    /// Cycles' Blackbody Intensity: 0 gives `sigma 1e-6 / pi` whatever T, 1 the physical `T^4` law.
+    #[serde(default = "unit")]
+    pub intensity: f64,
+    /// Cycles' Blackbody Tint per band.
+    #[serde(default = "one")]
+    pub tint: PerBand,
+}
+
+/// A temperature field from a grid: `T = offset + scale * v` where the grid value `v > above`,
+/// else 0 K. Blender's fluid domain gives Cycles `flame_ignition + flame (flame_max_temp -
+/// flame_ignition)` (x the Temperature socket) where `flame > 0.01`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Temperature {
+    /// Grid name in the VDB file (e.g. `flame`).
+    pub grid: String,
+    /// Kelvin added where the grid is above `above`.
+    #[serde(default)]
+    pub offset: f64,
+    /// Kelvin per unit of the grid.
+    pub scale: f64,
+    /// Grid values at or below this give 0 K.
+    #[serde(default)]
+    pub above: f64,
+}
+
+impl Temperature {
+    /// T (K) for the grid value `v`.
+    pub fn kelvin(&self, v: f64) -> f64 {
+        if v > self.above {
+            (self.offset + self.scale * v).max(0.0)
+        } else {
+            0.0
+        }
+    }
+}
+
+fn unit() -> f64 {
+    1.0
+}
+
+/// E (W/m^2, emitted as `4 Ka E` per unit volume) that gives radiance `l` per unit length in a
+/// medium of absorption `ka`: `pi l / ka`; 0 where `l` is 0 (validation refuses `l > 0` where
+/// `ka` is 0).
+pub fn emission_of_radiance(l: f64, ka: f64) -> f64 {
+    if l > 0.0 && ka > 0.0 {
+        std::f64::consts::PI * l / ka
+    } else {
+        0.0
+    }
 }
 
 /// A grid scaled per band: value in band b = `scale[b] * grid(x)`.
@@ -462,6 +544,13 @@ impl<'de> Deserialize<'de> for GridValue {
                 "expected a constant (a number, or one per band), {{\"grid\": NAME, \"scale\": ...}} or {{\"grids\": [NAME per band], \"scale\": ...}}, got {other}"
             ))),
         }
+    }
+}
+
+impl GridValue {
+    /// True for the constant 0 (the default).
+    pub fn is_zero(&self) -> bool {
+        matches!(self, GridValue::Constant(p) if p.is_zero())
     }
 }
 

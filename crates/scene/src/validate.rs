@@ -178,7 +178,7 @@ pub(crate) fn validate(file: &Path, s: &Scene) -> Result<(), SceneError> {
     for (i, m) in s.media.iter().enumerate() {
         let at = format!("media[{i}]");
         match m {
-            Medium::Homogeneous(HomogeneousMedium { min, max, kt, albedo, ka, ks, emission, .. }) => {
+            Medium::Homogeneous(h @ HomogeneousMedium { min, max, kt, albedo, ka, ks, emission, radiance, .. }) => {
                 cx.boxed(&at, min, max)?;
                 match (kt, albedo, ka, ks) {
                     (Some(kt), Some(al), None, None) => {
@@ -192,8 +192,17 @@ pub(crate) fn validate(file: &Path, s: &Scene) -> Result<(), SceneError> {
                     _ => return Err(cx.err(at, "give either `kt` and `albedo`, or `ka` and `ks` (exactly one pair)")),
                 }
                 cx.per_band(&format!("{at}.emission"), emission, 0.0, f64::INFINITY, "emission")?;
+                cx.per_band(&format!("{at}.radiance"), radiance, 0.0, f64::INFINITY, "radiance")?;
+                if let Some((kt, al, _)) = h.coefficients(cx.bands) {
+                    if let Some(b) = (0..cx.bands).find(|&b| radiance.get(b) > 0.0 && (1.0 - al[b]) * kt[b] <= 0.0) {
+                        return Err(cx.err(
+                            format!("{at}.radiance"),
+                            format!("band {b}: the medium emits but absorbs nothing there (Ka = 0); zonal's zones emit in proportion to what they absorb (E = pi radiance / Ka): give it some absorption (an albedo below 1), or drop the radiance"),
+                        ));
+                    }
+                }
             }
-            Medium::Vdb(VdbMedium { file: f, placement, kt, albedo, emission, vacuum_below, .. }) => {
+            Medium::Vdb(VdbMedium { file: f, placement, kt, albedo, emission, radiance, blackbody, vacuum_below, .. }) => {
                 if f.is_empty() {
                     return Err(cx.err(format!("{at}.file"), "empty file name"));
                 }
@@ -201,6 +210,28 @@ pub(crate) fn validate(file: &Path, s: &Scene) -> Result<(), SceneError> {
                 grid_scale(&cx, &format!("{at}.kt"), kt, f64::INFINITY, "Kt scale")?;
                 grid_value(&cx, &format!("{at}.albedo"), albedo, 1.0, "albedo")?;
                 grid_value(&cx, &format!("{at}.emission"), emission, f64::INFINITY, "emission")?;
+                grid_value(&cx, &format!("{at}.radiance"), radiance, f64::INFINITY, "radiance")?;
+                if let Some(bb) = blackbody {
+                    let at = format!("{at}.blackbody");
+                    if cx.bands != 3 {
+                        return Err(cx.err(
+                            &at,
+                            format!("blackbody colours are linear Rec.709 R, G, B: the scene needs exactly 3 bands (R, G, B), it has {}", cx.bands),
+                        ));
+                    }
+                    let t = &bb.temperature;
+                    if t.grid.is_empty() {
+                        return Err(cx.err(format!("{at}.temperature.grid"), "empty grid name"));
+                    }
+                    for (k, v) in [("offset", t.offset), ("scale", t.scale), ("above", t.above)] {
+                        cx.finite(&format!("{at}.temperature.{k}"), v)?;
+                    }
+                    cx.finite(&format!("{at}.intensity"), bb.intensity)?;
+                    if !(0.0..=1.0).contains(&bb.intensity) {
+                        return Err(cx.err(format!("{at}.intensity"), format!("must be in [0, 1] (Cycles' Blackbody Intensity), got {}", bb.intensity)));
+                    }
+                    cx.per_band(&format!("{at}.tint"), &bb.tint, 0.0, f64::INFINITY, "tint")?;
+                }
                 cx.finite(&format!("{at}.vacuum_below"), *vacuum_below)?;
                 if *vacuum_below < 0.0 {
                     return Err(cx.err(format!("{at}.vacuum_below"), "must be at least 0"));

@@ -87,10 +87,19 @@ pub fn build(scene: &LoadedScene) -> anyhow::Result<(Elements, Report)> {
                 kt_integral: m.kt_integral.clone(),
                 bounds: m.bounds,
                 voxel_size: m.voxel,
+                emitting_voxels_raised: m.emitting_voxels_raised,
+                emitting_voxels_left_out: m.emitting_voxels_left_out,
             })
             .collect(),
     });
     zonal_cli::say_ineffective(&mut r, &scene.path, zonal_scene::ineffective::for_voxelize(&scene.scene));
+    for m in zs.media.iter().filter(|m| m.emitting_voxels_left_out > 0) {
+        log::warn!("{}: {} emitting voxels of medium {} lie where its Kt grid has no active voxel: their light is left out", scene.path.display(), m.emitting_voxels_left_out, m.name);
+        r.left_out(
+            "emission",
+            format!("medium {}: {} emitting voxels lie outside its Kt grid's active voxels (or at Kt 0 with vacuum_below 0); raise vacuum_below above 0 to keep the latter", m.name, m.emitting_voxels_left_out),
+        );
+    }
     if let Some(why) = &zs.no_zones_because {
         r.left_out("zones", why.clone());
     }
