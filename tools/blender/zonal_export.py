@@ -2,7 +2,6 @@
 
     blender -b shot.blend -P tools/blender/zonal_export.py -- --out DIR/scene.json [--frame N]
         [--blend shot.blend] [--patch-size M] [--zone-size M] [--rays-per-element N] [--resolution-percent P]
-        [--flame-emission R,G,B]
 
 Writes into DIR: scene.json (schemas/scene.schema.json), one OBJ per mesh object and material
 slot, the fluid caches of frame N (copied), and <camera>.json, the active camera over the frame
@@ -17,10 +16,14 @@ frame_start + k). docs/blender.md states every conversion; in short:
 - Emission: an area light of power P watts (colour c, world area A) emits E = P c / A W/m^2
   from its front (local -Z) face (Cycles: radiance P / (pi A)). An emissive material of strength
   S (colour c) emits radiance S c, so E = pi S c W/m^2 from both sides.
-- Fluid domains (gas, OpenVDB cache): the cache file of frame N; density -> Kt = rho * density
-  (rho: the Principled Volume's Density; per band rho (c + (1 - c)(1 - sqrt(a))) with its Color c
-  and Absorption Color a, as Cycles does), albedo c / (c + (1 - c)(1 - sqrt(a))); flame ->
-  emission E = flame * --flame-emission (W/m^2 per unit flame) when the cache has fire.
+- Fluid domains (gas, OpenVDB cache): the cache file of frame N (with Noise, the noise cache's
+  upres grids, as Cycles renders); the volume shader as Cycles computes it: a Principled Volume
+  (density -> Kt = rho * density, per band rho (c + (1 - c)(1 - sqrt(a))) with its Color c and
+  Absorption Color a; albedo c / (c + (1 - c)(1 - sqrt(a))); Emission Strength x Emission Color ->
+  "radiance"; Blackbody Intensity -> "blackbody", its temperature from the flame grid with the
+  domain's ignition and maximum temperature), or Volume Absorption, Volume Scatter and Emission
+  nodes joined by Add Shader, each Density or Strength a constant or an Attribute node ('density',
+  'flame') times a constant.
   Placement: the cache's voxel i is centred at i h (its grid transform), Blender's cell i spans
   [i h, (i + 1) h] from the domain's corner, so local (0, 0, 0) goes to the corner plus half a
   cell; only rotations by multiples of 90 degrees keep zones axis-aligned, others are refused.
@@ -66,15 +69,8 @@ def parse_args():
     p.add_argument("--zone-size", type=float, default=None, help="discretisation.zone_size (m; default: the finest domain's voxel size, else 0.1)")
     p.add_argument("--rays-per-element", type=int, default=None, help="discretisation.formfactors.rays_per_element (default: zonal's)")
     p.add_argument("--resolution-percent", type=float, default=None, help="image size in percent of the render resolution (default: the scene's Resolution %%)")
-    p.add_argument("--flame-emission", default="60,24,6", help="E per unit flame, W/m^2, R,G,B (default 60,24,6, as scenes/blender-fire.json)")
     p.add_argument("--vacuum-below", type=float, default=1e-4, help="density below this is vacuum (default 1e-4)")
     a = p.parse_args(argv)
-    try:
-        a.flame_emission = [float(x) for x in a.flame_emission.split(",")]
-        if len(a.flame_emission) != 3 or not all(math.isfinite(x) and x >= 0 for x in a.flame_emission):
-            raise ValueError
-    except ValueError:
-        raise ExportError(f"--flame-emission {a.flame_emission!r}: give three non-negative numbers R,G,B (e.g. 60,24,6)")
     for name in ("patch_size", "zone_size", "vacuum_below"):
         v = getattr(a, name)
         if v is not None and not (math.isfinite(v) and v > 0):
@@ -182,31 +178,185 @@ def check_reflectance(refl, what):
     return refl
 
 
-def volume_material(obj):
-    """(kt scale per band, albedo per band) from the domain's Principled Volume."""
+SIGMA_NOTE = "radiance = 5.670373e-8 * 1e-6 / pi * mix(1, T^4, b) * colour(T) * tint"
+
+
+class Grids:
+    """The grids Cycles sees as a fluid domain's attributes: Cycles attribute name -> cache grid.
+
+    With Noise, Cycles' `density` and `flame` are the upres grids (`density_noise`, `flame_noise`
+    in the noise cache). Cycles' `temperature` is no cache grid: Blender makes it from the flame
+    grid, ignition + flame (max_temp - ignition) where flame > 0.01, else 0 (rna_fluid.c); the
+    cache's own `temperature` grid is the simulation's heat, which no attribute name here maps to.
+    """
+
+    def __init__(self, names, noise, ds):
+        self.names, self.noise, self.ds = names, noise, ds
+
+    def grid(self, attr):
+        g = attr + "_noise" if self.noise else attr
+        return g if attr in ("density", "flame") and g in self.names else None
+
+
+def scalar(sock, grids, what):
+    """A scalar input as (Cycles attribute or None, factor): a constant, an Attribute node (its
+    Fac), or a Math Multiply of such by a constant, possibly nested. Refuses anything else."""
+    if sock is None:
+        return None, 0.0
+    if not sock.is_linked:
+        return None, float(sock.default_value)
+    node = sock.links[0].from_node
+    if node.type == "ATTRIBUTE":
+        if sock.links[0].from_socket.name not in ("Fac", "Color"):
+            raise ExportError(f"{what} comes from the Attribute node's {sock.links[0].from_socket.name} output: only its Fac (the grid value) can be exported; link Fac instead")
+        name = node.attribute_name
+        if getattr(node, "attribute_type", "GEOMETRY") != "GEOMETRY" or grids.grid(name) is None:
+            have = sorted(a for a in ("density", "flame") if grids.grid(a))
+            raise ExportError(f"{what} comes from Attribute '{name}' ({getattr(node, 'attribute_type', 'GEOMETRY')}), which is not a grid zonal can map (it maps the domain's {have}): use Attribute 'density' or 'flame', or unlink it")
+        return name, 1.0
+    if node.type == "MATH" and node.operation == "MULTIPLY" and not node.use_clamp:
+        parts = [scalar(i, grids, what) for i in list(node.inputs)[:2]]
+        attrs = [a for a, _ in parts if a is not None]
+        if len(attrs) > 1:
+            raise ExportError(f"{what} multiplies two grids ({attrs}): zonal maps one grid times a constant; multiply one Attribute by a constant")
+        return (attrs[0] if attrs else None), parts[0][1] * parts[1][1]
+    kind = node.bl_idname + (f" {node.operation}" if node.type == "MATH" else "") + (" with Clamp" if node.type == "MATH" and node.use_clamp else "")
+    raise ExportError(f"{what} is driven by a {kind} node: zonal maps only a constant, an Attribute node ('density' or 'flame') or a Math Multiply of one by a constant; bake the field into the domain's grids or unlink it")
+
+
+class Volume:
+    """What a domain's volume shader makes: extinction and scattering (one grid times per-band
+    constants), radiance per unit length (W m^-3 sr^-1, not times density) and blackbody."""
+
+    def __init__(self, owner, grids):
+        self.owner, self.grids = owner, grids
+        self.ka, self.ks = {}, {}  # Cycles attribute -> per-band factor
+        self.rad = {}
+        self.blackbody = None
+
+    def add(self, table, attr, factor, what, kind):
+        if attr is None:
+            if any(abs(x) > 0 for x in factor):
+                fix = "link an Attribute node 'flame' (times a constant) to it, or set it to 0" if kind == "emission" else "link an Attribute node 'density' (times a constant) to it, or set it to 0"
+                raise ExportError(f"{what}: a constant {kind} ({[num(x) for x in factor]}) fills the whole domain box in Cycles; zonal's medium exists only where the grids are: {fix}")
+            return
+        old = table.get(attr, [0.0] * 3)
+        table[attr] = [o + f for o, f in zip(old, factor)]
+
+    def shader(self, node, what):
+        t = node.type
+        here = f"{what}, {node.bl_idname} '{node.name}'"
+        if t == "ADD_SHADER":
+            for sock in list(node.inputs)[:2]:
+                if sock.is_linked:
+                    self.shader(sock.links[0].from_node, what)
+            return
+        if t == "PRINCIPLED_VOLUME":
+            return self.principled(node, here)
+        if t in ("VOLUME_ABSORPTION", "VOLUME_SCATTER"):
+            c = constant_colour(socket(node, "Color"), f"{here}: Color")
+            attr, d = scalar(socket(node, "Density"), self.grids, f"{here}: Density")
+            d = max(d, 0.0)
+            if t == "VOLUME_ABSORPTION":
+                self.add(self.ka, attr, [max(1.0 - x, 0.0) * d for x in c], f"{here}: Density", "absorption")
+            else:
+                g = socket(node, "Anisotropy")
+                g = constant_value(g, f"{here}: Anisotropy") if g is not None else 0.0
+                if g:
+                    warn(f"{here}: Anisotropy {g} is exported as isotropic scattering (zonal scatters isotropically)")
+                phase = getattr(node, "phase", "HENYEY_GREENSTEIN")
+                if phase != "HENYEY_GREENSTEIN":
+                    warn(f"{here}: phase function {phase} is exported as isotropic scattering")
+                self.add(self.ks, attr, [max(x, 0.0) * d for x in c], f"{here}: Density", "scattering")
+            return
+        if t == "EMISSION":
+            c = constant_colour(socket(node, "Color"), f"{here}: Color")
+            attr, k = scalar(socket(node, "Strength"), self.grids, f"{here}: Strength")
+            self.add(self.rad, attr, [k * x for x in c], f"{here}: Strength", "emission")
+            return
+        raise ExportError(f"{here}: zonal exports a volume made of Principled Volume, Volume Absorption, Volume Scatter and Emission nodes joined by Add Shader; replace this node")
+
+    def principled(self, vol, what):
+        attr_name = lambda n: (socket(vol, n).default_value if socket(vol, n) is not None else getattr(vol, n.lower().replace(" ", "_"), "")) or ""
+        rho = constant_value(socket(vol, "Density"), f"{what}: Density")
+        dattr = attr_name("Density Attribute")
+        c = constant_colour(socket(vol, "Color"), f"{what}: Color")
+        a = constant_colour(socket(vol, "Absorption Color"), f"{what}: Absorption Color")
+        if dattr and self.grids.grid(dattr) is None:
+            raise ExportError(f"{what}: Density Attribute '{dattr}' is not a grid zonal can map: set it to 'density' (or 'flame')")
+        # Cycles clamps the colour to [0, 1] nowhere but the absorption's max(1 - c, 0).
+        ks = [max(rho, 0.0) * max(x, 0.0) for x in c]
+        ka = [max(rho, 0.0) * max(1.0 - x, 0.0) * max(1.0 - math.sqrt(max(y, 0.0)), 0.0) for x, y in zip(c, a)]
+        self.add(self.ks, dattr or None, ks, f"{what}: Density (Density Attribute empty)", "scattering")
+        self.add(self.ka, dattr or None, ka, f"{what}: Density (Density Attribute empty)", "absorption")
+        g = constant_value(socket(vol, "Anisotropy"), f"{what}: Anisotropy")
+        if g:
+            warn(f"{what}: Anisotropy {g} is exported as isotropic scattering (zonal scatters isotropically)")
+        cattr = attr_name("Color Attribute")
+        if cattr:
+            warn(f"{what}: Color Attribute '{cattr}' is left out: zonal's albedo is the constant Color {c}")
+        # Emission: Strength x Color, radiance per unit length, not times density.
+        ec = constant_colour(socket(vol, "Emission Color", "Emission"), f"{what}: Emission Color")
+        eattr, es = scalar(socket(vol, "Emission Strength"), self.grids, f"{what}: Emission Strength")
+        if es > 0:
+            self.add(self.rad, eattr, [es * x for x in ec], f"{what}: Emission Strength", "emission")
+        b = constant_value(socket(vol, "Blackbody Intensity"), f"{what}: Blackbody Intensity")
+        if b > 0:
+            T = constant_value(socket(vol, "Temperature"), f"{what}: Temperature")
+            tint = constant_colour(socket(vol, "Blackbody Tint"), f"{what}: Blackbody Tint")
+            tattr = attr_name("Temperature Attribute")
+            ds = self.grids.ds
+            if tattr == "temperature" and self.grids.grid("flame"):
+                ign, tmax = float(ds.flame_ignition), float(ds.flame_max_temp)
+                temp = {"grid": self.grids.grid("flame"), "offset": num(T * ign), "scale": num(T * (tmax - ign)), "above": 0.01}
+            elif tattr and self.grids.grid(tattr):
+                temp = {"grid": self.grids.grid(tattr), "offset": 0.0, "scale": num(T), "above": 0.0}
+            elif tattr == "temperature":
+                raise ExportError(f"{what}: Blackbody Intensity {b} with Temperature Attribute 'temperature', but the cache has no flame grid (Blender makes 'temperature' from flame): the domain makes no fire, so Cycles' blackbody fills the box at {T} K; set Blackbody Intensity to 0, or give the flow Fire and bake again")
+            else:
+                shown = f"'{tattr}' (not a grid zonal can map)" if tattr else "empty"
+                raise ExportError(f"{what}: Blackbody Intensity {b} with Temperature Attribute {shown} makes the whole domain box glow at {T} K in Cycles; zonal emits only from the grids: set Temperature Attribute to 'temperature' (or 'flame'), or Blackbody Intensity to 0")
+            self.blackbody = {"temperature": temp, "intensity": num(b), "tint": [num(x) for x in tint]}
+
+    def medium_fields(self, what):
+        ext = {}
+        for table in (self.ka, self.ks):
+            for attr, f in table.items():
+                if any(x > 0 for x in f):
+                    ext.setdefault(attr, [0.0] * 3)
+                    ext[attr] = [e + x for e, x in zip(ext[attr], f)]
+        if len(ext) > 1:
+            raise ExportError(f"{what}: its extinction comes from several grids ({sorted(ext)}); zonal's Kt is one grid times a constant per band: drive every Density by the same Attribute")
+        if not ext:
+            raise ExportError(f"{what}: it neither absorbs nor scatters, and zonal's zones need an extinction (Kt > 0) where the medium is: add a Volume Absorption whose Density is Attribute 'density' (times a constant), or a Principled Volume")
+        attr, kt = next(iter(ext.items()))
+        ks = self.ks.get(attr, [0.0] * 3)
+        fields = {"kt": {"grid": self.grids.grid(attr), "scale": [num(x) for x in kt]},
+                  "albedo": [num(s / t) if t > 0 else 0.0 for s, t in zip(ks, kt)]}
+        rad = {k: v for k, v in self.rad.items() if any(x != 0 for x in v)}
+        if len(rad) > 1:
+            raise ExportError(f"{what}: its emission comes from several grids ({sorted(rad)}); zonal's radiance is one grid times a constant per band: drive every emission strength by the same Attribute")
+        if rad:
+            attr, k = next(iter(rad.items()))
+            fields["radiance"] = {"grid": self.grids.grid(attr), "scale": [num(x) for x in k]}
+        if self.blackbody:
+            fields["blackbody"] = self.blackbody
+        return fields
+
+
+def volume_material(obj, grids):
+    """The medium's kt, albedo, radiance and blackbody fields from the domain's volume shader."""
     mat = obj.active_material
     if mat is None:
         raise ExportError(f"fluid domain '{obj.name}' has no material: Cycles renders it empty; add a Principled Volume material (quick_smoke makes one) or remove the domain")
     nt, out = output_node(mat)
     vol = linked_from(out.inputs.get("Volume")) if out is not None else None
-    if vol is None or vol.type != "PRINCIPLED_VOLUME":
-        raise ExportError(f"fluid domain '{obj.name}', material '{mat.name}': its Volume output is not a Principled Volume; only a Principled Volume can be exported")
     what = f"fluid domain '{obj.name}', material '{mat.name}'"
-    rho = constant_value(socket(vol, "Density"), f"{what}: Density")
-    c = constant_colour(socket(vol, "Color"), f"{what}: Color")
-    a = constant_colour(socket(vol, "Absorption Color"), f"{what}: Absorption Color")
-    for nm in ("Emission Strength",):
-        s = constant_value(socket(vol, nm), f"{what}: {nm}")
-        if s:
-            raise ExportError(f"{what}: {nm} {s} fills the whole domain box with light in Cycles; zonal emits only from voxels: set it to 0 (fire comes from the flame grid)")
-    kt, alb = [], []
-    for b in range(3):
-        cb = min(max(c[b], 0.0), 1.0)
-        ab = max(a[b], 0.0)
-        t = cb + (1.0 - cb) * max(1.0 - math.sqrt(ab), 0.0)
-        kt.append(num(rho * t))
-        alb.append(num(cb / t if t > 0 else 0.0))
-    return kt, alb
+    if vol is None:
+        raise ExportError(f"{what}: nothing is linked to its Volume output: Cycles renders it empty; link a Principled Volume (quick_smoke makes one) or remove the domain")
+    v = Volume(obj.name, grids)
+    v.shader(vol, what)
+    return v.medium_fields(what)
 
 
 # ---------------------------------------------------------------- writers
@@ -327,8 +477,6 @@ class Export:
             raise ExportError(f"fluid domain '{name}' caches in {ds.cache_data_format}: set Cache > Format Volumes to OpenVDB and bake again")
         if ds.use_adaptive_domain:
             raise ExportError(f"fluid domain '{name}' uses an adaptive domain (its grid moves every frame): turn Adaptive Domain off and bake again")
-        if ds.use_noise:
-            raise ExportError(f"fluid domain '{name}' uses Noise (an upres cache): not supported yet; turn Noise off and bake again")
         # Zones are axis-aligned: the domain's axes must map to world axes (checked before the cache).
         r3 = obj.matrix_world.to_3x3()
         for i in range(3):
@@ -337,12 +485,16 @@ class Export:
                 e = [round(math.degrees(x), 4) for x in obj.matrix_world.to_euler()]
                 raise ExportError(f"fluid domain '{name}' is rotated (Euler XYZ {e} deg) so that its local {'xyz'[i]} axis is not along a world axis: zonal zones are axis-aligned boxes, so only rotations by multiples of 90 degrees can be exported; rotate it by a multiple of 90 degrees and bake again")
         cdir = bpy.path.abspath(ds.cache_directory)
-        vdb = os.path.join(cdir, "data", "fluid_data_%04d.vdb" % frame)
+        # With Noise, Cycles renders the upres grids of the noise cache (density_noise, flame_noise).
+        noise = bool(ds.use_noise)
+        sub, stem, dens = ("noise", "fluid_noise", "density_noise") if noise else ("data", "fluid_data", "density")
+        vdb = os.path.join(cdir, sub, "%s_%04d.vdb" % (stem, frame))
         if not os.path.isfile(vdb):
-            raise ExportError(f"fluid domain '{name}': no baked cache for frame {frame} ({vdb}): bake the domain (Bake Data) over frames {ds.cache_frame_start}-{ds.cache_frame_end} or pick a baked --frame")
-        h, t, grids = vdb_transform(vdb, name)
-        if "density" not in grids:
-            raise ExportError(f"fluid domain '{name}': {vdb} has no density grid (grids: {sorted(grids)})")
+            bake = "Bake Data, then Bake Noise (or Bake All)" if noise else "Bake Data"
+            raise ExportError(f"fluid domain '{name}': no baked {'noise ' if noise else ''}cache for frame {frame} ({vdb}): bake the domain ({bake}) over frames {ds.cache_frame_start}-{ds.cache_frame_end} or pick a baked --frame")
+        h, t, grids = vdb_transform(vdb, name, dens)
+        if dens not in grids:
+            raise ExportError(f"fluid domain '{name}': {vdb} has no {dens} grid (grids: {sorted(grids)})")
         # Blender's domain: the mesh's object-space box, cut into res cells per axis.
         vs = [v.co for v in obj.data.vertices]
         if not vs:
@@ -356,6 +508,9 @@ class Export:
         for i in range(3):
             if res[i] < 1 or abs(world_size[i] / h - res[i]) > 1e-3:
                 raise ExportError(f"fluid domain '{name}': its {'xyz'[i]} size {world_size[i]:.6g} m is not a whole number of the cache's {h:.6g} m voxels, so Blender's cells are not cubes: make the domain's dimensions multiples of one cell (size / resolution) and bake again")
+        want = ds.resolution_max * (ds.noise_scale if noise else 1)
+        if max(res) != want:
+            raise ExportError(f"fluid domain '{name}': {vdb} has {h:.6g} m voxels, {res} over the domain, but the domain's {'resolution x noise scale' if noise else 'resolution'} is {want}: the cache is from other settings; bake again")
         cell_local = [(hi[i] - lo[i]) / res[i] for i in range(3)]
         # Cache voxel centre x (its own space) = i h + t <-> Blender cell i centre, lo + (i + 1/2) cell.
         from mathutils import Vector
@@ -369,19 +524,17 @@ class Export:
                 raise ExportError(f"fluid domain '{name}': one cell along its local {'xyz'[i]} axis is {a} in the world, not one cache voxel ({h:.6g} m) along a world axis (a sheared or non-cubic domain): make its dimensions multiples of one cell and bake again")
             axes.append(a)
         origin = to_y_up(m @ corner)
-        base = self.unique(f"{safe_name(name)}-fluid_data_{frame:04d}", ".vdb")
+        base = self.unique(f"{safe_name(name)}-{stem}_{frame:04d}", ".vdb")
         self.files[base] = ("copy", vdb)
-        kt, alb = volume_material(obj)
+        fields = volume_material(obj, Grids(grids, noise, ds))
         medium = {"type": "vdb", "name": name, "file": base,
-                  "placement": {"origin": vec(origin), "x_axis": axes[0], "y_axis": axes[1], "z_axis": axes[2]},
-                  "kt": {"grid": "density", "scale": kt}, "albedo": alb,
-                  "vacuum_below": self.args.vacuum_below}
-        flows = [o for o in self.scene.objects if any(md.type == "FLUID" and md.fluid_type == "FLOW" and md.flow_settings.flow_type in ("FIRE", "BOTH") for md in o.modifiers)]
-        if flows and "flame" in grids:
-            medium["emission"] = {"grid": "flame", "scale": self.args.flame_emission}
+                  "placement": {"origin": vec(origin), "x_axis": axes[0], "y_axis": axes[1], "z_axis": axes[2]}}
+        medium.update(fields)
+        medium["vacuum_below"] = self.args.vacuum_below
         self.media.append(medium)
         self.voxel_sizes.append(h)
-        info(f"fluid domain '{name}': {vdb}, voxel {h:g} m, {res[0]}x{res[1]}x{res[2]} cells, Kt = {kt} x density")
+        extra = "".join(f", {k} = {json.dumps(fields[k])}" for k in ("radiance", "blackbody") if k in fields)
+        info(f"fluid domain '{name}': {vdb}, voxel {h:g} m, {res[0]}x{res[1]}x{res[2]} cells{' (Noise upres)' if noise else ''}, Kt = {fields['kt']['scale']} x {fields['kt']['grid']}{extra}")
 
     # -- camera
     def camera_path(self, cam):
@@ -507,15 +660,16 @@ def sensor_fit_vfov(cd, r):
     return 2.0 * math.degrees(math.atan(t))
 
 
-def vdb_transform(path, owner):
-    """(voxel size h, translation t, grid names) of a cache file, read by Blender itself."""
+def vdb_transform(path, owner, main="density"):
+    """(voxel size h, translation t, grid names) of a cache file, read by Blender itself (the
+    transform of grid `main`, else the first)."""
     vol = bpy.data.volumes.new(f"{PROG}-probe")
     try:
         vol.filepath = path
         vol.grids.load()
         if not vol.grids.is_loaded or len(vol.grids) == 0:
             raise ExportError(f"fluid domain '{owner}': Blender cannot read {path}: {vol.grids.error_message or 'no grids'}")
-        g = vol.grids.get("density") or vol.grids[0]
+        g = vol.grids.get(main) or vol.grids[0]
         g.load()
         mo = [list(r) for r in g.matrix_object]
         names = {x.name for x in vol.grids}

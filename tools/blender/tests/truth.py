@@ -8,7 +8,8 @@ Writes, in zonal's y-up frame (x, z, -y of Blender's):
   view frame (Camera.view_frame: the sensor-fit rules as Blender applies them), and the render size;
 - "domain": the fluid domain's world box (its mesh's 8 corners through matrix_world), and for
   --frame, its cells (Blender's density_grid: cell i spans lo + [i, i + 1] cell_size in object
-  space) with density > 0 and >= --vacuum-below: counts and the world box of the latter;
+  space) with density > 0 and >= --vacuum-below: counts and the world box of the latter (with
+  Noise, density_grid is the upres grid, resolution x noise_scale cells per axis);
 - "corners_px": the domain's 8 world corners projected by Blender's camera at --frame
   (world_to_camera_view), in pixels of the full render size, x right and y down from the top left.
 """
@@ -66,8 +67,11 @@ if doms:
     dg = bpy.context.evaluated_depsgraph_get()
     ds = dom.evaluated_get(dg).modifiers["Fluid"].domain_settings
     res = list(ds.domain_resolution)
-    cell = [(hi[i] - lo[i]) / res[i] for i in range(3)]
     dens = list(ds.density_grid)
+    if ds.use_noise and len(dens) != res[0] * res[1] * res[2]:
+        res = [r * ds.noise_scale for r in res]  # density_grid is the upres grid then
+    assert len(dens) == res[0] * res[1] * res[2], (len(dens), res)
+    cell = [(hi[i] - lo[i]) / res[i] for i in range(3)]
     nonzero = kept = 0
     ilo, ihi = [1 << 30] * 3, [-1] * 3
     for n, v in enumerate(dens):
