@@ -202,3 +202,28 @@ fn compare_refuses_bad_inputs_naming_the_file() {
     let o = run(d.path(), "zonal-compare", &[&img, &r, "--block", "0"]);
     assert_eq!(o.status.code(), Some(2));
 }
+
+/// A Cycles render is an RGBA EXR: its alpha channel is ignored (in the reference or the image),
+/// said on stdout and in the JSON, and the measures are those of R, G, B alone.
+#[test]
+fn compare_ignores_an_alpha_channel_as_cycles_writes() {
+    let d = tempdir("compare-alpha");
+    let img = exr(d.path(), "image.exr", 12, 10, &["R", "G"], image);
+    let rgba = exr(d.path(), "cycles.exr", 12, 10, &["R", "G", "A"], |x, y, c| if c == 2 { 1.0 } else { reference(x, y, c) });
+    let plain = exr(d.path(), "ref.exr", 12, 10, &["R", "G"], reference);
+    let o = run_ok(d.path(), "zonal-compare", &[&img, &rgba, "--json", "alpha.json"]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("ignored: channel A of cycles.exr (alpha, not a band)"), "{stdout}");
+    run_ok(d.path(), "zonal-compare", &[&img, &plain, "--json", "plain.json", "--quiet"]);
+    let (a, p) = (read_json(&d.path().join("alpha.json")), read_json(&d.path().join("plain.json")));
+    assert_eq!(a["bands"], serde_json::json!(["G", "R"]));
+    for k in ["block_rel_mae", "pixel_rel_mae", "rel_rmse", "bias"] {
+        assert_eq!(a[k], p[k], "{k}");
+    }
+    assert_eq!(a["ignored_channels"], serde_json::json!([{"file": "cycles.exr", "channel": "A", "why": "alpha, not a band"}]));
+    assert_eq!(p["ignored_channels"], serde_json::json!([]));
+    // Alpha in the image too (both RGBA): compared as R, G.
+    let img_a = exr(d.path(), "image-a.exr", 12, 10, &["R", "G", "A"], |x, y, c| if c == 2 { 0.5 } else { image(x, y, c) });
+    run_ok(d.path(), "zonal-compare", &[&img_a, &rgba, "--json", "both.json", "--quiet"]);
+    assert_eq!(read_json(&d.path().join("both.json"))["block_rel_mae"], p["block_rel_mae"]);
+}

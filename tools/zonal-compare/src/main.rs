@@ -6,7 +6,8 @@
 //! Reads two EXR images of the same size and channel (band) names, as zonal-render and
 //! zonal-reference write them, and measures the block and pixel relMAE, relRMSE, bias, the
 //! reference's own noise (with `--stderr`), a 4 x 4 grid of regions and the worst blocks
-//! (definitions in `metrics.rs`). Prints a short summary unless `--quiet`; `--json` writes
+//! (definitions in `metrics.rs`). An alpha channel (`A`, as Cycles' RGBA EXRs have) is
+//! ignored in either file, and the summary and `--json` say so. Prints a short summary unless `--quiet`; `--json` writes
 //! everything (the fields are listed in tools/zonal-compare/README.md); `--error-image` writes
 //! the signed relative error per pixel as an 8-bit PNG (blue too dark, white exact, red too
 //! bright, saturating at `+-error-scale`). Exit codes: 0 ok, 2 error (unreadable file, size or
@@ -18,12 +19,16 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// How far an image is from a reference, and where the error lives.
+///
+/// An alpha channel `A` (Cycles writes RGBA EXRs) is ignored in any of the files; the summary and
+/// `--json` (`ignored_channels`) name the files it was dropped from.
 #[derive(Parser)]
-#[command(name = "zonal-compare", version, about)]
+#[command(name = "zonal-compare", version, about, long_about)]
 struct Args {
-    /// The image to judge (EXR, one channel per band).
+    /// The image to judge (EXR, one channel per band; an alpha channel A is ignored).
     image: PathBuf,
-    /// The reference (EXR with the same size and channel names).
+    /// The reference (EXR with the same size and channel names; an alpha channel A is ignored,
+    /// so a Cycles RGBA render compares with zonal's R, G, B).
     reference: PathBuf,
     /// The reference's per-pixel standard errors (zonal-reference's NNNN.stderr.exr).
     #[arg(long)]
@@ -49,16 +54,25 @@ struct Args {
     quiet: bool,
 }
 
+/// The name of the channel that is alpha, not a band (Cycles' RGBA EXRs), and never compared.
+const ALPHA: &str = "A";
+
 /// Reads an EXR into planes in the file's channel order (sorted by name), refusing non-finite
-/// values (and negative ones where `nonnegative`).
-fn read(path: &Path, what: &str, nonnegative: bool) -> Result<Image> {
+/// values (and negative ones where `nonnegative`). An alpha channel is dropped (and listed in
+/// `ignored`) unless it is the only channel.
+fn read(path: &Path, what: &str, nonnegative: bool, ignored: &mut Vec<serde_json::Value>) -> Result<Image> {
     let (w, h, channels) = zonal_image::files::read_exr(path).with_context(|| format!("cannot read the {what}"))?;
     let (w, h) = (w as usize, h as usize);
     if w == 0 || h == 0 || channels.is_empty() {
         bail!("{}: the {what} has no pixels or no channels ({w}x{h}, {} channels)", path.display(), channels.len());
     }
     let mut img = Image { width: w, height: h, bands: vec![], planes: vec![] };
+    let only_alpha = channels.iter().all(|(n, _)| n == ALPHA);
     for (name, values) in channels {
+        if name == ALPHA && !only_alpha {
+            ignored.push(serde_json::json!({"file": path, "channel": name, "why": "alpha, not a band"}));
+            continue;
+        }
         if let Some(i) = values.iter().position(|v| !v.is_finite() || (nonnegative && *v < 0.0)) {
             bail!("{}: channel {name} at pixel ({}, {}) is {}: the {what} must be finite{}", path.display(), i % w, i / w, values[i], if nonnegative { " and not negative" } else { "" });
         }
@@ -157,12 +171,13 @@ fn run(a: &Args) -> Result<()> {
     if !(a.error_scale > 0.0 && a.error_scale.is_finite()) {
         bail!("--error-scale must be a positive number (0.1 is 10 %)");
     }
-    let img = read(&a.image, "image", false)?;
-    let r = read(&a.reference, "reference", false)?;
+    let mut ignored = Vec::new();
+    let img = read(&a.image, "image", false, &mut ignored)?;
+    let r = read(&a.reference, "reference", false, &mut ignored)?;
     check_matches(&img, &a.image, "image", &r, &a.reference)?;
     let se = match &a.stderr {
         Some(p) => {
-            let s = read(p, "standard-error image", true)?;
+            let s = read(p, "standard-error image", true, &mut ignored)?;
             check_matches(&s, p, "standard-error image", &r, &a.reference)?;
             Some(s)
         }
@@ -177,6 +192,7 @@ fn run(a: &Args) -> Result<()> {
         v["image"] = serde_json::json!(a.image);
         v["reference"] = serde_json::json!(a.reference);
         v["stderr"] = serde_json::json!(a.stderr);
+        v["ignored_channels"] = serde_json::json!(ignored);
         v["error_image"] = match &a.error_image {
             Some(e) => serde_json::json!({
                 "path": e,
@@ -194,7 +210,11 @@ fn run(a: &Args) -> Result<()> {
     }
     if !a.quiet {
         use std::io::Write;
-        std::io::stdout().write_all(summary(a, &m).as_bytes())?;
+        let mut s = summary(a, &m);
+        for i in &ignored {
+            s += &format!("ignored: channel {} of {} ({})\n", i["channel"].as_str().unwrap_or(""), i["file"].as_str().unwrap_or(""), i["why"].as_str().unwrap_or(""));
+        }
+        std::io::stdout().write_all(s.as_bytes())?;
     }
     Ok(())
 }
