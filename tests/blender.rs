@@ -356,3 +356,115 @@ fn the_camera_export_runs_under_pypi_bpy_too() {
         }
     }
 }
+
+const SET_VOLUME: &str = "tools/blender/tests/set_volume.py";
+
+/// The medium of an export's scene file.
+fn medium(export: &Path) -> serde_json::Value {
+    let scene = read_json(&export.join("scene.json"));
+    assert_eq!(scene["media"].as_array().map(|m| m.len()), Some(1), "{scene}");
+    scene["media"][0].clone()
+}
+
+/// Fire as Cycles draws it (issue 28), on a baked quick_smoke(style='FIRE') shot whose domain
+/// has flame ignition 1.2 and maximum temperature 2.6: Blender's own material (Principled Volume,
+/// density 5, Blackbody Intensity 1, Temperature 1000, Temperature Attribute 'temperature') gives
+/// blackbody with T = 1000 (1.2 + 1.4 flame) where flame > 0.01, and no old 'emission'; a
+/// hand-built Emission (Attribute 'flame' x 20, colour (1, 0.5, 0.25)) + Volume Absorption and
+/// Volume Scatter (each Attribute 'density' x 5, the scatter's colour 0.5 and anisotropy 0.3)
+/// gives radiance = flame x (20, 10, 5), Kt = 7.5 density, albedo 1/3, and the anisotropy warning;
+/// the Color Attribute is a warning too. Measured (2 loaded cores): about 15 s.
+#[test]
+fn fire_exports_as_cycles_draws_it_blackbody_and_radiance() {
+    let Some(exe) = blender() else { return };
+    let d = tempdir("blender-fire");
+    let p = d.path();
+    blender_ok(&exe, p, None, SHOT, &["--out", "shot", "--fire", "--width", "64", "--height", "36"]);
+    let blend = p.join("shot/shot.blend");
+    blender_ok(&exe, p, Some(&blend), EXPORT, &["--out", "quick/scene.json", "--frame", "2"]);
+    let m = medium(&p.join("quick"));
+    assert_eq!(m["kt"], serde_json::json!({"grid": "density", "scale": [5.0, 5.0, 5.0]}), "{m}");
+    assert_eq!(m["albedo"], serde_json::json!([0.5, 0.5, 0.5]), "{m}");
+    assert_eq!(
+        m["blackbody"],
+        serde_json::json!({"temperature": {"grid": "flame", "offset": 1200.0, "scale": 1400.0, "above": 0.01}, "intensity": 1.0, "tint": [1.0, 1.0, 1.0]}),
+        "{m}"
+    );
+    assert!(m.get("emission").is_none() && m.get("radiance").is_none(), "{m}");
+
+    for (kind, want_warn) in [("hand", "ShaderNodeVolumeScatter 'Volume Scatter': Anisotropy 0.3 is exported as isotropic scattering"), ("colour-attribute", "Color Attribute 'color' is not exported")] {
+        let b = p.join(format!("{kind}.blend"));
+        blender_ok(&exe, p, Some(&blend), SET_VOLUME, &["--volume", kind, "--out", b.to_str().unwrap()]);
+        let o = blender_ok(&exe, p, Some(&b), EXPORT, &["--out", &format!("{kind}/scene.json"), "--frame", "2"]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.lines().any(|l| l.starts_with("[warn] zonal_export: fluid domain 'Smoke Domain'") && l.contains(want_warn)), "{kind}: no warning {want_warn:?}:\n{err}");
+        let m = medium(&p.join(kind));
+        if kind == "hand" {
+            assert_eq!(m["radiance"], serde_json::json!({"grid": "flame", "scale": [20.0, 10.0, 5.0]}), "{m}");
+            assert_eq!(m["kt"], serde_json::json!({"grid": "density", "scale": [7.5, 7.5, 7.5]}), "{m}");
+            let alb = v3(&m["albedo"]);
+            assert!(alb.iter().all(|a| (a - 1.0 / 3.0).abs() < 1e-9), "{m}");
+            assert!(m.get("blackbody").is_none() && m.get("emission").is_none(), "{m}");
+        } else {
+            assert!(m["blackbody"].is_object(), "{m}");
+        }
+    }
+}
+
+/// What a fire material cannot give zonal is refused (exit 2, one line naming the domain and the
+/// fix, nothing written): blackbody with an empty Temperature Attribute and a constant Emission
+/// Strength (each makes the whole domain box glow in Cycles), a texture driving a density.
+/// Measured: about 10 s.
+#[test]
+fn fire_materials_zonal_cannot_express_are_refused_with_the_fix() {
+    let Some(exe) = blender() else { return };
+    let d = tempdir("blender-fire-refusals");
+    let p = d.path();
+    blender_ok(&exe, p, None, SHOT, &["--out", "shot", "--fire", "--width", "64", "--height", "36"]);
+    let blend = p.join("shot/shot.blend");
+    for (kind, want, fix) in [
+        ("no-temperature", "Blackbody Intensity 1.0 with Temperature Attribute empty makes the whole domain box glow at 1000.0 K", "set Temperature Attribute to 'temperature'"),
+        ("emission", "Emission Strength: a constant emission ([2.0, 2.0, 2.0]) fills the whole domain box", "link an Attribute node 'flame'"),
+        ("texture", "ShaderNodeVolumeAbsorption 'Volume Absorption': Density is driven by a ShaderNodeTexNoise node", "bake the field into the domain's grids or unlink it"),
+    ] {
+        let b = p.join(format!("{kind}.blend"));
+        blender_ok(&exe, p, Some(&blend), SET_VOLUME, &["--volume", kind, "--out", b.to_str().unwrap()]);
+        let o = blender_run(&exe, p, Some(&b), EXPORT, &["--out", &format!("{kind}/scene.json"), "--frame", "2"]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{kind}: {err}");
+        let line = err.lines().find(|l| l.starts_with("zonal_export: error: fluid domain 'Smoke Domain'")).unwrap_or_else(|| panic!("{kind}: no error line: {err}"));
+        assert!(line.contains(want) && line.contains(fix), "{kind}: {line}");
+        assert!(!p.join(kind).exists(), "{kind}: an export was written despite the error");
+    }
+}
+
+/// A domain with Noise: Cycles renders the upres grids, so the export is the noise cache
+/// (density_noise at half the voxel), and zonal reads exactly Blender's upres density_grid: its
+/// non-zero and kept cell counts and the kept cells' world box (to 1e-6 m). Measured: about 15 s.
+#[test]
+fn a_noise_domain_exports_the_upres_grids_blender_renders() {
+    let Some(exe) = blender() else { return };
+    let d = tempdir("blender-noise");
+    let p = d.path();
+    blender_ok(&exe, p, None, SHOT, &["--out", "shot", "--noise", "--width", "64", "--height", "36"]);
+    let blend = p.join("shot/shot.blend");
+    blender_ok(&exe, p, Some(&blend), EXPORT, &["--out", "export/scene.json", "--frame", "2"]);
+    blender_ok(&exe, p, Some(&blend), TRUTH, &["--out", "truth.json", "--frame", "2"]);
+    let m = medium(&p.join("export"));
+    assert_eq!(m["kt"]["grid"], "density_noise", "{m}");
+    assert!(m["file"].as_str().unwrap().contains("fluid_noise_0002"), "{m}");
+    let t = read_json(&p.join("truth.json"));
+    let dom = &t["domain"];
+    assert_eq!(dom["resolution"], serde_json::json!([48, 32, 48]), "{dom}");
+    let s = p.join("export/scene.json");
+    run_ok(p, "zonal-voxelize", &["--scene", s.to_str().unwrap(), "-o", "elements.zel", "--quiet"]);
+    let rep = read_json(&p.join("elements.zel.report.json"));
+    let r = &rep["media"][0];
+    assert!(dom["cells_kept"].as_u64().unwrap() > 100, "the bake made almost no smoke: {dom}");
+    assert_eq!(r["voxels_read"]["density_noise"], dom["cells_nonzero"], "{r} vs {dom}");
+    assert_eq!(r["voxels_kept"], dom["cells_kept"], "{r} vs {dom}");
+    for k in 0..2 {
+        let (ours, theirs) = (v3(&r["bounds"][k]), v3(&dom["kept_world_box"][k]));
+        assert!((0..3).all(|i| (ours[i] - theirs[i]).abs() < 1e-6), "smoke box {} vs Blender's upres cells {}", r["bounds"], dom["kept_world_box"]);
+    }
+}

@@ -198,13 +198,18 @@ class Grids:
         return g if attr in ("density", "flame") and g in self.names else None
 
 
+def f32(x):
+    """A float32 setting as the decimal it was typed as (1.2, not 1.2000000477)."""
+    return float(f"{float(x):.7g}")
+
+
 def scalar(sock, grids, what):
     """A scalar input as (Cycles attribute or None, factor): a constant, an Attribute node (its
     Fac), or a Math Multiply of such by a constant, possibly nested. Refuses anything else."""
     if sock is None:
         return None, 0.0
     if not sock.is_linked:
-        return None, float(sock.default_value)
+        return None, f32(sock.default_value)
     node = sock.links[0].from_node
     if node.type == "ATTRIBUTE":
         if sock.links[0].from_socket.name not in ("Fac", "Color"):
@@ -254,7 +259,7 @@ class Volume:
         if t == "PRINCIPLED_VOLUME":
             return self.principled(node, here)
         if t in ("VOLUME_ABSORPTION", "VOLUME_SCATTER"):
-            c = constant_colour(socket(node, "Color"), f"{here}: Color")
+            c = [f32(x) for x in constant_colour(socket(node, "Color"), f"{here}: Color")]
             attr, d = scalar(socket(node, "Density"), self.grids, f"{here}: Density")
             d = max(d, 0.0)
             if t == "VOLUME_ABSORPTION":
@@ -263,14 +268,14 @@ class Volume:
                 g = socket(node, "Anisotropy")
                 g = constant_value(g, f"{here}: Anisotropy") if g is not None else 0.0
                 if g:
-                    warn(f"{here}: Anisotropy {g} is exported as isotropic scattering (zonal scatters isotropically)")
+                    warn(f"{here}: Anisotropy {f32(g)} is exported as isotropic scattering (zonal scatters isotropically)")
                 phase = getattr(node, "phase", "HENYEY_GREENSTEIN")
                 if phase != "HENYEY_GREENSTEIN":
                     warn(f"{here}: phase function {phase} is exported as isotropic scattering")
                 self.add(self.ks, attr, [max(x, 0.0) * d for x in c], f"{here}: Density", "scattering")
             return
         if t == "EMISSION":
-            c = constant_colour(socket(node, "Color"), f"{here}: Color")
+            c = [f32(x) for x in constant_colour(socket(node, "Color"), f"{here}: Color")]
             attr, k = scalar(socket(node, "Strength"), self.grids, f"{here}: Strength")
             self.add(self.rad, attr, [k * x for x in c], f"{here}: Strength", "emission")
             return
@@ -291,23 +296,23 @@ class Volume:
         self.add(self.ka, dattr or None, ka, f"{what}: Density (Density Attribute empty)", "absorption")
         g = constant_value(socket(vol, "Anisotropy"), f"{what}: Anisotropy")
         if g:
-            warn(f"{what}: Anisotropy {g} is exported as isotropic scattering (zonal scatters isotropically)")
+            warn(f"{what}: Anisotropy {f32(g)} is exported as isotropic scattering (zonal scatters isotropically)")
         cattr = attr_name("Color Attribute")
         if cattr:
-            warn(f"{what}: Color Attribute '{cattr}' is left out: zonal's albedo is the constant Color {c}")
+            warn(f"{what}: Color Attribute '{cattr}' is not exported: zonal's albedo comes from the constant Color {c} alone")
         # Emission: Strength x Color, radiance per unit length, not times density.
-        ec = constant_colour(socket(vol, "Emission Color", "Emission"), f"{what}: Emission Color")
+        ec = [f32(x) for x in constant_colour(socket(vol, "Emission Color", "Emission"), f"{what}: Emission Color")]
         eattr, es = scalar(socket(vol, "Emission Strength"), self.grids, f"{what}: Emission Strength")
         if es > 0:
             self.add(self.rad, eattr, [es * x for x in ec], f"{what}: Emission Strength", "emission")
         b = constant_value(socket(vol, "Blackbody Intensity"), f"{what}: Blackbody Intensity")
         if b > 0:
-            T = constant_value(socket(vol, "Temperature"), f"{what}: Temperature")
-            tint = constant_colour(socket(vol, "Blackbody Tint"), f"{what}: Blackbody Tint")
+            T = f32(constant_value(socket(vol, "Temperature"), f"{what}: Temperature"))
+            tint = [f32(x) for x in constant_colour(socket(vol, "Blackbody Tint"), f"{what}: Blackbody Tint")]
             tattr = attr_name("Temperature Attribute")
             ds = self.grids.ds
             if tattr == "temperature" and self.grids.grid("flame"):
-                ign, tmax = float(ds.flame_ignition), float(ds.flame_max_temp)
+                ign, tmax = f32(ds.flame_ignition), f32(ds.flame_max_temp)
                 temp = {"grid": self.grids.grid("flame"), "offset": num(T * ign), "scale": num(T * (tmax - ign)), "above": 0.01}
             elif tattr and self.grids.grid(tattr):
                 temp = {"grid": self.grids.grid(tattr), "offset": 0.0, "scale": num(T), "above": 0.0}

@@ -1,7 +1,7 @@
 """Builds the exporter's test shot (tests/blender.rs), headless in Blender 3.4 to 5.x.
 
     blender -b --factory-startup -P make_shot.py -- --out DIR [--fit AUTO|HORIZONTAL|VERTICAL]
-        [--width 1920] [--height 1080] [--no-bake] [--no-smoke] [--domain-rot-deg 90]
+        [--width 1920] [--height 1080] [--no-bake] [--no-smoke] [--domain-rot-deg 90] [--fire] [--noise]
 
 Also runs under PyPI's bpy module: `python make_shot.py -- --out DIR --no-smoke` (its fluid bake
 fails, see docs/blender.md). The factory scene (Cube, point Light, Camera) becomes: the Cube a smoke emitter (quick_smoke),
@@ -27,6 +27,8 @@ p.add_argument("--height", type=int, default=1080)
 p.add_argument("--no-bake", action="store_true", help="save without baking the domain")
 p.add_argument("--no-smoke", action="store_true", help="no fluid at all (camera tests): the camera tracks the Cube")
 p.add_argument("--domain-rot-deg", type=float, default=90.0, help="the domain's rotation about Blender's z (default 90)")
+p.add_argument("--fire", action="store_true", help="quick_smoke(style='FIRE'), Noise off, flame ignition 1.2 and maximum temperature 2.6 (not Blender's 1.5, 3.0)")
+p.add_argument("--noise", action="store_true", help="Noise on (upres 2), baked with Bake All")
 a = p.parse_args(argv)
 out = os.path.abspath(a.out)
 os.makedirs(out, exist_ok=True)
@@ -66,7 +68,7 @@ if a.no_smoke:
     bpy.ops.object.text_add(location=(0.0, 2.0, 0.0))
     bpy.context.active_object.name = "Text"
 else:
-    bpy.ops.object.quick_smoke()  # style SMOKE
+    bpy.ops.object.quick_smoke(style="FIRE" if a.fire else "SMOKE")
     dom = bpy.data.objects["Smoke Domain"]
     dom.location = (0.5, 0.25, 2.5)
     dom.scale = (3.0, 2.0, 3.0)  # 6 x 4 x 6 m: 24 x 16 x 24 cells of 0.25 m
@@ -77,6 +79,9 @@ else:
     ds.cache_data_format = "OPENVDB"
     ds.cache_directory = os.path.join(out, "cache")
     ds.cache_frame_start, ds.cache_frame_end = 1, 3
+    ds.use_noise = a.noise
+    if a.fire:
+        ds.flame_ignition, ds.flame_max_temp = 1.2, 2.6
 
 bpy.ops.object.light_add(type="AREA", location=(0.5, 0.25, 6.0))
 area = bpy.context.active_object
@@ -99,8 +104,13 @@ sc.frame_set(1)
 
 if not (a.no_bake or a.no_smoke):
     with bpy.context.temp_override(scene=sc, object=dom, active_object=dom, selected_objects=[dom]):
-        r = bpy.ops.fluid.bake_data()
-    if r != {"FINISHED"} or not os.path.isfile(os.path.join(out, "cache", "data", "fluid_data_0002.vdb")):
+        if a.noise:
+            ds.cache_type = "ALL"  # modular Bake Noise writes empty noise grids headless (3.4)
+            r = bpy.ops.fluid.bake_all()
+        else:
+            r = bpy.ops.fluid.bake_data()
+    sub = "noise/fluid_noise_0002.vdb" if a.noise else "data/fluid_data_0002.vdb"
+    if r != {"FINISHED"} or not os.path.isfile(os.path.join(out, "cache", sub)):
         print(f"make_shot: error: the bake failed ({r})", file=sys.stderr)
         sys.stdout.flush()
         os._exit(1)
