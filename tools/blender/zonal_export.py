@@ -283,10 +283,10 @@ class Volume:
 
     def principled(self, vol, what):
         attr_name = lambda n: (socket(vol, n).default_value if socket(vol, n) is not None else getattr(vol, n.lower().replace(" ", "_"), "")) or ""
-        rho = constant_value(socket(vol, "Density"), f"{what}: Density")
+        rho = f32(constant_value(socket(vol, "Density"), f"{what}: Density"))
         dattr = attr_name("Density Attribute")
-        c = constant_colour(socket(vol, "Color"), f"{what}: Color")
-        a = constant_colour(socket(vol, "Absorption Color"), f"{what}: Absorption Color")
+        c = [f32(x) for x in constant_colour(socket(vol, "Color"), f"{what}: Color")]
+        a = [f32(x) for x in constant_colour(socket(vol, "Absorption Color"), f"{what}: Absorption Color")]
         if dattr and self.grids.grid(dattr) is None:
             raise ExportError(f"{what}: Density Attribute '{dattr}' is not a grid zonal can map: set it to 'density' (or 'flame')")
         # Cycles clamps the colour to [0, 1] nowhere but the absorption's max(1 - c, 0).
