@@ -101,6 +101,9 @@ fn a_baked_blender_shot_exports_and_renders_where_blender_puts_it() {
     let desc = scene["description"].as_str().unwrap();
     assert!(desc.contains("Left out: object 'Light' (LIGHT): a point light"), "{desc}");
     assert!(stderr.contains("left out: object 'Light'"), "{stderr}");
+    // Blender's default grey world lights the scene in Cycles; zonal has no environment light.
+    assert!(desc.contains("the world: its world 'World' (radiance [0.050876, 0.050876, 0.050876]) lights the scene"), "{desc}");
+    assert!(stderr.contains("zonal has no environment light: left out"), "{stderr}");
     // The area light (2000 W, 2 m x 1 m, facing down): E = P / A = 1000 W/m^2 from its lower face.
     let area = scene["surfaces"].as_array().unwrap().iter().find(|x| x["name"] == "Area").unwrap();
     assert_eq!(scene["materials"][area["material"].as_str().unwrap()], serde_json::json!({"reflectance": [0.0, 0.0, 0.0], "emission": [1000.0, 1000.0, 1000.0]}));

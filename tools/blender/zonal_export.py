@@ -578,6 +578,31 @@ class Export:
                            "up": vec(to_y_up(up)), "vfov_deg": vfov, "width": w, "height": hgt})
         return frames
 
+    def world(self, sc):
+        """A world that lights the scene is left out, loudly: zonal has no environment light."""
+        w = sc.world
+        if w is None:
+            return
+        colour, strength = list(w.color), 1.0
+        if w.use_nodes and w.node_tree:
+            out = next((n for n in w.node_tree.nodes if n.bl_idname == "ShaderNodeOutputWorld" and n.is_active_output), None)
+            sock = out.inputs["Surface"] if out else None
+            if sock is None or not sock.is_linked:
+                return
+            bg = sock.links[0].from_node
+            if bg.bl_idname != "ShaderNodeBackground" or any(i.is_linked for i in bg.inputs):
+                self.leave_out_world(f"its world '{w.name}' is a {bg.bl_idname} node tree")
+                return
+            colour, strength = list(bg.inputs["Color"].default_value)[:3], bg.inputs["Strength"].default_value
+        lit = [round(c * strength, 6) for c in colour]
+        if any(c > 0 for c in lit):
+            self.leave_out_world(f"its world '{w.name}' (radiance {lit})")
+
+    def leave_out_world(self, what):
+        why = f"{what} lights the scene in Cycles, and zonal has no environment light: left out (set the world's colour to black, or its strength to 0, to compare zonal with Cycles)"
+        warn(f"scene: {why}")
+        self.left_out.append(f"the world: {why}")
+
     def run(self):
         a = self.args
         sc = self.scene
@@ -614,6 +639,7 @@ class Export:
                 self.mesh(obj, dg)
                 continue
             self.leave_out(obj, "zonal has no counterpart for this object type; convert it to a mesh")
+        self.world(sc)
         if not self.surfaces and not self.media:
             raise ExportError(f"scene '{sc.name}' has nothing zonal can export (no meshes, area lights or fluid domains)")
         zone = a.zone_size if a.zone_size is not None else (min(self.voxel_sizes) if self.voxel_sizes else 0.1)

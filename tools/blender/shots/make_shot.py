@@ -32,6 +32,7 @@ p.add_argument("--variant", required=True, choices=VARIANTS)
 p.add_argument("--out", required=True)
 p.add_argument("--frames", type=int, default=20, help="frames baked; the last is saved current (default 20)")
 p.add_argument("--resolution", type=int, default=40, help="the domain's resolution (default 40)")
+p.add_argument("--world", default="0,0,0", help="the world's colour R,G,B (default black: zonal has no environment light yet; Blender's own default is 0.05 grey)")
 a = p.parse_args(argv)
 out = os.path.abspath(a.out)
 os.makedirs(out, exist_ok=True)
@@ -41,6 +42,12 @@ sc.frame_start, sc.frame_end = 1, a.frames
 sc.render.resolution_x = sc.render.resolution_y = 128
 sc.render.resolution_percentage = 100
 bpy.data.objects.remove(bpy.data.objects["Light"])
+world = [float(x) for x in a.world.split(",")]
+bg = sc.world.node_tree.nodes["Background"] if sc.world and sc.world.use_nodes else None
+if bg is not None:
+    bg.inputs["Color"].default_value = (*world, 1.0)
+else:
+    sc.world.color = world
 
 
 def diffuse(name, rgb):
