@@ -66,7 +66,7 @@ def parse_args():
     p.add_argument("--blend", default=None, help="open this .blend first (for Blender as a Python module, `python zonal_export.py -- --blend shot.blend ...`)")
     p.add_argument("--frame", type=int, default=None, help="the frame whose meshes and fluid caches are exported (default: the current frame)")
     p.add_argument("--patch-size", type=float, default=0.1, help="discretisation.patch_size (m, default 0.1)")
-    p.add_argument("--zone-size", type=float, default=None, help="discretisation.zone_size (m; default: the finest domain's voxel size, else 0.1)")
+    p.add_argument("--zone-size", type=float, default=None, help="discretisation.zone_size (m; default: the finest domain's simulation cell, its voxel or, with Noise, its voxel x noise scale; else 0.1)")
     p.add_argument("--rays-per-element", type=int, default=None, help="discretisation.formfactors.rays_per_element (default: zonal's)")
     p.add_argument("--resolution-percent", type=float, default=None, help="image size in percent of the render resolution (default: the scene's Resolution %%)")
     p.add_argument("--vacuum-below", type=float, default=1e-4, help="density below this is vacuum (default 1e-4)")
@@ -536,8 +536,15 @@ class Export:
                   "placement": {"origin": vec(origin), "x_axis": axes[0], "y_axis": axes[1], "z_axis": axes[2]}}
         medium.update(fields)
         medium["vacuum_below"] = self.args.vacuum_below
+        # Cycles samples a fluid domain's grids trilinearly (the material's Volume > Interpolation).
+        medium["interpolation"] = "trilinear"
+        mat = obj.active_material
+        if mat is not None and getattr(mat.cycles, "volume_interpolation", "LINEAR") == "CUBIC":
+            warn(f"fluid domain '{name}': its material's volume interpolation is Cubic; zonal reads the grids trilinearly (Linear)")
         self.media.append(medium)
-        self.voxel_sizes.append(h)
+        # Zones at the simulation's own cells: a Noise cache's upres detail is drawn by the render and
+        # the bake at its voxels, the multiply scattered light it barely changes is solved on the base grid.
+        self.voxel_sizes.append(h * (ds.noise_scale if noise else 1))
         extra = "".join(f", {k} = {json.dumps(fields[k])}" for k in ("radiance", "blackbody") if k in fields)
         info(f"fluid domain '{name}': {vdb}, voxel {h:g} m, {res[0]}x{res[1]}x{res[2]} cells{' (Noise upres)' if noise else ''}, Kt = {fields['kt']['scale']} x {fields['kt']['grid']}{extra}")
 

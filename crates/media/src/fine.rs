@@ -638,6 +638,9 @@ impl FromIterator<u32> for SmallPieces {
 /// The voxel grid of one VDB medium: the dense world grid over the kept voxels' bounding box, at
 /// the VDB's voxel size after placement. `None` when every voxel is vacuum.
 fn voxel_piece(vs: &VdbSource, at: &AxisPlacement, nb: usize, vacuum_kt: f64, path: &std::path::Path) -> Result<Option<Piece>, MediaError> {
+    if vs.interpolation == zonal_scene::Interpolation::Trilinear {
+        return half_voxel_piece(vs, at, nb, vacuum_kt, path);
+    }
     // Bounding box of the kept items in index space (inclusive voxel indices).
     let (mut ilo, mut ihi) = ([i64::MAX; 3], [i64::MIN; 3]);
     for it in vs.ktg.items.iter().filter(|it| vs.kept(it)) {
@@ -708,6 +711,67 @@ fn voxel_piece(vs: &VdbSource, at: &AxisPlacement, nb: usize, vacuum_kt: f64, pa
     }, &mut counts)?;
     if rows.is_empty() {
         return Ok(None);
+    }
+    Ok(Some(Piece { lo: grid.min(), hi: grid.max(), shape: Shape::Grid { grid, index }, rows }))
+}
+
+/// [`voxel_piece`] for `interpolation: trilinear`: the grid of half-voxel cells
+/// ([`VdbSource::visit_trilinear`]) over their bounding box.
+fn half_voxel_piece(vs: &VdbSource, at: &AxisPlacement, nb: usize, vacuum_kt: f64, path: &std::path::Path) -> Result<Option<Piece>, MediaError> {
+    let mut cells: Vec<([i64; 3], u32)> = vec![];
+    let mut rows: Vec<f64> = vec![];
+    let mut counts = crate::MediumStats::default();
+    vs.visit_trilinear(
+        |q, row| {
+            if row[..nb].iter().all(|&x| x <= 0.0 || x < vacuum_kt) {
+                return Ok(());
+            }
+            let mut r = row.to_vec();
+            normalise(&mut r, nb);
+            cells.push((q, (rows.len() / (3 * nb)) as u32));
+            rows.extend_from_slice(&r);
+            Ok(())
+        },
+        &mut counts,
+    )?;
+    if cells.is_empty() {
+        return Ok(None);
+    }
+    let (mut qlo, mut qhi) = ([i64::MAX; 3], [i64::MIN; 3]);
+    for (q, _) in &cells {
+        for a in 0..3 {
+            qlo[a] = qlo[a].min(q[a]);
+            qhi[a] = qhi[a].max(q[a]);
+        }
+    }
+    let dl: [i64; 3] = std::array::from_fn(|a| qhi[a] - qlo[a] + 1);
+    if dl.iter().map(|&d| d as f64).product::<f64>() > MAX_FINE_CELLS as f64 {
+        return Err(MediaError::Grid {
+            file: path.to_path_buf(),
+            grid: vs.ktg.name.clone(),
+            message: format!("the kept half-voxel cells span {dl:?}, more than the {MAX_FINE_CELLS} cells a fine medium holds: use interpolation \"box\", raise vacuum_below or crop the cache"),
+        });
+    }
+    let map = vs.ktg.map;
+    let (scale, trans) = (DVec3::from(map.scale), DVec3::from(map.translation));
+    let lo_local = DVec3::new(qlo[0] as f64, qlo[1] as f64, qlo[2] as f64) * 0.5 - 0.5;
+    let hi_local = DVec3::new(qhi[0] as f64, qhi[1] as f64, qhi[2] as f64) * 0.5;
+    let (wlo, _) = at.map_box(lo_local * scale + trans, hi_local * scale + trans);
+    let mut dims = [0u32; 3];
+    let mut cell = [0.0; 3];
+    for a in 0..3 {
+        dims[at.perm[a]] = dl[a] as u32;
+        cell[at.perm[a]] = 0.5 * map.scale[a] * at.scale;
+    }
+    let grid = ZoneGrid { origin: wlo.to_array(), cell, dims };
+    let mut index = vec![VAC; grid.cell_count()];
+    for (q, r) in cells {
+        let mut w = [0u32; 3];
+        for a in 0..3 {
+            let l = q[a] - qlo[a];
+            w[at.perm[a]] = if at.sign[a] > 0.0 { l } else { dl[a] - 1 - l } as u32;
+        }
+        index[grid.linear(w[0], w[1], w[2]) as usize] = r;
     }
     Ok(Some(Piece { lo: grid.min(), hi: grid.max(), shape: Shape::Grid { grid, index }, rows }))
 }

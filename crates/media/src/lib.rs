@@ -432,6 +432,8 @@ struct VdbSource<'s> {
     /// Albedo or emission vary per voxel: tiles are visited voxel by voxel.
     expand: bool,
     vacuum_below: f64,
+    /// `box` or `trilinear`.
+    interpolation: zonal_scene::Interpolation,
 }
 
 /// A medium's `blackbody`: its temperature grid and Cycles' settings.
@@ -478,7 +480,8 @@ impl<'s> VdbSource<'s> {
         };
         let kscale: Vec<f64> = v.kt.scale.resolve(nb);
         let expand = !(alb.is_constant() && emi.is_constant() && rad.is_constant() && bb.is_none());
-        let mut vs = VdbSource { path: f.path().to_path_buf(), albedo_spec: &v.albedo, ktg, alb, emi, rad, bb, kscale, expand, vacuum_below: v.vacuum_below };
+        let mut vs =
+            VdbSource { path: f.path().to_path_buf(), albedo_spec: &v.albedo, ktg, alb, emi, rad, bb, kscale, expand, vacuum_below: v.vacuum_below, interpolation: v.interpolation };
         vs.count_left_out_emission(ms);
         Ok(vs)
     }
@@ -567,6 +570,118 @@ impl<'s> VdbSource<'s> {
         Ok(())
     }
 
+    /// With `interpolation: trilinear`: calls `f(q, raw, row)` for every kept cell of half a voxel,
+    /// `q` its index in half voxels (the cell spans `q / 2 - 1/2 .. q / 2` in index space), `raw`
+    /// the Kt grid interpolated trilinearly between voxel centres (0 outside the active voxels, as
+    /// Cycles clips) at the cell's centre, `row` its `3 nb` coefficients (Kt, albedo, emission E),
+    /// every grid interpolated the same way and blackbody emission taken from the interpolated
+    /// temperature. A trilinear field's mean over such a cell is its centre value (the cell lies
+    /// inside one interpolation cell), so Kt, albedo and radiance are exact cell means; Kt's
+    /// integral is the Kt grid's sum times the voxel volume. Returns the Kt grid's voxels kept
+    /// and left out as by `box` (for the report).
+    fn visit_trilinear(&self, mut f: impl FnMut([i64; 3], &[f64]) -> Result<(), MediaError>, ms: &mut MediumStats) -> Result<(u64, u64), MediaError> {
+        let nb = self.kscale.len();
+        let kt = self.ktg.sampler();
+        // Voxels whose half-voxel cells the interpolated field can reach: the active voxels of
+        // every grid that makes light or matter, and their 26 neighbours.
+        let mut near: std::collections::HashSet<[i32; 3]> = std::collections::HashSet::new();
+        let mut add = |it: &vdb::Item| {
+            for dk in -1..=it.size {
+                for dj in -1..=it.size {
+                    for di in -1..=it.size {
+                        near.insert([it.index[0] + di, it.index[1] + dj, it.index[2] + dk]);
+                    }
+                }
+            }
+        };
+        for it in kt.items() {
+            add(&it);
+        }
+        if let Some(bb) = &self.bb {
+            for it in bb.temperature.items() {
+                add(&it);
+            }
+        }
+        if let BandValue::Grids(g) = &self.rad {
+            for (smp, _) in g {
+                for it in smp.items() {
+                    add(&it);
+                }
+            }
+        }
+        let mut near: Vec<[i32; 3]> = near.into_iter().collect();
+        near.sort_unstable();
+        let lerp = |value: &dyn Fn([i32; 3]) -> f64, p: [f64; 3]| -> f64 {
+            let i0 = p.map(|x| x.floor() as i32);
+            let t = [0, 1, 2].map(|a| p[a] - i0[a] as f64);
+            let mut v = 0.0;
+            for c in 0..8 {
+                let o = [c & 1, (c >> 1) & 1, (c >> 2) & 1];
+                let w: f64 = (0..3).map(|a| if o[a] == 1 { t[a] } else { 1.0 - t[a] }).product();
+                if w > 0.0 {
+                    v += w * value([i0[0] + o[0], i0[1] + o[1], i0[2] + o[2]]);
+                }
+            }
+            v
+        };
+        let band = |bv: &BandValue, b: usize, p: [f64; 3]| -> f64 {
+            match bv {
+                BandValue::Constant(c) => c[b],
+                BandValue::Grids(g) => g[b].1 * lerp(&|ijk| g[b].0.get(ijk) as f64, p),
+            }
+        };
+        let mut row = vec![0.0; 3 * nb];
+        for c in near {
+            for k in 0..8 {
+                let q = [2 * c[0] as i64 + (k & 1), 2 * c[1] as i64 + ((k >> 1) & 1), 2 * c[2] as i64 + ((k >> 2) & 1)];
+                // The cell's centre in index space.
+                let p = q.map(|x| x as f64 / 2.0 - 0.25);
+                let raw = lerp(&|ijk| kt.get(ijk) as f64, p);
+                let l_bb = self.bb.as_ref().map(|bb| {
+                    let t = lerp(&|ijk| bb.spec.kelvin(bb.temperature.get(ijk) as f64), p);
+                    bb.table.radiance(t, bb.intensity, bb.tint)
+                });
+                let l: Vec<f64> = (0..nb).map(|b| band(&self.rad, b, p) + l_bb.map_or(0.0, |r| r[b])).collect();
+                let emits = l.iter().any(|&x| x > 0.0);
+                let Some(kept) = self.kept_raw(raw, emits) else { continue };
+                if kept != raw {
+                    ms.emitting_voxels_raised += 1;
+                }
+                for b in 0..nb {
+                    row[b] = self.kscale[b] * kept;
+                    let om = band(&self.alb, b, p);
+                    if om > 1.0 + 1e-12 {
+                        return Err(MediaError::Grid { file: self.path.clone(), grid: "albedo".into(), message: format!("albedo {om} > 1 near voxel {c:?} (band {b}): lower the albedo scale") });
+                    }
+                    row[nb + b] = om.min(1.0);
+                    let ka = (1.0 - row[nb + b]).max(0.0) * row[b];
+                    if l[b] > 0.0 && ka <= 0.0 {
+                        return Err(MediaError::Grid {
+                            file: self.path.clone(),
+                            grid: self.bb.as_ref().map_or_else(|| "radiance".to_string(), |bb| bb.grid.clone()),
+                            message: format!(
+                                "near voxel {c:?} the medium emits (radiance {:.4e} in band {b}) but absorbs nothing (albedo 1 or Kt 0): zonal's zones emit in proportion to what they absorb (E = pi radiance / Ka); give the medium some absorption (an albedo below 1)",
+                                l[b]
+                            ),
+                        });
+                    }
+                    row[2 * nb + b] = band(&self.emi, b, p) + zonal_scene::emission_of_radiance(l[b], ka);
+                }
+                f(q, &row)?;
+            }
+        }
+        let (mut kept, mut vacuum) = (0u64, 0u64);
+        for it in &self.ktg.items {
+            let n3 = (it.size as u64).pow(3);
+            if self.kept_raw(it.value as f64, false).is_some() {
+                kept += n3;
+            } else {
+                vacuum += n3;
+            }
+        }
+        Ok((kept, vacuum))
+    }
+
     /// Calls `f(ijk, size, raw)` for every kept voxel, or for a whole tile (`size` > 1) when
     /// albedo and emission are constant; refuses an albedo above 1. Returns the voxels kept and
     /// the voxels left out as vacuum (tiles counted as the voxels they cover).
@@ -630,6 +745,21 @@ fn vdb_medium(path: &std::path::Path, at: &AxisPlacement, v: &VdbMedium, src: &m
     let trans = DVec3::from(map.translation);
     let mut e = vec![0.0; nb];
     let mut counts = MediumStats::default();
+    if vs.interpolation == zonal_scene::Interpolation::Trilinear {
+        let (kept, vacuum) = vs.visit_trilinear(
+            |q, row| {
+                let ilo = DVec3::new(q[0] as f64, q[1] as f64, q[2] as f64) * 0.5 - 0.5;
+                let (lo, hi) = at.map_box(ilo * scale + trans, (ilo + 0.5) * scale + trans);
+                src.push(lo, hi, |b| row[b], |b| row[nb + b], |b| row[2 * nb + b], ms);
+                Ok(())
+            },
+            &mut counts,
+        )?;
+        ms.voxels_kept += kept;
+        ms.voxels_vacuum += vacuum;
+        ms.emitting_voxels_raised += counts.emitting_voxels_raised;
+        return Ok(());
+    }
     let (kept, vacuum) = vs.visit(
         |ijk, size, raw| {
             // Voxel ijk spans ijk +- 0.5 in index space.

@@ -563,3 +563,50 @@ fn homogeneous_radiance_is_pi_l_over_ka() {
     let err = LoadedScene::from_str(&repo().join("scenes/cornell-fog.json"), &v.to_string()).expect_err("refused").to_string();
     assert!(err.contains("media[0].radiance") && err.contains("band 1") && err.contains("absorbs nothing"), "{err}");
 }
+
+#[test]
+fn trilinear_media_keep_the_kt_integral_and_read_cycles_interpolated_values() {
+    // `interpolation: trilinear` draws the grids as Cycles samples them: trilinear between voxel
+    // centres (0 outside the active voxels), as cells of half a voxel. The field's integral is the
+    // grid's sum times the voxel volume, and a cell's value is the field at its centre.
+    let dir = tempfile::tempdir().unwrap();
+    let file = repo().join("scenes/data/fire_zip_full_f030.vdb");
+    let mut f = VdbFile::open(&file).unwrap();
+    let g = f.read_float_grid("density").unwrap();
+    let h = g.map.scale[0];
+    let sum: f64 = g.items.iter().map(|i| i.value as f64 * (i.size as f64).powi(3)).sum();
+    let medium = |vacuum: f64| {
+        format!(
+            r#"{{"type": "vdb", "file": "{}", "placement": {TURN}, "kt": {{"grid": "density", "scale": 20.0}}, "albedo": 0.5, "vacuum_below": {vacuum}, "interpolation": "trilinear"}}"#,
+            file.display()
+        )
+    };
+    let s = scene_in(dir.path(), &medium(0.0), 0.1);
+    let (_, st) = build_ok(&s);
+    for b in 0..3 {
+        assert!(rel(st.kt_integral_input[b], 20.0 * sum * h.powi(3)) < 1e-9, "{} vs {}", st.kt_integral_input[b], 20.0 * sum * h.powi(3));
+        assert!(rel(st.kt_integral_zones[b] + st.kt_integral_left_out[b], st.kt_integral_input[b]) < 1e-9);
+    }
+    // At the centre of a half-voxel cell the fine medium holds the trilinear interpolant there.
+    let fine = crate::FineMedium::from_scene(&s).unwrap();
+    let smp = g.sampler();
+    let it = g.items.iter().find(|i| i.value > 0.3).unwrap();
+    let (mut kt, mut al, mut em) = (vec![0.0; 3], vec![0.0; 3], vec![0.0; 3]);
+    for corner in [[0.25, 0.25, 0.25], [-0.25, 0.25, -0.25], [0.25, -0.25, 0.25]] {
+        let p: [f64; 3] = std::array::from_fn(|a| it.index[a] as f64 + corner[a]);
+        let mut want = 0.0;
+        let i0 = p.map(|x| x.floor() as i32);
+        for c in 0..8 {
+            let o = [c & 1, (c >> 1) & 1, (c >> 2) & 1];
+            let w: f64 = (0..3).map(|a| if o[a] == 1 { p[a] - i0[a] as f64 } else { 1.0 - (p[a] - i0[a] as f64) }).product();
+            want += w * smp.get([i0[0] + o[0], i0[1] + o[1], i0[2] + o[2]]) as f64;
+        }
+        // Local p h, placed by TURN: world = origin + (x, z, -y).
+        let l = DVec3::from(p.map(|x| x * h));
+        fine.at(DVec3::new(-1.0, 0.0, 1.0) + DVec3::new(l.x, l.z, -l.y), &mut kt, &mut al, &mut em);
+        assert!(rel(kt[0], 20.0 * want) < 1e-6, "at {p:?}: {} vs {}", kt[0], 20.0 * want);
+    }
+    // vacuum_below still applies, to the interpolated value.
+    let (_, st2) = build_ok(&scene_in(dir.path(), &medium(0.0001), 0.1));
+    assert!(st2.kt_integral_input[0] < st.kt_integral_input[0] && st2.kt_integral_input[0] > 0.999 * st.kt_integral_input[0]);
+}

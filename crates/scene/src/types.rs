@@ -449,6 +449,30 @@ pub struct VdbMedium {
     /// Voxels whose `kt` grid value is below this are vacuum.
     #[serde(default)]
     pub vacuum_below: f64,
+    /// How the grids are read between voxel centres: `box` (each voxel a constant box, the
+    /// default) or `trilinear` (as Cycles samples a fluid domain: every grid interpolated between
+    /// voxel centres, blackbody emission from the interpolated temperature), drawn as boxes of half
+    /// a voxel, on which the interpolated Kt, albedo and emission are exact means.
+    #[serde(default, skip_serializing_if = "Interpolation::is_box")]
+    pub interpolation: Interpolation,
+}
+
+/// `media[i].interpolation` of a VDB medium.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Interpolation {
+    /// Each voxel a box of constant coefficients.
+    #[default]
+    Box,
+    /// Trilinear between voxel centres (Cycles' default for volumes), as boxes of half a voxel.
+    Trilinear,
+}
+
+impl Interpolation {
+    /// True for the default, `box`.
+    pub fn is_box(&self) -> bool {
+        *self == Interpolation::Box
+    }
 }
 
 /// Blackbody emission, as Cycles' Principled Volume: radiance per unit length
