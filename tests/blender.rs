@@ -45,6 +45,15 @@ fn blender_ok(exe: &Path, dir: &Path, blend: Option<&Path>, script: &str, args: 
     o
 }
 
+/// Sets the exported scene's first medium to `interpolation` (the exporter writes `trilinear`,
+/// as Cycles samples a domain; the placement checks compare voxel boxes, `box`).
+fn set_interpolation(scene: &Path, interpolation: &str) {
+    let mut v = read_json(scene);
+    assert_eq!(v["media"][0]["interpolation"], "trilinear", "the exporter reads fluid grids as Cycles does");
+    v["media"][0]["interpolation"] = interpolation.into();
+    std::fs::write(scene, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+}
+
 const SHOT: &str = "tools/blender/tests/make_shot.py";
 const EXPORT: &str = "tools/blender/zonal_export.py";
 const TRUTH: &str = "tools/blender/tests/truth.py";
@@ -114,6 +123,7 @@ fn a_baked_blender_shot_exports_and_renders_where_blender_puts_it() {
     assert_eq!(loaded.scene.media.len(), 1);
 
     // Voxel counts and the smoke's world box, against Blender's own density_grid and cells.
+    set_interpolation(&scene_path, "box");
     let s = scene_path.to_str().unwrap();
     run_ok(p, "zonal-voxelize", &["--scene", s, "-o", "elements.zel", "--quiet"]);
     let rep = read_json(&p.join("elements.zel.report.json"));
@@ -485,6 +495,7 @@ fn a_noise_domain_exports_the_upres_grids_blender_renders() {
     let dom = &t["domain"];
     assert_eq!(dom["resolution"], serde_json::json!([48, 32, 48]), "{dom}");
     let s = p.join("export/scene.json");
+    set_interpolation(&s, "box");
     run_ok(p, "zonal-voxelize", &["--scene", s.to_str().unwrap(), "-o", "elements.zel", "--quiet"]);
     let rep = read_json(&p.join("elements.zel.report.json"));
     let r = &rep["media"][0];
