@@ -507,3 +507,31 @@ fn a_noise_domain_exports_the_upres_grids_blender_renders() {
         assert!((0..3).all(|i| (ours[i] - theirs[i]).abs() < 1e-6), "smoke box {} vs Blender's upres cells {}", r["bounds"], dom["kept_world_box"]);
     }
 }
+
+#[test]
+fn the_add_on_exports_the_same_scene_as_the_command_line() {
+    // tools/blender/zonal_export.py is also a Blender add-on (File > Export > zonal scene): loaded
+    // as a module, registered, its operator in the File > Export menu, it writes the same files
+    // as the command line with the same options, and refuses with the exporter's own message.
+    let Some(exe) = blender() else { return };
+    let d = tempdir("blender-addon");
+    let p = d.path();
+    blender_ok(&exe, p, None, SHOT, &["--out", "shot", "--no-smoke", "--width", "64", "--height", "36"]);
+    let blend = p.join("shot/shot.blend");
+    let o = blender_ok(&exe, p, Some(&blend), "tools/blender/tests/addon.py", &["--out", "addon/scene.json", "--patch-size", "0.5"]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("ADDON menu=True result=['FINISHED']"), "{text}");
+    blender_ok(&exe, p, Some(&blend), EXPORT, &["--out", "cli/scene.json", "--patch-size", "0.5"]);
+    let (a, c) = (read_json(&p.join("addon/scene.json")), read_json(&p.join("cli/scene.json")));
+    assert_eq!(a, c, "the add-on and the command line wrote different scenes");
+    let files = |dir: &str| {
+        let mut v: Vec<String> = std::fs::read_dir(p.join(dir)).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+        v.sort();
+        v
+    };
+    assert_eq!(files("addon"), files("cli"));
+    let o = blender_ok(&exe, p, Some(&blend), "tools/blender/tests/addon.py", &["--out", "refused/scene.json", "--no-camera"]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("result=['CANCELLED']") && text.contains("has no active camera: set Scene > Camera"), "{text}");
+    assert!(!p.join("refused").exists(), "a refused export wrote files");
+}

@@ -43,6 +43,15 @@ import sys
 
 import bpy
 
+# As an add-on (Edit > Preferences > Add-ons > Install..., this file): File > Export > zonal scene.
+bl_info = {
+    "name": "zonal scene",
+    "description": "Export the scene for zonal (global illumination with participating media)",
+    "blender": (3, 4, 0),
+    "location": "File > Export > zonal scene (.json)",
+    "category": "Import-Export",
+}
+
 PROG = "zonal_export"
 BANDS = ["R", "G", "B"]
 
@@ -70,7 +79,11 @@ def parse_args():
     p.add_argument("--rays-per-element", type=int, default=None, help="discretisation.formfactors.rays_per_element (default: zonal's)")
     p.add_argument("--resolution-percent", type=float, default=None, help="image size in percent of the render resolution (default: the scene's Resolution %%)")
     p.add_argument("--vacuum-below", type=float, default=1e-4, help="density below this is vacuum (default 1e-4)")
-    a = p.parse_args(argv)
+    return checked(p.parse_args(argv))
+
+
+def checked(a):
+    """The options `a` (command line or add-on), checked."""
     for name in ("patch_size", "zone_size", "vacuum_below"):
         v = getattr(a, name)
         if v is not None and not (math.isfinite(v) and v > 0):
@@ -731,6 +744,54 @@ def main():
     except ExportError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr, flush=True)
         sys.exit(2)
+
+
+# ---------------------------------------------------------------- add-on
+
+try:
+    from bpy_extras.io_utils import ExportHelper
+    from bpy.props import FloatProperty, IntProperty, StringProperty
+except ImportError:  # pragma: no cover (bpy without its UI modules)
+    ExportHelper = object
+
+
+class ZONAL_OT_export(bpy.types.Operator, ExportHelper):
+    """Export the scene as a zonal scene: the same export as the command line's"""
+
+    bl_idname = "export_scene.zonal"
+    bl_label = "Export zonal scene"
+    bl_options = {"PRESET"}
+    filename_ext = ".json"
+    filter_glob: StringProperty(default="*.json", options={"HIDDEN"})
+    patch_size: FloatProperty(name="Patch size", description="discretisation.patch_size (m)", default=0.1, min=1e-6, unit="LENGTH")
+    zone_size: FloatProperty(name="Zone size", description="discretisation.zone_size (m); 0: the finest domain's simulation cell", default=0.0, min=0.0, unit="LENGTH")
+    rays_per_element: IntProperty(name="Rays per element", description="discretisation.formfactors.rays_per_element; 0: zonal's default", default=0, min=0)
+    vacuum_below: FloatProperty(name="Vacuum below", description="density below this is vacuum", default=1e-4, min=1e-12)
+
+    def execute(self, context):
+        a = argparse.Namespace(out=self.filepath, blend=None, frame=None, patch_size=self.patch_size, zone_size=self.zone_size or None,
+                               rays_per_element=self.rays_per_element or None, resolution_percent=None, vacuum_below=self.vacuum_below)
+        try:
+            Export(checked(a)).run()
+        except ExportError as e:
+            self.report({"ERROR"}, str(e))
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"zonal scene written to {self.filepath}")
+        return {"FINISHED"}
+
+
+def menu_export(self, context):
+    self.layout.operator(ZONAL_OT_export.bl_idname, text="zonal scene (.json)")
+
+
+def register():
+    bpy.utils.register_class(ZONAL_OT_export)
+    bpy.types.TOPBAR_MT_file_export.append(menu_export)
+
+
+def unregister():
+    bpy.types.TOPBAR_MT_file_export.remove(menu_export)
+    bpy.utils.unregister_class(ZONAL_OT_export)
 
 
 if __name__ == "__main__":
