@@ -2,7 +2,8 @@
 # compare.sh VARIANT_DIR [FRAME]
 # zonal against Cycles for one shot of tools/blender/shots/make_shot.py, laid out as
 #   VARIANT_DIR/shot.blend, VARIANT_DIR/scene/scene.json (zonal_export.py --frame FRAME),
-#   VARIANT_DIR/cycles-2048.exr (cycles-reference SHOT.blend FRAME 2048 ...).
+#   VARIANT_DIR/cycles-box-2048.exr (tools/blender/shots/cycles-reference SHOT.blend FRAME 2048 ...:
+#   a true 1-pixel box filter; else cycles-2048.exr, with a warning).
 # Runs the pipeline (make SCENE=... OUT=VARIANT_DIR/zonal) for a one-frame camera path holding the
 # exported path's frame FRAME (default 20; path frame FRAME - frame_start), then zonal-compare of
 # that image against the Cycles EXR (its alpha is ignored), and prints the block relMAE, pixel
@@ -11,7 +12,11 @@
 set -euo pipefail
 [ $# -ge 1 ] || { sed -n 2,10p "$0"; exit 2; }
 dir=$(cd "$1" && pwd); frame=${2:-20}
-scene=$dir/scene/scene.json; ref=$dir/cycles-2048.exr; out=$dir/zonal
+scene=$dir/scene/scene.json; ref=$dir/cycles-box-2048.exr; out=$dir/zonal
+if [ ! -f "$ref" ] && [ -f "$dir/cycles-2048.exr" ]; then
+    ref=$dir/cycles-2048.exr
+    echo "compare.sh: warning: no cycles-box-2048.exr; comparing with $ref, which may not be box-filtered" >&2
+fi
 for f in "$scene" "$ref"; do [ -f "$f" ] || { echo "compare.sh: $f is missing" >&2; exit 2; }; done
 mkdir -p "$out"
 python3 - "$scene" "$frame" "$out/frame.json" <<'PY'
