@@ -604,8 +604,10 @@ class Export:
         if w is None:
             return
         colour, strength = list(w.color), 1.0
-        if w.use_nodes and w.node_tree:
-            out = next((n for n in w.node_tree.nodes if n.bl_idname == "ShaderNodeOutputWorld" and n.is_active_output), None)
+        nt = getattr(w, "node_tree", None)
+        # As for materials: Blender 5 always uses nodes (use_nodes is deprecated there).
+        if nt is not None and (bpy.app.version >= (5, 0, 0) or w.use_nodes):
+            out = next((n for n in nt.nodes if n.bl_idname == "ShaderNodeOutputWorld" and n.is_active_output), None)
             sock = out.inputs["Surface"] if out else None
             if sock is None or not sock.is_linked:
                 return
