@@ -451,7 +451,7 @@ fn fire_exports_as_cycles_draws_it_blackbody_and_radiance() {
 
 /// What a fire material cannot give zonal is refused (exit 2, one line naming the domain and the
 /// fix, nothing written): blackbody with an empty Temperature Attribute and a constant Emission
-/// Strength (each makes the whole domain box glow in Cycles), a texture driving a density.
+/// Strength (each makes Cycles' volume bounds glow), a texture driving a density.
 /// Measured: about 10 s.
 #[test]
 fn fire_materials_zonal_cannot_express_are_refused_with_the_fix() {
@@ -462,7 +462,7 @@ fn fire_materials_zonal_cannot_express_are_refused_with_the_fix() {
     let blend = p.join("shot/shot.blend");
     for (kind, want, fix) in [
         ("no-temperature", "Blackbody Intensity 1.0 with Temperature Attribute empty makes the whole domain box glow at 1000.0 K", "set Temperature Attribute to 'temperature'"),
-        ("emission", "Emission Strength: a constant emission ([2.0, 2.0, 2.0]) fills the whole domain box", "link an Attribute node 'flame'"),
+        ("emission", "Emission Strength: a constant emission ([2.0, 2.0, 2.0]) glows over Cycles' volume bounds", "link an Attribute node 'flame'"),
         ("texture", "ShaderNodeVolumeAbsorption 'Volume Absorption': Density is driven by a ShaderNodeTexNoise node", "bake the field into the domain's grids or unlink it"),
     ] {
         let b = p.join(format!("{kind}.blend"));

@@ -256,7 +256,8 @@ class Volume:
         if attr is None:
             if any(abs(x) > 0 for x in factor):
                 fix = "link an Attribute node 'flame' (times a constant) to it, or set it to 0" if kind == "emission" else "link an Attribute node 'density' (times a constant) to it, or set it to 0"
-                raise ExportError(f"{what}: a constant {kind} ({[num(x) for x in factor]}) fills the whole domain box in Cycles; zonal's medium exists only where the grids are: {fix}")
+                verb = "glows over" if kind == "emission" else "fills"
+                raise ExportError(f"{what}: a constant {kind} ({[num(x) for x in factor]}) {verb} Cycles' volume bounds (whole 8^3-voxel blocks around the smoke, the empty voxels in them too); zonal's medium exists only in its voxels: {fix}")
             return
         old = table.get(attr, [0.0] * 3)
         table[attr] = [o + f for o, f in zip(old, factor)]
