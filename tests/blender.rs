@@ -461,7 +461,7 @@ fn fire_materials_zonal_cannot_express_are_refused_with_the_fix() {
     blender_ok(&exe, p, None, SHOT, &["--out", "shot", "--fire", "--width", "64", "--height", "36"]);
     let blend = p.join("shot/shot.blend");
     for (kind, want, fix) in [
-        ("no-temperature", "Blackbody Intensity 1.0 with Temperature Attribute empty makes the whole domain box glow at 1000.0 K", "set Temperature Attribute to 'temperature'"),
+        ("no-temperature", "Blackbody Intensity 1.0 with Temperature Attribute empty makes Cycles' volume bounds (whole 8^3-voxel blocks around the smoke) glow at 1000.0 K", "set Temperature Attribute to 'temperature'"),
         ("emission", "Emission Strength: a constant emission ([2.0, 2.0, 2.0]) glows over Cycles' volume bounds", "link an Attribute node 'flame'"),
         ("texture", "ShaderNodeVolumeAbsorption 'Volume Absorption': Density is driven by a ShaderNodeTexNoise node", "bake the field into the domain's grids or unlink it"),
     ] {

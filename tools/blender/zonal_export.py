@@ -331,10 +331,10 @@ class Volume:
             elif tattr and self.grids.grid(tattr):
                 temp = {"grid": self.grids.grid(tattr), "offset": 0.0, "scale": num(T), "above": 0.0}
             elif tattr == "temperature":
-                raise ExportError(f"{what}: Blackbody Intensity {b} with Temperature Attribute 'temperature', but the cache has no flame grid (Blender makes 'temperature' from flame): the domain makes no fire, so Cycles' blackbody fills the box at {T} K; set Blackbody Intensity to 0, or give the flow Fire and bake again")
+                raise ExportError(f"{what}: Blackbody Intensity {b} with Temperature Attribute 'temperature', but the cache has no flame grid (Blender makes 'temperature' from flame): the domain makes no fire, so Cycles' blackbody fills its volume bounds at {T} K; set Blackbody Intensity to 0, or give the flow Fire and bake again")
             else:
                 shown = f"'{tattr}' (not a grid zonal can map)" if tattr else "empty"
-                raise ExportError(f"{what}: Blackbody Intensity {b} with Temperature Attribute {shown} makes the whole domain box glow at {T} K in Cycles; zonal emits only from the grids: set Temperature Attribute to 'temperature' (or 'flame'), or Blackbody Intensity to 0")
+                raise ExportError(f"{what}: Blackbody Intensity {b} with Temperature Attribute {shown} makes Cycles' volume bounds (whole 8^3-voxel blocks around the smoke) glow at {T} K; zonal emits only from the grids: set Temperature Attribute to 'temperature' (or 'flame'), or Blackbody Intensity to 0")
             self.blackbody = {"temperature": temp, "intensity": num(b), "tint": [num(x) for x in tint]}
 
     def medium_fields(self, what):
