@@ -143,17 +143,27 @@ pub fn colour(t: f64) -> [f64; 3] {
     colour_unclamped(t).map(|c| c.max(0.0))
 }
 
-/// Cycles' volume blackbody radiance per unit length (W m^-3 sr^-1) at `t` kelvin in R, G, B,
-/// for Blackbody Intensity `intensity` and tint `tint`; 0 at `t` <= 0 with intensity 1.
-pub fn radiance(t: f64, intensity: f64, tint: [f64; 3]) -> [f64; 3] {
+/// Cycles' radiance scale `sigma 1e-6 / pi * mix(1, T^4, intensity)` at `t` kelvin (`t` < 0 as 0).
+fn law(t: f64, intensity: f64) -> f64 {
     let t = t.max(0.0);
     let t4 = (t * t) * (t * t);
-    let scale = STEFAN_BOLTZMANN * 1e-6 / std::f64::consts::PI * ((1.0 - intensity) + intensity * t4);
+    STEFAN_BOLTZMANN * 1e-6 / std::f64::consts::PI * ((1.0 - intensity) + intensity * t4)
+}
+
+/// Radiance `law(t) * colour * tint` per band, 0 where the law is 0.
+fn scaled(t: f64, intensity: f64, tint: [f64; 3], colour: impl FnOnce(f64) -> [f64; 3]) -> [f64; 3] {
+    let scale = law(t, intensity);
     if scale <= 0.0 {
         return [0.0; 3];
     }
-    let c = colour(t);
+    let c = colour(t.max(0.0));
     [0, 1, 2].map(|k| scale * c[k] * tint[k])
+}
+
+/// Cycles' volume blackbody radiance per unit length (W m^-3 sr^-1) at `t` kelvin in R, G, B,
+/// for Blackbody Intensity `intensity` and tint `tint`; 0 at `t` <= 0 with intensity 1.
+pub fn radiance(t: f64, intensity: f64, tint: [f64; 3]) -> [f64; 3] {
+    scaled(t, intensity, tint, colour)
 }
 
 /// A table of [`colour`] over 800-12,000 K at 1 K, read by linear interpolation (a voxel
@@ -185,14 +195,7 @@ impl ColourTable {
 
     /// [`radiance`] with the tabulated colour.
     pub fn radiance(&self, t: f64, intensity: f64, tint: [f64; 3]) -> [f64; 3] {
-        let t = t.max(0.0);
-        let t4 = (t * t) * (t * t);
-        let scale = STEFAN_BOLTZMANN * 1e-6 / std::f64::consts::PI * ((1.0 - intensity) + intensity * t4);
-        if scale <= 0.0 {
-            return [0.0; 3];
-        }
-        let c = self.colour(t);
-        [0, 1, 2].map(|k| scale * c[k] * tint[k])
+        scaled(t, intensity, tint, |t| self.colour(t))
     }
 }
 

@@ -635,6 +635,52 @@ impl FromIterator<u32> for SmallPieces {
     }
 }
 
+/// The placed world grid of one VDB medium over the index-space cells `lo..=hi` (inclusive) in
+/// units of `1 / per` voxel: cell `q` spans `q / per - 1/2 .. (q + 1) / per - 1/2` in index space
+/// (`per` 1: the voxels; 2: half voxels). Refuses more than [`MAX_FINE_CELLS`] cells.
+struct PlacedCells<'a> {
+    grid: ZoneGrid,
+    lo: [i64; 3],
+    dl: [i64; 3],
+    at: &'a AxisPlacement,
+}
+
+impl<'a> PlacedCells<'a> {
+    fn new(vs: &VdbSource, at: &'a AxisPlacement, lo: [i64; 3], hi: [i64; 3], per: i64, path: &std::path::Path) -> Result<Self, MediaError> {
+        let dl: [i64; 3] = std::array::from_fn(|a| hi[a] - lo[a] + 1);
+        if dl.iter().map(|&d| d as f64).product::<f64>() > MAX_FINE_CELLS as f64 {
+            let what = if per == 1 { "voxels" } else { "half-voxel cells (interpolation trilinear; \"box\" holds 8 times fewer)" };
+            return Err(MediaError::Grid {
+                file: path.to_path_buf(),
+                grid: vs.ktg.name.clone(),
+                message: format!("the kept {what} span {dl:?}, more than the {MAX_FINE_CELLS} cells a fine medium holds: raise vacuum_below or crop the cache"),
+            });
+        }
+        let map = vs.ktg.map;
+        let (scale, trans) = (DVec3::from(map.scale), DVec3::from(map.translation));
+        let local = |q: [i64; 3]| DVec3::new(q[0] as f64, q[1] as f64, q[2] as f64) / per as f64 - 0.5;
+        let (wlo, _) = at.map_box(local(lo) * scale + trans, local(hi.map(|x| x + 1)) * scale + trans);
+        let mut dims = [0u32; 3];
+        let mut cell = [0.0; 3];
+        for a in 0..3 {
+            dims[at.perm[a]] = dl[a] as u32;
+            cell[at.perm[a]] = map.scale[a] * at.scale / per as f64;
+        }
+        Ok(PlacedCells { grid: ZoneGrid { origin: wlo.to_array(), cell, dims }, lo, dl, at })
+    }
+
+    /// The world grid's linear index of cell `q`: axis a goes to world axis perm[a], reversed
+    /// where negated.
+    fn linear(&self, q: [i64; 3]) -> usize {
+        let mut w = [0u32; 3];
+        for a in 0..3 {
+            let l = q[a] - self.lo[a];
+            w[self.at.perm[a]] = if self.at.sign[a] > 0.0 { l } else { self.dl[a] - 1 - l } as u32;
+        }
+        self.grid.linear(w[0], w[1], w[2]) as usize
+    }
+}
+
 /// The voxel grid of one VDB medium: the dense world grid over the kept voxels' bounding box, at
 /// the VDB's voxel size after placement. `None` when every voxel is vacuum.
 fn voxel_piece(vs: &VdbSource, at: &AxisPlacement, nb: usize, vacuum_kt: f64, path: &std::path::Path) -> Result<Option<Piece>, MediaError> {
@@ -652,38 +698,9 @@ fn voxel_piece(vs: &VdbSource, at: &AxisPlacement, nb: usize, vacuum_kt: f64, pa
     if ilo[0] > ihi[0] {
         return Ok(None);
     }
-    let dl: [i64; 3] = std::array::from_fn(|a| ihi[a] - ilo[a] + 1);
-    let cells = dl.iter().map(|&d| d as f64).product::<f64>();
-    if cells > MAX_FINE_CELLS as f64 {
-        return Err(MediaError::Grid {
-            file: path.to_path_buf(),
-            grid: vs.ktg.name.clone(),
-            message: format!("the kept voxels span {dl:?} voxels, more than the {MAX_FINE_CELLS} cells a fine medium holds: raise vacuum_below or crop the cache"),
-        });
-    }
-    let map = vs.ktg.map;
-    let (scale, trans) = (DVec3::from(map.scale), DVec3::from(map.translation));
-    let lo_local = DVec3::new(ilo[0] as f64, ilo[1] as f64, ilo[2] as f64) - 0.5;
-    let hi_local = DVec3::new(ihi[0] as f64, ihi[1] as f64, ihi[2] as f64) + 0.5;
-    let (wlo, _) = at.map_box(lo_local * scale + trans, hi_local * scale + trans);
-    let mut dims = [0u32; 3];
-    let mut cell = [0.0; 3];
-    for a in 0..3 {
-        dims[at.perm[a]] = dl[a] as u32;
-        cell[at.perm[a]] = map.scale[a] * at.scale;
-    }
-    let grid = ZoneGrid { origin: wlo.to_array(), cell, dims };
-    let mut index = vec![VAC; grid.cell_count()];
+    let cells = PlacedCells::new(vs, at, ilo, ihi, 1, path)?;
+    let mut index = vec![VAC; cells.grid.cell_count()];
     let mut rows: Vec<f64> = vec![];
-    // World cell of local voxel ijk: axis a goes to world axis perm[a], reversed where negated.
-    let world_cell = |ijk: [i64; 3]| -> u32 {
-        let mut w = [0u32; 3];
-        for a in 0..3 {
-            let l = ijk[a] - ilo[a];
-            w[at.perm[a]] = if at.sign[a] > 0.0 { l } else { dl[a] - 1 - l } as u32;
-        }
-        grid.linear(w[0], w[1], w[2])
-    };
     let mut row = vec![0.0; 3 * nb];
     let mut counts = crate::MediumStats::default();
     vs.visit(|ijk, size, raw| {
@@ -703,7 +720,7 @@ fn voxel_piece(vs: &VdbSource, at: &AxisPlacement, nb: usize, vacuum_kt: f64, pa
         for dk in 0..s {
             for dj in 0..s {
                 for di in 0..s {
-                    index[world_cell([i0[0] + di, i0[1] + dj, i0[2] + dk]) as usize] = r;
+                    index[cells.linear([i0[0] + di, i0[1] + dj, i0[2] + dk])] = r;
                 }
             }
         }
@@ -712,13 +729,14 @@ fn voxel_piece(vs: &VdbSource, at: &AxisPlacement, nb: usize, vacuum_kt: f64, pa
     if rows.is_empty() {
         return Ok(None);
     }
+    let grid = cells.grid;
     Ok(Some(Piece { lo: grid.min(), hi: grid.max(), shape: Shape::Grid { grid, index }, rows }))
 }
 
 /// [`voxel_piece`] for `interpolation: trilinear`: the grid of half-voxel cells
 /// ([`VdbSource::visit_trilinear`]) over their bounding box.
 fn half_voxel_piece(vs: &VdbSource, at: &AxisPlacement, nb: usize, vacuum_kt: f64, path: &std::path::Path) -> Result<Option<Piece>, MediaError> {
-    let mut cells: Vec<([i64; 3], u32)> = vec![];
+    let mut kept: Vec<([i64; 3], u32)> = vec![];
     let mut rows: Vec<f64> = vec![];
     let mut counts = crate::MediumStats::default();
     vs.visit_trilinear(
@@ -726,53 +744,30 @@ fn half_voxel_piece(vs: &VdbSource, at: &AxisPlacement, nb: usize, vacuum_kt: f6
             if row[..nb].iter().all(|&x| x <= 0.0 || x < vacuum_kt) {
                 return Ok(());
             }
-            let mut r = row.to_vec();
-            normalise(&mut r, nb);
-            cells.push((q, (rows.len() / (3 * nb)) as u32));
-            rows.extend_from_slice(&r);
+            kept.push((q, (rows.len() / (3 * nb)) as u32));
+            let start = rows.len();
+            rows.extend_from_slice(row);
+            normalise(&mut rows[start..], nb);
             Ok(())
         },
         &mut counts,
     )?;
-    if cells.is_empty() {
+    if kept.is_empty() {
         return Ok(None);
     }
     let (mut qlo, mut qhi) = ([i64::MAX; 3], [i64::MIN; 3]);
-    for (q, _) in &cells {
+    for (q, _) in &kept {
         for a in 0..3 {
             qlo[a] = qlo[a].min(q[a]);
             qhi[a] = qhi[a].max(q[a]);
         }
     }
-    let dl: [i64; 3] = std::array::from_fn(|a| qhi[a] - qlo[a] + 1);
-    if dl.iter().map(|&d| d as f64).product::<f64>() > MAX_FINE_CELLS as f64 {
-        return Err(MediaError::Grid {
-            file: path.to_path_buf(),
-            grid: vs.ktg.name.clone(),
-            message: format!("the kept half-voxel cells span {dl:?}, more than the {MAX_FINE_CELLS} cells a fine medium holds: use interpolation \"box\", raise vacuum_below or crop the cache"),
-        });
+    let cells = PlacedCells::new(vs, at, qlo, qhi, 2, path)?;
+    let mut index = vec![VAC; cells.grid.cell_count()];
+    for (q, r) in kept {
+        index[cells.linear(q)] = r;
     }
-    let map = vs.ktg.map;
-    let (scale, trans) = (DVec3::from(map.scale), DVec3::from(map.translation));
-    let lo_local = DVec3::new(qlo[0] as f64, qlo[1] as f64, qlo[2] as f64) * 0.5 - 0.5;
-    let hi_local = DVec3::new(qhi[0] as f64, qhi[1] as f64, qhi[2] as f64) * 0.5;
-    let (wlo, _) = at.map_box(lo_local * scale + trans, hi_local * scale + trans);
-    let mut dims = [0u32; 3];
-    let mut cell = [0.0; 3];
-    for a in 0..3 {
-        dims[at.perm[a]] = dl[a] as u32;
-        cell[at.perm[a]] = 0.5 * map.scale[a] * at.scale;
-    }
-    let grid = ZoneGrid { origin: wlo.to_array(), cell, dims };
-    let mut index = vec![VAC; grid.cell_count()];
-    for (q, r) in cells {
-        let mut w = [0u32; 3];
-        for a in 0..3 {
-            let l = q[a] - qlo[a];
-            w[at.perm[a]] = if at.sign[a] > 0.0 { l } else { dl[a] - 1 - l } as u32;
-        }
-        index[grid.linear(w[0], w[1], w[2]) as usize] = r;
-    }
+    let grid = cells.grid;
     Ok(Some(Piece { lo: grid.min(), hi: grid.max(), shape: Shape::Grid { grid, index }, rows }))
 }
 

@@ -434,6 +434,8 @@ struct VdbSource<'s> {
     vacuum_below: f64,
     /// `box` or `trilinear`.
     interpolation: zonal_scene::Interpolation,
+    /// Point lookup into `ktg`, made when first needed.
+    kt_lookup: std::cell::OnceCell<Sampler>,
 }
 
 /// A medium's `blackbody`: its temperature grid and Cycles' settings.
@@ -448,11 +450,7 @@ struct BlackbodyField {
 
 impl BlackbodyField {
     fn radiance(&self, ijk: [i32; 3]) -> [f64; 3] {
-        let t = self.spec.kelvin(self.temperature.get(ijk) as f64);
-        if t <= 0.0 && self.intensity >= 1.0 {
-            return [0.0; 3];
-        }
-        self.table.radiance(t, self.intensity, self.tint)
+        self.table.radiance(self.spec.kelvin(self.temperature.get(ijk) as f64), self.intensity, self.tint)
     }
 }
 
@@ -480,19 +478,16 @@ impl<'s> VdbSource<'s> {
         };
         let kscale: Vec<f64> = v.kt.scale.resolve(nb);
         let expand = !(alb.is_constant() && emi.is_constant() && rad.is_constant() && bb.is_none());
-        let mut vs =
-            VdbSource { path: f.path().to_path_buf(), albedo_spec: &v.albedo, ktg, alb, emi, rad, bb, kscale, expand, vacuum_below: v.vacuum_below, interpolation: v.interpolation };
-        vs.count_left_out_emission(ms);
-        Ok(vs)
+        Ok(VdbSource { path: f.path().to_path_buf(), albedo_spec: &v.albedo, ktg, alb, emi, rad, bb, kscale, expand, vacuum_below: v.vacuum_below, interpolation: v.interpolation, kt_lookup: Default::default() })
     }
 
     /// Counts the emitting voxels of the radiance and blackbody grids that no kept Kt voxel
     /// carries (outside the Kt grid's active voxels, or at raw 0 with `vacuum_below` 0).
-    fn count_left_out_emission(&mut self, ms: &mut MediumStats) {
+    fn count_left_out_emission(&self, ms: &mut MediumStats) {
         if self.rad.is_constant() && self.bb.is_none() {
             return;
         }
-        let kt = self.ktg.sampler();
+        let kt = self.kt_sampler();
         let mut seen = std::collections::HashSet::new();
         let mut visit = |it: &vdb::Item, emits: &dyn Fn([i32; 3]) -> bool| {
             for dk in 0..it.size {
@@ -522,6 +517,11 @@ impl<'s> VdbSource<'s> {
         }
     }
 
+    /// Point lookup into the Kt grid.
+    fn kt_sampler(&self) -> &Sampler {
+        self.kt_lookup.get_or_init(|| self.ktg.sampler())
+    }
+
     /// The raw Kt value a voxel of raw value `raw` is kept at, or `None` when it is vacuum:
     /// below `vacuum_below`, 0, or every scale 0, unless it `emits`, when a value below
     /// `vacuum_below` is raised to it (a raw 0 with `vacuum_below` 0 stays vacuum).
@@ -549,23 +549,28 @@ impl<'s> VdbSource<'s> {
         (0..nb).any(|b| self.rad.get(b, ijk) > 0.0) || self.bb.as_ref().is_some_and(|bb| bb.radiance(ijk).iter().any(|&x| x > 0.0))
     }
 
-    /// Emission E per band of voxel `ijk` kept at raw Kt value `raw`: the `emission` grid plus
-    /// `pi L / Ka` of its radiance and blackbody `L`; refuses `L > 0` where Ka is 0.
+    /// Emission E in band `b` of `emission` E grid value `e` plus radiance `l` (of `radiance` and
+    /// `blackbody`) as `pi l / ka`; refuses `l > 0` where `ka` is 0, naming the voxel `near`.
+    fn emission_of(&self, b: usize, e: f64, l: f64, ka: f64, near: [i32; 3]) -> Result<f64, MediaError> {
+        if l > 0.0 && ka <= 0.0 {
+            return Err(MediaError::Grid {
+                file: self.path.clone(),
+                grid: self.bb.as_ref().map_or_else(|| "radiance".to_string(), |bb| bb.grid.clone()),
+                message: format!(
+                    "at voxel {near:?} the medium emits (radiance {l:.4e} in band {b}) but absorbs nothing (albedo 1 or Kt 0): zonal's zones emit in proportion to what they absorb (E = pi radiance / Ka); give the medium some absorption (an albedo below 1)"
+                ),
+            });
+        }
+        Ok(e + zonal_scene::emission_of_radiance(l, ka))
+    }
+
+    /// Emission E per band of voxel `ijk` kept at raw Kt value `raw` ([`Self::emission_of`]).
     fn emission_into(&self, ijk: [i32; 3], raw: f64, out: &mut [f64]) -> Result<(), MediaError> {
         let bb = self.bb.as_ref().map(|bb| bb.radiance(ijk));
         for (b, o) in out.iter_mut().enumerate() {
             let l = self.rad.get(b, ijk) + bb.map_or(0.0, |r| r[b]);
             let ka = (1.0 - self.alb.get(b, ijk)).max(0.0) * self.kscale[b] * raw;
-            if l > 0.0 && ka <= 0.0 {
-                return Err(MediaError::Grid {
-                    file: self.path.clone(),
-                    grid: self.bb.as_ref().map_or_else(|| "radiance".to_string(), |bb| bb.grid.clone()),
-                    message: format!(
-                        "voxel {ijk:?} emits (radiance {l:.4e} in band {b}) but absorbs nothing there (albedo 1 or Kt 0): zonal's zones emit in proportion to what they absorb (E = pi radiance / Ka); give the medium some absorption (an albedo below 1)"
-                    ),
-                });
-            }
-            *o = self.emi.get(b, ijk) + zonal_scene::emission_of_radiance(l, ka);
+            *o = self.emission_of(b, self.emi.get(b, ijk), l, ka, ijk)?;
         }
         Ok(())
     }
@@ -581,7 +586,7 @@ impl<'s> VdbSource<'s> {
     /// and left out as by `box` (for the report).
     fn visit_trilinear(&self, mut f: impl FnMut([i64; 3], &[f64]) -> Result<(), MediaError>, ms: &mut MediumStats) -> Result<(u64, u64), MediaError> {
         let nb = self.kscale.len();
-        let kt = self.ktg.sampler();
+        let kt = self.kt_sampler();
         // Voxels whose half-voxel cells the interpolated field can reach: the active voxels of
         // every grid that makes light or matter, and their 26 neighbours.
         let mut near: std::collections::HashSet<[i32; 3]> = std::collections::HashSet::new();
@@ -630,7 +635,7 @@ impl<'s> VdbSource<'s> {
                 BandValue::Grids(g) => g[b].1 * lerp(&|ijk| g[b].0.get(ijk) as f64, p),
             }
         };
-        let mut row = vec![0.0; 3 * nb];
+        let (mut row, mut l) = (vec![0.0; 3 * nb], vec![0.0; nb]);
         for c in near {
             for k in 0..8 {
                 let q = [2 * c[0] as i64 + (k & 1), 2 * c[1] as i64 + ((k >> 1) & 1), 2 * c[2] as i64 + ((k >> 2) & 1)];
@@ -641,7 +646,9 @@ impl<'s> VdbSource<'s> {
                     let t = lerp(&|ijk| bb.spec.kelvin(bb.temperature.get(ijk) as f64), p);
                     bb.table.radiance(t, bb.intensity, bb.tint)
                 });
-                let l: Vec<f64> = (0..nb).map(|b| band(&self.rad, b, p) + l_bb.map_or(0.0, |r| r[b])).collect();
+                for (b, x) in l.iter_mut().enumerate() {
+                    *x = band(&self.rad, b, p) + l_bb.map_or(0.0, |r| r[b]);
+                }
                 let emits = l.iter().any(|&x| x > 0.0);
                 let Some(kept) = self.kept_raw(raw, emits) else { continue };
                 if kept != raw {
@@ -655,17 +662,7 @@ impl<'s> VdbSource<'s> {
                     }
                     row[nb + b] = om.min(1.0);
                     let ka = (1.0 - row[nb + b]).max(0.0) * row[b];
-                    if l[b] > 0.0 && ka <= 0.0 {
-                        return Err(MediaError::Grid {
-                            file: self.path.clone(),
-                            grid: self.bb.as_ref().map_or_else(|| "radiance".to_string(), |bb| bb.grid.clone()),
-                            message: format!(
-                                "near voxel {c:?} the medium emits (radiance {:.4e} in band {b}) but absorbs nothing (albedo 1 or Kt 0): zonal's zones emit in proportion to what they absorb (E = pi radiance / Ka); give the medium some absorption (an albedo below 1)",
-                                l[b]
-                            ),
-                        });
-                    }
-                    row[2 * nb + b] = band(&self.emi, b, p) + zonal_scene::emission_of_radiance(l[b], ka);
+                    row[2 * nb + b] = self.emission_of(b, band(&self.emi, b, p), l[b], ka, c)?;
                 }
                 f(q, &row)?;
             }
@@ -737,6 +734,7 @@ fn vdb_medium(path: &std::path::Path, at: &AxisPlacement, v: &VdbMedium, src: &m
     let nb = src.nb;
     let mut f = VdbFile::open(path)?;
     let vs = VdbSource::open(&mut f, v, nb, ms)?;
+    vs.count_left_out_emission(ms);
     let map = vs.ktg.map;
     if map.scale.iter().all(|&x| x == map.scale[0]) {
         ms.voxel = Some(map.scale[0] * at.scale);

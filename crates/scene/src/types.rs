@@ -452,7 +452,7 @@ pub struct VdbMedium {
     /// How the grids are read between voxel centres: `box` (each voxel a constant box, the
     /// default) or `trilinear` (as Cycles samples a fluid domain: every grid interpolated between
     /// voxel centres, blackbody emission from the interpolated temperature), drawn as boxes of half
-    /// a voxel, on which the interpolated Kt, albedo and emission are exact means.
+    /// a voxel, on which the interpolated Kt, albedo and radiance are exact means.
     #[serde(default, skip_serializing_if = "Interpolation::is_box")]
     pub interpolation: Interpolation,
 }
