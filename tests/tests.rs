@@ -17,6 +17,7 @@ mod formfactors;
 mod hierarchy;
 mod fuzz;
 mod pipeline;
+mod refine;
 mod reliability;
 mod solve;
 mod study;

@@ -75,6 +75,36 @@ pub struct VoxelizeReport {
     pub surfaces: Vec<SurfaceReport>,
     /// Per medium.
     pub media: Vec<MediumReport>,
+    /// What the light-driven patch refinement did (`discretisation.patch_refinement`).
+    pub patch_refinement: PatchRefinementReport,
+}
+
+/// The light-driven patch refinement of a [`VoxelizeReport`].
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct PatchRefinementReport {
+    /// Patches before refinement.
+    pub patches_before: u64,
+    /// Emitting patches whose direct light it estimated.
+    pub emitting_patches: u64,
+    /// Patches it added (each split turns one patch into four).
+    pub patches_added: u64,
+    /// Patches split.
+    pub splits: u64,
+    /// Most times one patch of the mesh was split.
+    pub deepest_level: u32,
+    /// Points at which the direct light was estimated.
+    pub points: u64,
+    /// The largest measure left unsplit (`A (max - min)` of the reflected direct light times the
+    /// change of the patch's view), as a fraction of the scene's reflected direct light (compare
+    /// with the tolerance).
+    pub largest_left: f64,
+    /// Why it stopped: `tolerance` (every patch within it), `levels` (patches still above it are
+    /// at the deepest level), `max_growth` (the patch budget was spent, largest first), `off`
+    /// (tolerance 0), `no emitting patches`, `no reflecting patches`, or `work` (too many points
+    /// times emitting patches; left out, see the report's `left_out`).
+    pub stopped_by: String,
+    /// Seconds spent.
+    pub seconds: f64,
 }
 
 /// The zone grid of a [`VoxelizeReport`].

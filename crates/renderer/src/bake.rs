@@ -413,6 +413,48 @@ impl Baker<'_> {
     }
 }
 
+/// The bake's direct-light estimate at surface points, for use outside the bake (the light-driven
+/// patch refinement of [`crate::refine`]): the same closed form and shadow-ray ratio as a node.
+pub struct DirectProbe<'a> {
+    lights: Lights,
+    tracer: &'a Tracer,
+    medium: &'a FineMedium,
+    eps: f64,
+    scale: f64,
+}
+
+/// Per-thread scratch of a [`DirectProbe`].
+pub struct ProbeScratch {
+    nl: NodeLights,
+    s: NodeScratch,
+}
+
+impl<'a> DirectProbe<'a> {
+    /// The emitting patches of `e`, seen through `tracer` (built over `e`'s patches) and `medium`.
+    pub fn new(e: &Elements, tracer: &'a Tracer, medium: &'a FineMedium) -> DirectProbe<'a> {
+        let size = e.bounds().map_or(1.0, |(lo, hi)| (hi - lo).length()).max(f64::MIN_POSITIVE);
+        DirectProbe { lights: Lights::new(e), tracer, medium, eps: 1e-7 * size, scale: 1e-9 * size }
+    }
+
+    /// Number of emitting patches.
+    pub fn light_count(&self) -> usize {
+        self.lights.len()
+    }
+
+    /// A scratch for one thread and `nb` bands.
+    pub fn scratch(nb: usize) -> ProbeScratch {
+        ProbeScratch { nl: NodeLights::new(), s: NodeScratch::new(nb) }
+    }
+
+    /// The direct flux density `E_d` per band into `out` at `x` on patch `skip` (of the elements
+    /// the tracer was built over) with normal `n`, from `samples` shadow rays (deterministic for
+    /// a point).
+    pub fn surface(&self, x: DVec3, n: DVec3, skip: u32, samples: u32, sc: &mut ProbeScratch, out: &mut [f64]) {
+        let baker = Baker { lights: &self.lights, tracer: self.tracer, medium: self.medium, eps: self.eps, scale: self.scale, seed: 0x7265_6669 };
+        baker.node(x, Some(n), skip, samples, &mut sc.nl, &mut sc.s, out);
+    }
+}
+
 struct NodeScratch {
     u: Vec<f64>,
     num: Vec<f64>,

@@ -29,6 +29,7 @@ pub mod camera;
 pub mod field;
 pub mod hybrid;
 pub mod integrate;
+pub mod refine;
 pub mod render;
 pub mod stage;
 pub mod synthetic;

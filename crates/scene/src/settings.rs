@@ -30,6 +30,55 @@ pub struct Discretisation {
     /// Bake settings (zonal-bake; the `baked` render mode reads the bake).
     #[serde(default)]
     pub bake: BakeSettings,
+    /// Light-driven patch refinement (zonal-voxelize, `docs/model.md` section 11).
+    #[serde(default)]
+    pub patch_refinement: PatchRefinement,
+}
+
+/// How zonal-voxelize splits patches across which the direct light from emitting patches changes
+/// much (under a light panel's edge, penumbrae, a light close to a wall): a patch is one radiosity,
+/// so light that varies across it is carried to the rest of the scene as if it were spread evenly.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PatchRefinement {
+    /// A patch is split in four while `A (max - min)` of its reflected direct light over nine
+    /// points, times how much its view of the scene changes across it (0 to 1), exceeds this
+    /// fraction of all the reflected direct light in the scene (0: off).
+    #[serde(default = "default_patch_refinement_tolerance")]
+    pub tolerance: f64,
+    /// Most times a patch is split (its edge halves each time).
+    #[serde(default = "default_patch_refinement_levels")]
+    pub levels: u32,
+    /// Shadow rays per point (they estimate only the visible part of the closed-form light).
+    #[serde(default = "default_patch_refinement_samples")]
+    pub samples: u32,
+    /// Most patches refinement may add, as a multiple of the patches before it.
+    #[serde(default = "default_patch_refinement_growth")]
+    pub max_growth: f64,
+}
+
+fn default_patch_refinement_tolerance() -> f64 {
+    1e-4
+}
+fn default_patch_refinement_levels() -> u32 {
+    4
+}
+fn default_patch_refinement_samples() -> u32 {
+    16
+}
+fn default_patch_refinement_growth() -> f64 {
+    1.0
+}
+
+impl Default for PatchRefinement {
+    fn default() -> Self {
+        PatchRefinement {
+            tolerance: default_patch_refinement_tolerance(),
+            levels: default_patch_refinement_levels(),
+            samples: default_patch_refinement_samples(),
+            max_growth: default_patch_refinement_growth(),
+        }
+    }
 }
 
 /// How finely and with how many shadow rays zonal-bake computes the direct light from emitting
@@ -181,6 +230,7 @@ impl Default for Discretisation {
             solve: Default::default(),
             render: Default::default(),
             bake: Default::default(),
+            patch_refinement: Default::default(),
         }
     }
 }

@@ -281,6 +281,19 @@ pub(crate) fn validate(file: &Path, s: &Scene) -> Result<(), SceneError> {
     if !(k.refine_tolerance.is_finite() && k.refine_tolerance > 0.0) {
         return Err(cx.err("discretisation.bake.refine_tolerance", "must be positive (a fraction, e.g. 0.05)"));
     }
+    let r = &d.patch_refinement;
+    if !(r.tolerance.is_finite() && r.tolerance >= 0.0) {
+        return Err(cx.err("discretisation.patch_refinement.tolerance", format!("must be at least 0 (0 turns refinement off), got {}", r.tolerance)));
+    }
+    if r.levels > 10 {
+        return Err(cx.err("discretisation.patch_refinement.levels", format!("must be at most 10 (each level halves a patch's edge), got {}", r.levels)));
+    }
+    if r.samples == 0 || r.samples > 4096 {
+        return Err(cx.err("discretisation.patch_refinement.samples", format!("must be in 1..=4096, got {}", r.samples)));
+    }
+    if !(r.max_growth.is_finite() && r.max_growth >= 0.0) {
+        return Err(cx.err("discretisation.patch_refinement.max_growth", format!("must be at least 0, got {}", r.max_growth)));
+    }
     if d.render.light_samples == 0 || d.render.light_samples > 1024 {
         return Err(cx.err("discretisation.render.light_samples", "must be in 1..=1024"));
     }

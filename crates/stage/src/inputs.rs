@@ -47,6 +47,7 @@ pub fn elements_inputs(scene: &LoadedScene, known: &[FileStamp]) -> anyhow::Resu
         zonal_scene::ZoneSize::Cube(z) => h.f64s(&[d.patch_size, z, d.vacuum_kt]),
         zonal_scene::ZoneSize::Axes([x, y, z]) => h.str("zone_size per axis").f64s(&[d.patch_size, x, y, z, d.vacuum_kt]),
     };
+    h.str("patch_refinement").json(&d.patch_refinement);
     let mut files = vec![];
     for (at, path) in referenced_files(scene) {
         let cannot = || format!("{}: at {at}: cannot read {}", scene.path.display(), path.display());

@@ -49,6 +49,7 @@ pub fn build(scene: &LoadedScene) -> anyhow::Result<(Elements, Report)> {
     let budget = zonal_cli::memory_budget()?;
     let ms = zonal_mesh::build(scene, &mut e, &budget)?;
     let zs = zonal_media::build(scene, &mut e, &budget)?;
+    let refinement = zonal_renderer::refine::refine_patches(&mut e, &scene.scene.discretisation.patch_refinement);
     e.check_shapes().map_err(|d| anyhow::anyhow!("internal error: inconsistent elements: {d}"))?;
     let mut r = Report::new(TOOL);
     let patch_area: f64 = e.patch_area.iter().sum();
@@ -73,7 +74,12 @@ pub fn build(scene: &LoadedScene) -> anyhow::Result<(Elements, Report)> {
             .map(|((i, z), l)| if *i > 0.0 { (z + l - i).abs() / i } else { 0.0 })
             .collect(),
         grid: zs.grid.map(|g| GridReport { origin: g.origin, cell: g.cell, dims: g.dims, cells: g.cell_count() as u64 }),
-        surfaces: ms.surfaces.iter().map(|s| SurfaceReport { name: s.name.clone(), patches: s.patches, area: s.area, dropped_triangles: s.dropped_triangles }).collect(),
+        surfaces: ms
+            .surfaces
+            .iter()
+            .enumerate()
+            .map(|(si, s)| SurfaceReport { name: s.name.clone(), patches: e.patch_surface.iter().filter(|&&x| x as usize == si).count() as u64, area: s.area, dropped_triangles: s.dropped_triangles })
+            .collect(),
         media: zs
             .media
             .iter()
@@ -91,7 +97,19 @@ pub fn build(scene: &LoadedScene) -> anyhow::Result<(Elements, Report)> {
                 emitting_voxels_left_out: m.emitting_voxels_left_out,
             })
             .collect(),
+        patch_refinement: refinement.clone(),
     });
+    if refinement.stopped_by == "work" {
+        r.left_out(
+            "patch_refinement",
+            format!(
+                "{} patches times {} emitting patches is more than the {:e} point-light pairs the refinement takes on: no patch was split where the direct light changes across it (make the emitters' patch_size larger)",
+                refinement.patches_before,
+                refinement.emitting_patches,
+                zonal_renderer::refine::WORK_LIMIT
+            ),
+        );
+    }
     zonal_cli::say_ineffective(&mut r, &scene.path, zonal_scene::ineffective::for_voxelize(&scene.scene));
     for m in zs.media.iter().filter(|m| m.emitting_voxels_left_out > 0) {
         log::warn!("{}: {} emitting voxels of medium {} lie where its Kt grid has no active voxel: their light is left out", scene.path.display(), m.emitting_voxels_left_out, m.name);
