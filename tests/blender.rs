@@ -294,7 +294,9 @@ fn conversions(export: &Path) {
     // Blender's plane at z = -3 (x, y in [-0.5, 0.5]) is zonal's y = -3.
     let obj = std::fs::read_to_string(export.join(glow["file"].as_str().unwrap())).unwrap();
     let verts: Vec<Vec<f64>> = obj.lines().filter(|l| l.starts_with("v ")).map(|l| l[2..].split(' ').map(|x| x.parse().unwrap()).collect()).collect();
-    assert_eq!((verts.len(), obj.lines().filter(|l| l.starts_with("f ")).count()), (4, 2));
+    // A plane is a parallelogram: one quad face, meshed as quad patches (not two triangles).
+    let faces: Vec<&str> = obj.lines().filter(|l| l.starts_with("f ")).collect();
+    assert_eq!((verts.len(), faces.len(), faces[0].split(' ').count()), (4, 1, 5), "{obj}");
     assert!(verts.iter().all(|v| (v[1] + 3.0).abs() < 1e-6 && v[0].abs() <= 0.5 + 1e-6 && v[2].abs() <= 0.5 + 1e-6), "{obj}");
 }
 

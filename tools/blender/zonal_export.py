@@ -437,8 +437,21 @@ class Export:
             m = ev.matrix_world
             verts = [to_y_up(m @ v.co) for v in me.vertices]
             by_slot = {}
+            # A four-cornered face that is a parallelogram (a plane, a cube, a wall) is written as a
+            # quad: zonal meshes it as a grid of quad patches (a 2 x 2 m plane at 0.1 m: 400 a side,
+            # not 1,682). Every other face as Blender's own loop triangles.
+            from mathutils import Vector
+            quads = set()
+            for poly in me.polygons:
+                if poly.loop_total == 4:
+                    a, b, c, d = (Vector(verts[v]) for v in poly.vertices)
+                    longest = max((b - a).length, (c - b).length, (d - c).length, (a - d).length)
+                    if longest > 0 and (a + c - b - d).length <= 1e-6 * longest and ((b - a).cross(d - a)).length > 1e-12 * longest * longest:
+                        quads.add(poly.index)
+                        by_slot.setdefault(poly.material_index, []).append(tuple(poly.vertices))
             for t in me.loop_triangles:
-                by_slot.setdefault(t.material_index, []).append(tuple(t.vertices))
+                if t.polygon_index not in quads:
+                    by_slot.setdefault(t.material_index, []).append(tuple(t.vertices))
             if not by_slot:
                 self.leave_out(obj, "its evaluated mesh has no faces")
                 return
@@ -451,7 +464,7 @@ class Export:
                 index = {v: k + 1 for k, v in enumerate(used)}
                 lines = [f"# {obj.name}, material slot {slot}: exported by {PROG} (y-up, world transform applied)"]
                 lines += ["v %.9g %.9g %.9g" % tuple(verts[v]) for v in used]
-                lines += ["f %d %d %d" % tuple(index[v] for v in tri) for tri in tris]
+                lines += ["f " + " ".join(str(index[v]) for v in face) for face in tris]
                 fname = self.unique(f"{safe_name(obj.name)}-{slot}", ".obj")
                 self.files[fname] = "\n".join(lines) + "\n"
                 mname = self.material_name(refl, emis, mat.name if mat else "default")

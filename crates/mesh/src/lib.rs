@@ -177,6 +177,47 @@ impl PatchBuilder {
         area
     }
 
+    /// Subdivides the parallelogram face with world corners `p` (counter-clockwise seen from the
+    /// front, `p[0] + p[2] = p[1] + p[3]`) and mesh vertex ids `ids` into a grid of quad patches
+    /// ([`quad_divisions`] of its edges `p[1] - p[0]` and `p[3] - p[0]`), sharing its corners and
+    /// edge points with neighbouring faces of the same mesh side through `shared`. Returns the
+    /// face's area.
+    pub fn mesh_parallelogram(&mut self, p: [DVec3; 4], ids: [u32; 4], patch_size: f64, surface: u32, back: bool, shared: &mut SharedVertices) -> f64 {
+        let (u, v) = (p[1] - p[0], p[3] - p[0]);
+        let (na, nb) = quad_divisions(u.length(), v.length(), patch_size);
+        let cross = u.cross(v);
+        let area = cross.length();
+        let normal = if back { -cross / area } else { cross / area };
+        let mut grid = vec![0u32; ((na + 1) * (nb + 1)) as usize];
+        for j in 0..=nb {
+            for i in 0..=na {
+                let id = match (i, j) {
+                    (0, 0) => shared.corner(self, ids[0], p[0]),
+                    (i, 0) if i == na => shared.corner(self, ids[1], p[1]),
+                    (i, j) if i == na && j == nb => shared.corner(self, ids[2], p[2]),
+                    (0, j) if j == nb => shared.corner(self, ids[3], p[3]),
+                    (i, 0) => shared.edge(self, (ids[0], p[0]), (ids[1], p[1]), i, na),
+                    (i, j) if i == na => shared.edge(self, (ids[1], p[1]), (ids[2], p[2]), j, nb),
+                    (i, j) if j == nb => shared.edge(self, (ids[3], p[3]), (ids[2], p[2]), i, na),
+                    (0, j) => shared.edge(self, (ids[0], p[0]), (ids[3], p[3]), j, nb),
+                    (i, j) => self.vertex(p[0] + u * (i as f64 / na as f64) + v * (j as f64 / nb as f64)),
+                };
+                grid[(i + j * (na + 1)) as usize] = id;
+            }
+        }
+        let id = |i: u64, j: u64| grid[(i + j * (na + 1)) as usize];
+        let patch_area = area / (na * nb) as f64;
+        let (ha, hb) = (u.length() / na as f64, v.length() / nb as f64);
+        self.max_quad_aspect = self.max_quad_aspect.max(ha.max(hb) / ha.min(hb));
+        for j in 0..nb {
+            for i in 0..na {
+                let quad = if back { [id(i, j), id(i, j + 1), id(i + 1, j + 1), id(i + 1, j)] } else { [id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1)] };
+                self.push(quad, patch_area, normal, surface);
+            }
+        }
+        area
+    }
+
     /// Subdivides the triangle with world corners `p` (counter-clockwise seen from the front) and
     /// mesh vertex ids `ids` into `n^2` similar triangles, `n = ceil(longest edge / patch_size)`.
     /// `shared` maps mesh corners and edge points to vertices already made for neighbouring
@@ -275,10 +316,10 @@ pub fn box_faces(min: [f64; 3], max: [f64; 3], facing: Facing, omit: &[BoxFace])
         .collect()
 }
 
-/// Reads an OBJ file as [`build`] does and returns its kept and dropped (degenerate) triangle
-/// counts (for inspection and the fuzzer).
+/// Reads an OBJ file as [`build`] does and returns its kept faces (triangles and parallelogram
+/// quads) and dropped (degenerate) face counts (for inspection and the fuzzer).
 pub fn read_obj(path: &std::path::Path, placement: &zonal_scene::Placement) -> Result<(usize, u64), MeshError> {
-    obj::load(path, placement).map(|m| (m.triangles.len(), m.dropped))
+    obj::load(path, placement).map(|m| (m.triangles.len() + m.quads.len(), m.dropped))
 }
 
 /// Builds the patches of every surface of `scene` into `e` (vertices, patch arrays, per-band
@@ -327,6 +368,10 @@ pub fn build(scene: &LoadedScene, e: &mut Elements, budget: &Budget) -> Result<M
                         let n = divisions((b2 - a).length().max((c - b2).length()).max((a - c).length()), patch_size);
                         n.saturating_mul(n)
                     })
+                    .chain(mesh.quads.iter().map(|q| {
+                        let (na, nb) = quad_divisions((q.p[1] - q.p[0]).length(), (q.p[3] - q.p[0]).length(), patch_size);
+                        na.saturating_mul(nb)
+                    }))
                     .fold(0u64, u64::saturating_add);
                 obj_mesh = Some(mesh);
                 c
@@ -370,6 +415,9 @@ pub fn build(scene: &LoadedScene, e: &mut Elements, budget: &Budget) -> Result<M
                     let mut shared = SharedVertices::default();
                     for t in &mesh.triangles {
                         area += b.triangle(t.p, t.ids, patch_size, si as u32, back, &mut shared);
+                    }
+                    for q in &mesh.quads {
+                        area += b.mesh_parallelogram(q.p, q.ids, patch_size, si as u32, back, &mut shared);
                     }
                 }
                 dropped = mesh.dropped;

@@ -200,7 +200,7 @@ fn corners_of(e: &Elements, i: usize) -> Vec<DVec3> {
     e.patch_corners(i).collect()
 }
 
-const OBJ: &str = "# two triangles sharing an edge, a degenerate one, a quad, a repeated-vertex one
+const OBJ: &str = "# two triangles sharing an edge, a degenerate one, a parallelogram, a repeated-vertex one, a trapezoid
 v 0 0 0
 v 1 0 0
 v 1 1 0
@@ -216,6 +216,11 @@ f 1 3 4
 f 1 5 6
 f 7 8 9 10
 f 2 2 3
+v 0 0 2
+v 1 0 2
+v 0.8 0.5 2
+v 0.2 0.5 2
+f 11 12 13 14
 ";
 
 #[test]
@@ -226,25 +231,36 @@ fn obj_triangles_subdivide_into_similar_triangles_and_share_edges() {
     let mut e = Elements { bands: s.band_names(), ..Default::default() };
     let st = build(&s, &mut e, &Budget::unlimited()).unwrap();
     assert_eq!(st.dropped_triangles, 2);
-    let area = 0.5 + 0.5 + 0.5 * 0.3;
+    let area = 0.5 + 0.5 + 0.5 * 0.3 + 0.4;
     assert!(rel(st.surface_area, area) < 1e-15);
     assert!(rel(e.patch_area.iter().sum::<f64>(), area) < 1e-12);
-    // The two unit right triangles: longest edge sqrt 2 -> n = 5, 25 patches each; the quad's two
-    // triangles: longest edge sqrt(0.34) -> n = 2, 4 each.
-    assert_eq!(e.patch_count(), 25 + 25 + 4 + 4);
+    // The two unit right triangles: longest edge sqrt 2 -> n = 5, 25 patches each. The 0.5 x 0.3
+    // parallelogram stays a quad: 2 x 1 quad patches of 0.25 x 0.3. The trapezoid is fanned into
+    // two triangles whose longest edge is the diagonal sqrt(0.89) -> n = 4, 16 patches each.
+    assert_eq!(e.patch_count(), 25 + 25 + 2 + 16 + 16);
+    let mut quads = 0;
     for i in 0..e.patch_count() {
         let c: Vec<DVec3> = e.patch_corners(i).collect();
-        assert_eq!(c.len(), 3);
         assert!((winding_normal(&c) - DVec3::from(e.patch_normal[i])).length() < 1e-9);
-        assert!(rel(0.5 * (c[1] - c[0]).cross(c[2] - c[0]).length(), e.patch_area[i]) < 1e-9);
         let mut l = edges(&c);
         l.sort_by(f64::total_cmp);
-        assert!(l[2] <= 0.3 * (1.0 + 1e-9));
-        // Similar to its parent triangle: a right isosceles (1 : 1 : sqrt 2) or 0.5 : 0.3 : sqrt 0.34.
-        let parent: [f64; 3] = if e.patch_centroid[i][2] < 0.5 { [1.0, 1.0, 2f64.sqrt()] } else { [0.3, 0.5, 0.34f64.sqrt()] };
-        assert!(((l[0] / l[2]) - parent[0] / parent[2]).abs() < 1e-9 && ((l[1] / l[2]) - parent[1] / parent[2]).abs() < 1e-9);
+        assert!(l[l.len() - 1] <= 0.3 * (1.0 + 1e-9));
+        if c.len() == 4 {
+            quads += 1;
+            assert!((c[0] + c[2] - c[1] - c[3]).length() < 1e-12, "a parallelogram");
+            assert!(rel((c[1] - c[0]).cross(c[3] - c[0]).length(), e.patch_area[i]) < 1e-12);
+            assert!(rel(l[0], 0.25) < 1e-12 && rel(l[3], 0.3) < 1e-12, "{l:?}");
+            continue;
+        }
+        assert!(rel(0.5 * (c[1] - c[0]).cross(c[2] - c[0]).length(), e.patch_area[i]) < 1e-9);
+        // Similar to its parent triangle: a right isosceles (1 : 1 : sqrt 2) for the unit ones.
+        if e.patch_centroid[i][2] < 0.5 {
+            let parent = [1.0, 1.0, 2f64.sqrt()];
+            assert!(((l[0] / l[2]) - parent[0] / parent[2]).abs() < 1e-9 && ((l[1] / l[2]) - parent[1] / parent[2]).abs() < 1e-9);
+        }
     }
-    // No two vertices at the same place: the shared diagonal and the quad's diagonal are shared.
+    assert_eq!(quads, 2);
+    // No two vertices at the same place: the shared diagonals are shared.
     let mut pts: Vec<[u64; 3]> = e.vertices.iter().map(|p| p.map(|x| (x * 1e9).round() as i64 as u64)).collect();
     let n = pts.len();
     pts.sort();
@@ -275,6 +291,19 @@ fn obj_placement_and_mirroring_keep_the_front() {
         assert!((winding_normal(&c) - DVec3::Z).length() < 1e-12);
         assert!(c.contains(&DVec3::new(1.0, 2.0, 3.0)));
     }
+    // A parallelogram face under a mirroring placement: still one quad patch facing the front.
+    std::fs::write(dir.path().join("q.obj"), "v 0 0 0\nv 1 0 0\nv 1.5 1 0\nv 0.5 1 0\nf 1 2 3 4\n").unwrap();
+    for x in ["[1,0,0]", "[-1,0,0]"] {
+        let text = scene_text(&format!(r#"{{"type": "obj", "file": "q.obj", "material": "w", "placement": {{"origin": [0,0,0], "x_axis": {x}, "y_axis": [0,1,0], "z_axis": [0,0,1]}}}}"#), 10.0);
+        let s = scene(&text, dir.path());
+        let mut e = Elements { bands: s.band_names(), ..Default::default() };
+        build(&s, &mut e, &Budget::unlimited()).unwrap();
+        assert_eq!(e.patch_count(), 1, "{x}");
+        let c: Vec<DVec3> = e.patch_corners(0).collect();
+        assert_eq!(c.len(), 4);
+        assert_eq!(e.patch_normal[0], [0.0, 0.0, 1.0], "{x}");
+        assert!((winding_normal(&c) - DVec3::Z).length() < 1e-12 && rel(e.patch_area[0], 1.0) < 1e-15);
+    }
 }
 
 #[test]
@@ -282,7 +311,7 @@ fn obj_errors_name_the_file() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("bad.obj"), "v 0 0 0\nv 1 0 0\nf 1 2 9\n").unwrap();
     std::fs::write(dir.path().join("flat.obj"), "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n").unwrap();
-    for (file, want) in [("missing.obj", "cannot read the OBJ file"), ("bad.obj", "not a readable Wavefront OBJ file"), ("flat.obj", "no usable triangles (1 degenerate dropped)")] {
+    for (file, want) in [("missing.obj", "cannot read the OBJ file"), ("bad.obj", "not a readable Wavefront OBJ file"), ("flat.obj", "no usable faces (1 degenerate dropped)")] {
         let s = scene(&scene_text(&format!(r#"{{"type": "obj", "file": "{file}", "material": "w"}}"#), 0.1), dir.path());
         let err = build(&s, &mut Elements::default(), &Budget::unlimited()).unwrap_err().to_string();
         assert!(err.contains(file) && err.contains(want), "{err}");
@@ -307,4 +336,19 @@ fn too_many_patches_are_refused_before_they_are_made() {
     let fits = Budget { bytes: 1_000_000 * bytes_per_patch(2), source: "test".into() };
     build(&s, &mut e, &fits).unwrap();
     assert_eq!(e.patch_count(), 1_000_000);
+}
+
+/// Two unit squares sharing an edge, as Blender writes a plane subdivided once: quad patches that
+/// share the edge's vertices (3 x 5 grid points, no duplicates), the same as one 2 x 1 quad surface.
+#[test]
+fn obj_quads_share_their_edges() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("two.obj"), "v 0 0 0\nv 1 0 0\nv 2 0 0\nv 0 1 0\nv 1 1 0\nv 2 1 0\nf 1 2 5 4\nf 2 3 6 5\n").unwrap();
+    let s = scene(&scene_text(r#"{"type": "obj", "file": "two.obj", "material": "w"}"#, 0.5), dir.path());
+    let mut e = Elements { bands: s.band_names(), ..Default::default() };
+    build(&s, &mut e, &Budget::unlimited()).unwrap();
+    assert_eq!(e.patch_count(), 8);
+    assert_eq!(e.vertices.len(), 15, "the shared edge's three points are made once");
+    assert!(e.patch_vertices.iter().all(|v| v[3] != NO_VERTEX));
+    assert!(rel(e.patch_area.iter().sum::<f64>(), 2.0) < 1e-15);
 }
