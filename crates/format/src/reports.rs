@@ -94,8 +94,8 @@ pub struct PatchRefinementReport {
     pub deepest_level: u32,
     /// Points at which the direct light was estimated.
     pub points: u64,
-    /// The largest measure left unsplit (`A (max - min)` of the reflected direct light times the
-    /// change of the patch's view), as a fraction of the scene's reflected direct light (compare
+    /// The largest measure left unsplit (`A (max - min)` of the direct irradiance times the
+    /// change of the patch's view), as a fraction of the direct light all reflecting patches receive (compare
     /// with the tolerance).
     pub largest_left: f64,
     /// Why it stopped: `tolerance` (every patch within it), `levels` (patches still above it are

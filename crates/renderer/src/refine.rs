@@ -15,18 +15,23 @@
 //! which sees the same room from every point is carried right; the ceiling patch whose one half
 //! sees the panel's back at 2 cm and the other half the room is not.
 //!
-//! So for every reflecting patch we estimate, at nine points, the reflected direct light `sum_b
-//! rho_b E_d,b` (the bake's estimate, [`DirectProbe`]: closed form per light, shadow rays through
-//! the zones only for the visible fraction) and the scene surface met in each of [`VIEW_RAYS`]
-//! fixed directions. The patch's measure is `A (max - min)` of the light times the largest
-//! total-variation distance between one point's distribution of surfaces met and the patch's mean.
-//! A patch is split in four (edge midpoints; children of a parallelogram are parallelograms, of a
-//! triangle similar triangles, each a quarter of the area) while its measure exceeds `tolerance`
-//! times the scene's reflected direct light `sum A mean`,
+//! So for every reflecting patch we estimate, at nine points, the direct irradiance `sum_b E_d,b`
+//! (the bake's estimate, [`DirectProbe`]: closed form per light, shadow rays through the zones only
+//! for the visible fraction) and the scene surface met in each of [`VIEW_RAYS`] fixed directions.
+//! The patch's measure is `A (max - min)` of the irradiance times the largest total-variation
+//! distance between one point's distribution of surfaces met and the patch's mean. A patch is
+//! split in four (edge midpoints; children of a parallelogram are parallelograms, of a triangle
+//! similar triangles, each a quarter of the area) while its measure exceeds `tolerance` times the
+//! direct light all reflecting patches receive, `sum A mean`,
 //! level by level, largest first, until no patch is above it, the patches reach `levels` splits, or
 //! the added patches reach `max_growth` times the patches there were. Children take their parent's
 //! place in the patch order and share the midpoints of edges with neighbours split too (a
 //! neighbour left whole meets them at a T-junction: the geometry stays watertight).
+//!
+//! The measure leaves reflectance out on purpose: the split, and so the factors, must not change
+//! when a user changes a colour (`geometry_hash`: a colour change reruns the solve, not the
+//! factors). It changes with the geometry, the media's Kt and the lights' relative emission; a
+//! surface that turns from black (never split) to reflecting changes it too.
 
 use crate::bake::{DirectProbe, ProbeScratch};
 use rayon::prelude::*;
@@ -48,7 +53,7 @@ pub const WORK_LIMIT: f64 = 2e9;
 struct Piece {
     corners: [u32; 4],
     level: u32,
-    /// `A (max - min)` of the reflected direct light at its points times the change of its view
+    /// `A (max - min)` of the direct irradiance at its points times the change of its view
     /// ([`view_change`]) (W).
     spread: f64,
     /// `A mean` (W).
@@ -160,14 +165,13 @@ pub fn refine_patches(e: &mut Elements, settings: &PatchRefinement) -> PatchRefi
     let eval = |i: usize, corners: &[u32; 4], verts: &[[f64; 3]], sc: &mut ProbeScratch, out: &mut [f64]| -> (f64, f64) {
         let c: Vec<DVec3> = corners.iter().filter(|&&v| v != NO_VERTEX).map(|&v| DVec3::from(verts[v as usize])).collect();
         let n = DVec3::from(e.patch_normal[i]);
-        let rho = &e.patch_reflectance[i * nb..(i + 1) * nb];
         let p = params(c.len() == 3);
         let (mut lo, mut hi, mut sum) = (f64::INFINITY, f64::NEG_INFINITY, 0.0);
         let mut seen: Vec<[u32; VIEW_RAYS as usize]> = Vec::with_capacity(9);
         for &uv in &p {
             let x = point(&c, uv);
             probe.surface(x, n, i as u32, samples, sc, out);
-            let y: f64 = out.iter().zip(rho).map(|(h, r)| h * r).sum();
+            let y: f64 = out.iter().sum();
             lo = lo.min(y);
             hi = hi.max(y);
             sum += y;

@@ -41,9 +41,10 @@ pub struct Discretisation {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PatchRefinement {
-    /// A patch is split in four while `A (max - min)` of its reflected direct light over nine
-    /// points, times how much its view of the scene changes across it (0 to 1), exceeds this
-    /// fraction of all the reflected direct light in the scene (0: off).
+    /// A patch is split in four while `A (max - min)` of its direct irradiance over nine points,
+    /// times how much its view of the scene changes across it (0 to 1), exceeds this fraction of
+    /// all the direct light the scene's reflecting patches receive (0: off). Reflectance is left
+    /// out, so that a colour change does not re-split patches and recompute the factors.
     #[serde(default = "default_patch_refinement_tolerance")]
     pub tolerance: f64,
     /// Most times a patch is split (its edge halves each time).
