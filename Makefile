@@ -76,7 +76,7 @@ RENDER_REPORT := $(OUT)/images/$(basename $(notdir $(CAMERAS))).report.json
 CAMERA_FLAGS  := --cameras $(CAMERAS)
 endif
 
-.PHONY: all demo build voxelize formfactors solve bake render setup test test-all bench stability study clean fuzz
+.PHONY: FORCE all demo build voxelize formfactors solve bake render setup test test-all bench stability study clean fuzz
 
 all: render
 
@@ -97,8 +97,14 @@ solve: $(SOLUTIONS)
 bake: $(BAKE)
 render: $(RENDER_REPORT)
 
-$(ELEMENTS): $(SCENE) $(filter-out %.json,$(SCENE_FILES)) | build
+# zonal-voxelize always runs: it decides by the elements' input hash (the scene's content, its
+# files, and how this zonal makes elements), not by times. A current file newer than its inputs
+# keeps its time, so later stages stay put; a new zonal that makes other elements rebuilds them
+# (and so everything after), which times alone would not.
+$(ELEMENTS): $(SCENE) $(filter-out %.json,$(SCENE_FILES)) FORCE | build
 	$(BIN)/zonal-voxelize --scene $(SCENE) -o $@ $(STAGE_FLAGS)
+
+FORCE:
 
 $(FACTORS): $(ELEMENTS) $(SCENE) | build
 ifeq ($(FARM),slurm)

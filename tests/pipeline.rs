@@ -1,6 +1,7 @@
-//! The Makefile pipeline on a small scene: everything runs once; a second `make` does nothing; a
-//! changed reflectance reruns solve and render but not the factors; a changed Kt recomputes the
-//! factors; a new camera path reruns only the render.
+//! The Makefile pipeline on a small scene: everything runs once; a second `make` does nothing but
+//! zonal-voxelize's check; a changed reflectance reruns solve and render but not the factors;
+//! elements newer than the scene but made from other inputs are remade; a changed Kt recomputes
+//! the factors; a new camera path reruns only the render.
 
 use crate::fixtures::{coarse_fog, write_pretty};
 use crate::util::{bin, read_json, root};
@@ -53,9 +54,11 @@ fn make_reruns_only_stale_stages() {
     let factors_report = report(d, "factors.zff.report.json");
     let solve_report = report(d, "solution-R.zsol.report.json");
 
-    // Nothing changed: nothing runs.
+    // Nothing changed: nothing runs but zonal-voxelize's own check (Make runs it every time, and
+    // it leaves a current file's time alone).
+    let settled = |log: &str| log.lines().filter(|l| l.contains("zonal-")).all(|l| l.contains("/zonal-voxelize "));
     let log = make(d, &[]);
-    assert!(!log.contains("zonal-"), "a second make ran stages:\n{log}");
+    assert!(settled(&log), "a second make ran stages:\n{log}");
 
     // A changed reflectance: the factors stage only checks its hash; solve and render rerun.
     std::thread::sleep(std::time::Duration::from_millis(1100));
@@ -65,7 +68,20 @@ fn make_reruns_only_stale_stages() {
     assert_eq!(report(d, "factors.zff.report.json"), factors_report, "the factors were recomputed for a colour change");
     assert_ne!(report(d, "solution-R.zsol.report.json"), solve_report, "the solve did not rerun");
     let log = make(d, &[]);
-    assert!(!log.contains("zonal-"), "make is not settled after a colour change:\n{log}");
+    assert!(settled(&log), "make is not settled after a colour change:\n{log}");
+
+    // Elements that no longer match the scene although they are newer than it (what a new zonal
+    // that makes elements differently leaves behind): made for another reflectance by hand, the
+    // scene then written back and dated an hour earlier. Times alone would keep them; the
+    // elements' input hash remakes them, and the stages after them follow.
+    small_scene(d, 0.6, 1.5);
+    crate::util::run_ok(d, "zonal-voxelize", &["--scene", "scene.json", "-o", "out/elements.zel", "--quiet"]);
+    small_scene(d, 0.5, 1.5);
+    let hour_ago = std::time::SystemTime::now() - std::time::Duration::from_secs(3600);
+    std::fs::File::options().append(true).open(d.join("scene.json")).unwrap().set_modified(hour_ago).unwrap();
+    let log = make(d, &[]);
+    assert!(ran(&log, "zonal-solve") && ran(&log, "zonal-render"), "{log}");
+    assert!(settled(&make(d, &[])));
 
     // A changed extinction coefficient: the factors are recomputed.
     std::thread::sleep(std::time::Duration::from_millis(1100));
@@ -80,7 +96,8 @@ fn make_reruns_only_stale_stages() {
         {"eye": [0.6, 0.5, 2.1], "look_at": [0.5, 0.5, 0.5], "vfov_deg": 40, "width": 16, "height": 16}]}"#).unwrap();
     let log = make(d, &["render", &format!("CAMERAS={}", path.display())]);
     assert!(ran(&log, "zonal-render"), "{log}");
-    for t in ["zonal-voxelize", "zonal-formfactors", "zonal-solve"] {
+    // zonal-voxelize only checks (it runs every time); nothing between it and the render runs.
+    for t in ["zonal-formfactors", "zonal-solve"] {
         assert!(!ran(&log, t), "{t} ran for a new camera path:\n{log}");
     }
     assert!(d.join("out/images/orbit/0001.exr").exists());

@@ -128,6 +128,13 @@ pub fn build(scene: &LoadedScene) -> anyhow::Result<(Elements, Report)> {
     Ok((e, r))
 }
 
+/// True when `output` is at least as new as the scene file and every file it refers to.
+fn newer_than_inputs(output: &std::path::Path, scene: &LoadedScene) -> bool {
+    let time = |p: &std::path::Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    let Some(out) = time(output) else { return false };
+    std::iter::once(scene.path.clone()).chain(referenced_files(scene).into_iter().map(|(_, p)| p)).all(|p| time(&p).is_some_and(|t| t <= out))
+}
+
 /// Runs the stage: skips when current (unless forced), else builds, writes the artifact
 /// atomically, then the report.
 pub fn run(o: &Options) -> anyhow::Result<Outcome> {
@@ -140,6 +147,12 @@ pub fn run(o: &Options) -> anyhow::Result<Outcome> {
     let hash = inputs.hash.clone();
     let report_path = zonal_format::report::report_path(&o.output);
     let _lock = zonal_format::lock::OutputLock::acquire(&o.output, TOOL)?; // one writer per output, until we return
+    // Make runs this stage every time (the Makefile's FORCE): a current output that is already
+    // newer than the scene and its files keeps its time, so that later stages stay put.
+    if !o.force && zonal_format::current::is_current(&o.output, Kind::Elements, &hash) && newer_than_inputs(&o.output, &scene) {
+        eprintln!("{TOOL}: {} is up to date", o.output.display());
+        return Ok(Outcome::UpToDate);
+    }
     if zonal_cli::skip_if_current(TOOL, &o.output, Kind::Elements, &hash, o.force, &[])? {
         return Ok(Outcome::UpToDate);
     }
