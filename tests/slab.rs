@@ -238,10 +238,12 @@ fn per_axis_zones_keep_the_kt_integral_and_the_transmittance() {
 
 #[test]
 fn a_scalar_zone_size_hashes_as_before_and_bad_forms_are_refused() {
-    // cornell-fog's ELEMENTS input hash as zonal-voxelize wrote it before zone_size could be an
-    // array (main at 48311dc): existing artifacts stay current.
+    // cornell-fog's ELEMENTS input hash, pinned so that what it covers changes only on purpose.
+    // A scalar zone_size hashes as it did before zone_size could be an array (main at 48311dc:
+    // b6cd080a...). It changed once since, on purpose, when `discretisation.patch_refinement`
+    // entered it (elements are refined since then, so older ones must be remade).
     let fog = root().join("scenes/cornell-fog.json");
-    assert_eq!(elements_hash_for(&fog).hex(), "b6cd080a3655f2561620bd7bc61f0b2a6db2b0b9a60b9e9bdba0c60ee642563f");
+    assert_eq!(elements_hash_for(&fog).hex(), "12c752b81ac8bdf5c1c620ea8c434675f7455fe2385e6c849a815269110e4021");
     let d = tempdir("slab-hash");
     let mut v = crate::fixtures::shipped("cornell-fog");
     let z = v["discretisation"]["zone_size"].as_f64().unwrap();

@@ -56,8 +56,6 @@ struct Piece {
     /// `A (max - min)` of the direct irradiance at its points times the change of its view
     /// ([`view_change`]) (W).
     spread: f64,
-    /// `A mean` (W).
-    power: f64,
 }
 
 /// The parameters of a piece's nine points: a 3 x 3 grid of cell centres `(u, v)` on a
@@ -185,12 +183,11 @@ pub fn refine_patches(e: &mut Elements, settings: &PatchRefinement) -> PatchRefi
         .map_init(|| (DirectProbe::scratch(nb), vec![0.0; nb]), |(sc, out), &i| eval(i, &e.patch_vertices[i], &e.vertices, sc, out))
         .collect();
     rep.points = 9 * candidates.len() as u64;
-    let mut leaves: Vec<Vec<Piece>> = (0..np).map(|i| vec![Piece { corners: e.patch_vertices[i], level: 0, spread: 0.0, power: 0.0 }]).collect();
+    let mut leaves: Vec<Vec<Piece>> = (0..np).map(|i| vec![Piece { corners: e.patch_vertices[i], level: 0, spread: 0.0 }]).collect();
     let mut total = 0.0;
     for (&i, &(spread, mean)) in candidates.iter().zip(&first) {
         let a = e.patch_area[i];
         leaves[i][0].spread = a * spread;
-        leaves[i][0].power = a * mean;
         total += a * mean;
     }
     if !(total > 0.0) {
@@ -271,7 +268,7 @@ pub fn refine_patches(e: &mut Elements, settings: &PatchRefinement) -> PatchRefi
         for (chunk, e4) in children.chunks(4).zip(est.chunks(4)) {
             let (i, k) = (chunk[0].0, chunk[0].1);
             let a = e.patch_area[i] / 4f64.powi(chunk[0].3 as i32);
-            let kids = chunk.iter().zip(e4).map(|(c, &(s, m))| Piece { corners: c.2, level: c.3, spread: a * s, power: a * m }).collect();
+            let kids = chunk.iter().zip(e4).map(|(c, &(s, _))| Piece { corners: c.2, level: c.3, spread: a * s }).collect();
             rep.deepest_level = rep.deepest_level.max(chunk[0].3);
             by_patch.entry(i).or_default().push((k, kids));
         }

@@ -43,7 +43,7 @@ pub fn elements_inputs(scene: &LoadedScene, known: &[FileStamp]) -> anyhow::Resu
     let mut h = Hasher::new("zonal-voxelize elements v2");
     h.json(&s.bands).json(&s.materials).json(&s.surfaces).json(&s.media);
     match d.zone_size {
-        // A scalar hashes exactly as before per-axis sizes existed, so existing artifacts stay current.
+        // A scalar hashes exactly as before per-axis sizes existed.
         zonal_scene::ZoneSize::Cube(z) => h.f64s(&[d.patch_size, z, d.vacuum_kt]),
         zonal_scene::ZoneSize::Axes([x, y, z]) => h.str("zone_size per axis").f64s(&[d.patch_size, x, y, z, d.vacuum_kt]),
     };
