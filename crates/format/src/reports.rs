@@ -161,6 +161,9 @@ pub struct MediumReport {
     /// `vacuum_below` 0).
     #[serde(default)]
     pub emitting_voxels_left_out: u64,
+    /// Blocks of 8^3 voxels in the medium's `cycles_bounds` (0 without it).
+    #[serde(default)]
+    pub cycles_bounds_blocks: u64,
 }
 
 // ---------------------------------------------------------------------------------------------

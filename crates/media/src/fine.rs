@@ -688,16 +688,9 @@ fn voxel_piece(vs: &VdbSource, at: &AxisPlacement, nb: usize, vacuum_kt: f64, pa
         return half_voxel_piece(vs, at, nb, vacuum_kt, path);
     }
     // Bounding box of the kept items in index space (inclusive voxel indices).
-    let (mut ilo, mut ihi) = ([i64::MAX; 3], [i64::MIN; 3]);
-    for it in vs.ktg.items.iter().filter(|it| vs.kept(it)) {
-        for a in 0..3 {
-            ilo[a] = ilo[a].min(it.index[a] as i64);
-            ihi[a] = ihi[a].max(it.index[a] as i64 + it.size as i64 - 1);
-        }
-    }
-    if ilo[0] > ihi[0] {
+    let Some((ilo, ihi)) = vs.kept_index_box() else {
         return Ok(None);
-    }
+    };
     let cells = PlacedCells::new(vs, at, ilo, ihi, 1, path)?;
     let mut index = vec![VAC; cells.grid.cell_count()];
     let mut rows: Vec<f64> = vec![];

@@ -109,6 +109,8 @@ pub struct MediumStats {
     /// Emitting voxels left out: outside the Kt grid's active voxels, or at Kt 0 with
     /// `vacuum_below` 0.
     pub emitting_voxels_left_out: u64,
+    /// Blocks of 8^3 voxels in `cycles_bounds` (0 without it).
+    pub cycles_bounds_blocks: u64,
 }
 
 /// What [`build`] did, for the report.
@@ -428,6 +430,8 @@ struct VdbSource<'s> {
     rad: BandValue,
     /// The blackbody field, if any, added like `rad`.
     bb: Option<BlackbodyField>,
+    /// `cycles_bounds`, if any: its blocks and radiance, added like `rad`.
+    bounds: Option<CyclesRegion>,
     kscale: Vec<f64>,
     /// Albedo or emission vary per voxel: tiles are visited voxel by voxel.
     expand: bool,
@@ -436,6 +440,81 @@ struct VdbSource<'s> {
     interpolation: zonal_scene::Interpolation,
     /// Point lookup into `ktg`, made when first needed.
     kt_lookup: std::cell::OnceCell<Sampler>,
+}
+
+/// Edge of Cycles' volume-bounds blocks in voxels: OpenVDB's leaf nodes (`LeafNode::DIM`).
+pub const CYCLES_BLOCK: i32 = 8;
+
+/// The blocks of Cycles' volume bounds (`VolumeMeshBuilder`: the seed voxels' topology, dilated
+/// `padding` times to face neighbours, meshed as whole leaf nodes): block `b` (index `b` per
+/// axis, voxels `8 b ..= 8 b + 7`) is in when some seed box, `[lo, hi]` in inclusive voxel
+/// indices, lies within L1 distance `padding` of its voxels. Exact for any padding (n face
+/// dilations reach the voxels within L1 distance n).
+pub fn cycles_blocks(seeds: impl IntoIterator<Item = ([i32; 3], [i32; 3])>, padding: u32) -> std::collections::BTreeSet<[i32; 3]> {
+    let p = padding as i64;
+    let n = CYCLES_BLOCK as i64;
+    let mut out = std::collections::BTreeSet::new();
+    for (lo, hi) in seeds {
+        let (lo, hi) = (lo.map(|x| x as i64), hi.map(|x| x as i64));
+        let b0: [i64; 3] = std::array::from_fn(|a| (lo[a] - p).div_euclid(n));
+        let b1: [i64; 3] = std::array::from_fn(|a| (hi[a] + p).div_euclid(n));
+        for bz in b0[2]..=b1[2] {
+            for by in b0[1]..=b1[1] {
+                for bx in b0[0]..=b1[0] {
+                    let b = [bx, by, bz];
+                    // L1 gap between the seed box and the block's voxels.
+                    let gap: i64 = (0..3).map(|a| (b[a] * n - hi[a]).max(lo[a] - (b[a] * n + n - 1)).max(0)).sum();
+                    if gap <= p {
+                        out.insert(b.map(|x| x as i32));
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+/// A medium's `cycles_bounds`: the blocks and the radiance inside them.
+struct CyclesRegion {
+    blocks: std::collections::HashSet<[i32; 3]>,
+    radiance: Vec<f64>,
+}
+
+impl CyclesRegion {
+    /// True when voxel `ijk` is inside a block.
+    fn contains(&self, ijk: [i32; 3]) -> bool {
+        self.blocks.contains(&ijk.map(|c| c.div_euclid(CYCLES_BLOCK)))
+    }
+
+    /// Every voxel of every block, in no particular order.
+    fn voxels(&self) -> impl Iterator<Item = [i32; 3]> + '_ {
+        let n = CYCLES_BLOCK;
+        self.blocks.iter().flat_map(move |b| (0..n * n * n).map(move |v| [b[0] * n + v % n, b[1] * n + (v / n) % n, b[2] * n + v / (n * n)]))
+    }
+
+    /// Inclusive voxel-index box of the blocks.
+    fn index_box(&self) -> Option<([i64; 3], [i64; 3])> {
+        let n = CYCLES_BLOCK as i64;
+        let mut it = self.blocks.iter();
+        let first = it.next()?.map(|x| x as i64);
+        let (mut lo, mut hi) = (first, first);
+        for b in it {
+            for a in 0..3 {
+                lo[a] = lo[a].min(b[a] as i64);
+                hi[a] = hi[a].max(b[a] as i64);
+            }
+        }
+        Some((lo.map(|x| x * n), hi.map(|x| x * n + n - 1)))
+    }
+
+    /// The radiance in band `b` at voxel `ijk`.
+    fn radiance(&self, b: usize, ijk: [i32; 3]) -> f64 {
+        if self.contains(ijk) {
+            self.radiance[b]
+        } else {
+            0.0
+        }
+    }
 }
 
 /// A medium's `blackbody`: its temperature grid and Cycles' settings.
@@ -477,8 +556,28 @@ impl<'s> VdbSource<'s> {
             }
         };
         let kscale: Vec<f64> = v.kt.scale.resolve(nb);
-        let expand = !(alb.is_constant() && emi.is_constant() && rad.is_constant() && bb.is_none());
-        Ok(VdbSource { path: f.path().to_path_buf(), albedo_spec: &v.albedo, ktg, alb, emi, rad, bb, kscale, expand, vacuum_below: v.vacuum_below, interpolation: v.interpolation, kt_lookup: Default::default() })
+        let bounds = match &v.cycles_bounds {
+            None => None,
+            Some(cb) => {
+                if kscale.iter().all(|&s| s == 0.0) {
+                    return Err(MediaError::Grid {
+                        file: f.path().to_path_buf(),
+                        grid: v.kt.grid.clone(),
+                        message: "cycles_bounds emits, but the kt scale is 0 in every band, so the medium absorbs nothing: give kt a scale above 0".into(),
+                    });
+                }
+                let mut seeds = vec![];
+                for g in &cb.grids {
+                    let grid = mapped_grid(f, &g.grid, Some(&map), ms)?;
+                    seeds.extend(grid.items.iter().filter(|it| it.value as f64 > g.above).map(|it| (it.index, it.index.map(|x| x + it.size - 1))));
+                }
+                let blocks = cycles_blocks(seeds, cb.padding);
+                ms.cycles_bounds_blocks = blocks.len() as u64;
+                Some(CyclesRegion { blocks: blocks.into_iter().collect(), radiance: cb.radiance.resolve(nb) })
+            }
+        };
+        let expand = !(alb.is_constant() && emi.is_constant() && rad.is_constant() && bb.is_none() && bounds.is_none());
+        Ok(VdbSource { path: f.path().to_path_buf(), albedo_spec: &v.albedo, ktg, alb, emi, rad, bb, bounds, kscale, expand, vacuum_below: v.vacuum_below, interpolation: v.interpolation, kt_lookup: Default::default() })
     }
 
     /// Counts the emitting voxels of the radiance and blackbody grids that no kept Kt voxel
@@ -546,7 +645,33 @@ impl<'s> VdbSource<'s> {
     /// True when voxel `ijk` has radiance or blackbody emission in some band.
     fn emits(&self, ijk: [i32; 3]) -> bool {
         let nb = self.kscale.len();
-        (0..nb).any(|b| self.rad.get(b, ijk) > 0.0) || self.bb.as_ref().is_some_and(|bb| bb.radiance(ijk).iter().any(|&x| x > 0.0))
+        (0..nb).any(|b| self.rad.get(b, ijk) > 0.0)
+            || self.bb.as_ref().is_some_and(|bb| bb.radiance(ijk).iter().any(|&x| x > 0.0))
+            || self.bounds.as_ref().is_some_and(|r| r.contains(ijk) && r.radiance.iter().any(|&x| x > 0.0))
+    }
+
+    /// Radiance per unit length of `cycles_bounds` in band `b` at voxel `ijk` (0 outside).
+    fn bounds_radiance(&self, b: usize, ijk: [i32; 3]) -> f64 {
+        self.bounds.as_ref().map_or(0.0, |r| r.radiance(b, ijk))
+    }
+
+    /// Inclusive voxel-index box of what `visit` may keep: the Kt grid's kept items and the
+    /// blocks of `cycles_bounds`; `None` when there is nothing.
+    fn kept_index_box(&self) -> Option<([i64; 3], [i64; 3])> {
+        let (mut ilo, mut ihi) = ([i64::MAX; 3], [i64::MIN; 3]);
+        for it in self.ktg.items.iter().filter(|it| self.kept(it)) {
+            for a in 0..3 {
+                ilo[a] = ilo[a].min(it.index[a] as i64);
+                ihi[a] = ihi[a].max(it.index[a] as i64 + it.size as i64 - 1);
+            }
+        }
+        if let Some((lo, hi)) = self.bounds.as_ref().and_then(|r| r.index_box()) {
+            for a in 0..3 {
+                ilo[a] = ilo[a].min(lo[a]);
+                ihi[a] = ihi[a].max(hi[a]);
+            }
+        }
+        (ilo[0] <= ihi[0]).then_some((ilo, ihi))
     }
 
     /// Emission E in band `b` of `emission` E grid value `e` plus radiance `l` (of `radiance` and
@@ -568,7 +693,7 @@ impl<'s> VdbSource<'s> {
     fn emission_into(&self, ijk: [i32; 3], raw: f64, out: &mut [f64]) -> Result<(), MediaError> {
         let bb = self.bb.as_ref().map(|bb| bb.radiance(ijk));
         for (b, o) in out.iter_mut().enumerate() {
-            let l = self.rad.get(b, ijk) + bb.map_or(0.0, |r| r[b]);
+            let l = self.rad.get(b, ijk) + bb.map_or(0.0, |r| r[b]) + self.bounds_radiance(b, ijk);
             let ka = (1.0 - self.alb.get(b, ijk)).max(0.0) * self.kscale[b] * raw;
             *o = self.emission_of(b, self.emi.get(b, ijk), l, ka, ijk)?;
         }
@@ -614,6 +739,10 @@ impl<'s> VdbSource<'s> {
                 }
             }
         }
+        // The voxels of Cycles' bounds emit whatever the grids hold there.
+        if let Some(r) = &self.bounds {
+            near.extend(r.voxels());
+        }
         let mut near: Vec<[i32; 3]> = near.into_iter().collect();
         near.sort_unstable();
         let lerp = |value: &dyn Fn([i32; 3]) -> f64, p: [f64; 3]| -> f64 {
@@ -647,7 +776,8 @@ impl<'s> VdbSource<'s> {
                     bb.table.radiance(t, bb.intensity, bb.tint)
                 });
                 for (b, x) in l.iter_mut().enumerate() {
-                    *x = band(&self.rad, b, p) + l_bb.map_or(0.0, |r| r[b]);
+                    // Cycles' bounds emit a constant inside their blocks (the cell lies in voxel c).
+                    *x = band(&self.rad, b, p) + l_bb.map_or(0.0, |r| r[b]) + self.bounds_radiance(b, c);
                 }
                 let emits = l.iter().any(|&x| x > 0.0);
                 let Some(kept) = self.kept_raw(raw, emits) else { continue };
@@ -726,7 +856,33 @@ impl<'s> VdbSource<'s> {
                 one(it.index, it.size, raw)?;
             }
         }
+        // The voxels of Cycles' bounds that no kept Kt item holds: empty (raw 0) or below
+        // `vacuum_below`, kept at `vacuum_below` so that they emit. (With bounds, `expand` is
+        // set, so kept tiles were visited voxel by voxel.)
+        if let Some(r) = &self.bounds {
+            let kt = self.kt_sampler();
+            let mut extra: Vec<[i32; 3]> = r
+                .voxels()
+                .filter(|&ijk| {
+                    let raw = kt.active(ijk);
+                    // Kept above already: an active voxel kept by its own value, or a single voxel that emits.
+                    !raw.is_some_and(|raw| self.kept_raw(raw as f64, false).is_some() || self.ktg_single(ijk))
+                })
+                .collect();
+            extra.sort_unstable();
+            for ijk in extra {
+                let raw = kt.get(ijk) as f64;
+                let Some(k) = self.kept_raw(raw, true) else { continue };
+                ms.emitting_voxels_raised += 1;
+                one(ijk, 1, k)?;
+            }
+        }
         Ok((kept, vacuum))
+    }
+
+    /// True when voxel `ijk` is a single active voxel (not inside a tile) of the Kt grid.
+    fn ktg_single(&self, ijk: [i32; 3]) -> bool {
+        self.kt_sampler().is_voxel(ijk)
     }
 }
 

@@ -610,3 +610,138 @@ fn trilinear_media_keep_the_kt_integral_and_read_cycles_interpolated_values() {
     let (_, st2) = build_ok(&scene_in(dir.path(), &medium(0.0001), 0.1));
     assert!(st2.kt_integral_input[0] < st.kt_integral_input[0] && st2.kt_integral_input[0] > 0.999 * st.kt_integral_input[0]);
 }
+
+/// The blocks `n` face dilations of the seed voxels reach, by brute force (Cycles'
+/// `dilateActiveValues(NN_FACE)` `n` times, then the leaf nodes holding a voxel).
+fn dilated_blocks(seeds: &[[i32; 3]], n: u32) -> std::collections::BTreeSet<[i32; 3]> {
+    let mut set: std::collections::HashSet<[i32; 3]> = seeds.iter().copied().collect();
+    for _ in 0..n {
+        let mut next = set.clone();
+        for v in &set {
+            for a in 0..3 {
+                for d in [-1, 1] {
+                    let mut w = *v;
+                    w[a] += d;
+                    next.insert(w);
+                }
+            }
+        }
+        set = next;
+    }
+    set.iter().map(|v| v.map(|c| c.div_euclid(CYCLES_BLOCK))).collect()
+}
+
+#[test]
+fn cycles_bounds_are_the_whole_8_cubed_blocks_around_the_padded_seed_voxels() {
+    let blocks = |seeds: &[[i32; 3]], p: u32| cycles_blocks(seeds.iter().map(|&s| (s, s)), p).into_iter().collect::<Vec<_>>();
+    // A voxel inside a block, padding 1: that block only.
+    assert_eq!(blocks(&[[3, 3, 3]], 1), vec![[0, 0, 0]]);
+    // At the corner voxel 0: its face neighbours at -1 are in the blocks below (not the edge or
+    // corner blocks, two or three steps away).
+    assert_eq!(blocks(&[[0, 0, 0]], 1), vec![[-1, 0, 0], [0, -1, 0], [0, 0, -1], [0, 0, 0]]);
+    assert_eq!(blocks(&[[7, 7, 7]], 1), vec![[0, 0, 0], [0, 0, 1], [0, 1, 0], [1, 0, 0]]);
+    assert_eq!(blocks(&[[7, 7, 7]], 0), vec![[0, 0, 0]]);
+    assert_eq!(blocks(&[[7, 7, 7]], 2).len(), 7, "the three edge blocks at L1 distance 2, not the corner at 3");
+    assert_eq!(blocks(&[[-1, 8, 16]], 0), vec![[-1, 1, 2]]);
+    // A seed tile (a leaf-sized box of voxels): its block and the six face neighbours.
+    assert_eq!(cycles_blocks([([8, 8, 8], [15, 15, 15])], 1).len(), 7);
+    // Against brute-force dilation, for scattered seeds and paddings 0 to 3.
+    let mut x = 12345u64;
+    let mut next = || {
+        x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((x >> 33) % 40) as i32 - 12
+    };
+    let seeds: Vec<[i32; 3]> = (0..60).map(|_| [next(), next(), next()]).collect();
+    for p in 0..=3 {
+        assert_eq!(cycles_blocks(seeds.iter().map(|&s| (s, s)), p), dilated_blocks(&seeds, p), "padding {p}");
+    }
+}
+
+#[test]
+fn cycles_bounds_emit_4_pi_l_over_every_voxel_of_their_blocks() {
+    // A constant radiance over Cycles' volume bounds (the fire cache's density voxels above 1e-6,
+    // padded by 1, as whole 8^3 blocks): the zones emit 4 pi L times the blocks' volume exactly,
+    // empty voxels included, in `box` and `trilinear`; the fine medium holds Ka E = pi L in an
+    // empty voxel of a block, and nothing outside the blocks.
+    let dir = tempfile::tempdir().unwrap();
+    let file = repo().join("scenes/data/fire_zip_full_f030.vdb");
+    let mut f = VdbFile::open(&file).unwrap();
+    let g = f.read_float_grid("density").unwrap();
+    let h = g.map.scale[0];
+    let mut seeds = vec![];
+    for it in g.items.iter().filter(|it| it.value as f64 > 1e-6) {
+        for v in 0..it.size.pow(3) {
+            seeds.push([it.index[0] + v % it.size, it.index[1] + (v / it.size) % it.size, it.index[2] + v / (it.size * it.size)]);
+        }
+    }
+    let want_blocks = dilated_blocks(&seeds, 1);
+    let l = [0.3, 0.2, 0.1];
+    let vol = want_blocks.len() as f64 * 512.0 * h.powi(3);
+    let cb = format!(r#", "cycles_bounds": {{"grids": [{{"grid": "density", "above": 1e-6}}], "padding": 1, "radiance": [{}, {}, {}]}}"#, l[0], l[1], l[2]);
+    let smp = g.sampler();
+    let empty = want_blocks.iter().flat_map(|b| (0..512).map(move |v| [b[0] * 8 + v % 8, b[1] * 8 + (v / 8) % 8, b[2] * 8 + v / 64])).find(|&v| smp.active(v).is_none()).expect("an empty voxel in the bounds");
+    for interp in ["box", "trilinear"] {
+        let s = fire_scene(dir.path(), &file, "density", &format!(r#"{cb}, "interpolation": "{interp}""#), TURN);
+        let (e, st) = build_ok(&s);
+        assert_eq!(st.media[0].cycles_bounds_blocks, want_blocks.len() as u64);
+        let got = zone_power(&e);
+        for b in 0..3 {
+            let want = 4.0 * std::f64::consts::PI * l[b] * vol;
+            assert!(rel(got[b], want) < 1e-9, "{interp}, band {b}: {} vs {want}", got[b]);
+        }
+        let fine = crate::FineMedium::from_scene(&s).unwrap();
+        let (mut kt, mut al, mut em) = (vec![0.0; 3], vec![0.0; 3], vec![0.0; 3]);
+        // Local voxel centre i h (a quarter voxel off it for the half-voxel cells), placed by TURN.
+        let at = |ijk: [i32; 3]| {
+            let c = DVec3::from(ijk.map(|i| (i as f64 + 0.25) * h));
+            DVec3::new(-1.0, 0.0, 1.0) + DVec3::new(c.x, c.z, -c.y)
+        };
+        fine.at(at(empty), &mut kt, &mut al, &mut em);
+        for b in 0..3 {
+            let ka = (1.0 - al[b]) * kt[b];
+            assert!(rel(ka * em[b], std::f64::consts::PI * l[b]) < 1e-9, "{interp}, band {b}: Ka E {} at the empty voxel {empty:?}", ka * em[b]);
+        }
+        // Just outside the blocks along x: no light (and no medium unless the grid has some).
+        let b0 = want_blocks.iter().next().unwrap();
+        let outside = [b0[0] * 8 - 1, b0[1] * 8, b0[2] * 8];
+        if !want_blocks.contains(&outside.map(|c| c.div_euclid(8))) {
+            fine.at(at(outside), &mut kt, &mut al, &mut em);
+            assert!(em.iter().zip(&kt).all(|(e, k)| *e == 0.0 || *k == 0.0), "{interp}: light outside the bounds at {outside:?}");
+        }
+    }
+}
+
+#[test]
+fn cycles_bounds_that_cannot_emit_are_refused_with_the_fix() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = repo().join("scenes/data/fire_zip_full_f030.vdb");
+    let cb = r#"{"grids": [{"grid": "density", "above": 1e-6}], "padding": 1, "radiance": [0.3, 0.2, 0.1]}"#;
+    let medium = |vacuum: f64, cb: &str, albedo: f64| {
+        format!(r#"{{"type": "vdb", "file": "{}", "kt": {{"grid": "density", "scale": 20.0}}, "albedo": {albedo}, "vacuum_below": {vacuum}, "cycles_bounds": {cb}}}"#, file.display())
+    };
+    let scene = |m: String| {
+        let text = format!(
+            r#"{{"bands": [{{"name": "R"}}, {{"name": "G"}}, {{"name": "B"}}], "materials": {{"w": {{"reflectance": 0.5}}}},
+                "surfaces": [{{"type": "quad", "origin": [0,0,0], "edge_u": [1,0,0], "edge_v": [0,1,0], "material": "w"}}],
+                "media": [{m}], "discretisation": {{"zone_size": 0.1}}}}"#
+        );
+        LoadedScene::from_str(&dir.path().join("scene.json"), &text)
+    };
+    for (m, want) in [
+        (medium(0.0, cb, 0.5), "media[0].cycles_bounds: needs vacuum_below above 0"),
+        (medium(1e-4, r#"{"grids": [], "padding": 1, "radiance": 1}"#, 0.5), "media[0].cycles_bounds.grids: is empty"),
+        (medium(1e-4, r#"{"grids": [{"grid": "density", "above": -1}], "padding": 1, "radiance": 1}"#, 0.5), "media[0].cycles_bounds.grids[0].above: must be at least 0"),
+        (medium(1e-4, r#"{"grids": [{"grid": "density", "above": 0}], "padding": 1, "radiance": 0}"#, 0.5), "media[0].cycles_bounds.radiance: is 0 in every band"),
+        (medium(1e-4, r#"{"grids": [{"grid": "density", "above": 0}], "padding": 100, "radiance": 1}"#, 0.5), "media[0].cycles_bounds.padding: 100 is more than 64"),
+        (medium(1e-4, r#"{"grids": [{"grid": "density", "above": 0}], "padding": 1, "radiance": 1, "clip": 2}"#, 0.5), "unknown field `clip`"),
+    ] {
+        let err = scene(m).expect_err("refused").to_string();
+        assert!(err.contains(want), "want {want:?} in: {err}");
+    }
+    // A grid the file lacks, and bounds where nothing absorbs, are the stage's errors.
+    let s = scene(medium(1e-4, r#"{"grids": [{"grid": "smoke", "above": 0}], "padding": 1, "radiance": 1}"#, 0.5)).unwrap();
+    let err = build_err(&s);
+    assert!(err.contains("grid \"smoke\"") && err.contains("no such grid"), "{err}");
+    let err = build_err(&scene(medium(1e-4, cb, 1.0)).unwrap());
+    assert!(err.contains("absorbs nothing") && err.contains("albedo below 1"), "{err}");
+}

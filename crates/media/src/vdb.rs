@@ -180,6 +180,11 @@ impl Sampler {
         self.active(ijk).unwrap_or(0.0)
     }
 
+    /// True when `ijk` is an active voxel held as a voxel (not inside a tile).
+    pub fn is_voxel(&self, ijk: [i32; 3]) -> bool {
+        self.voxels.contains_key(&ijk)
+    }
+
     /// The value at voxel `ijk` if it is active (a voxel or inside a tile), else `None`.
     pub fn active(&self, ijk: [i32; 3]) -> Option<f32> {
         if let Some(&v) = self.voxels.get(&ijk) {

@@ -446,6 +446,11 @@ pub struct VdbMedium {
     /// adds to `emission` (three bands, linear Rec.709 R, G, B).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub blackbody: Option<Blackbody>,
+    /// A constant radiance over the medium's volume bounds as Cycles builds them for a fluid
+    /// domain (whole 8^3-voxel blocks around the seed grids' voxels, the empty voxels in them
+    /// too), for a Principled Volume's constant Emission Strength.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cycles_bounds: Option<CyclesBounds>,
     /// Voxels whose `kt` grid value is below this are vacuum.
     #[serde(default)]
     pub vacuum_below: f64,
@@ -455,6 +460,39 @@ pub struct VdbMedium {
     /// a voxel, on which the interpolated Kt, albedo and radiance are exact means.
     #[serde(default, skip_serializing_if = "Interpolation::is_box")]
     pub interpolation: Interpolation,
+}
+
+/// `media[i].cycles_bounds`: Cycles' volume bounds of a fluid domain, filled with a constant
+/// radiance. The bounds are the blocks of 8 x 8 x 8 voxels (OpenVDB leaf nodes, aligned at voxel
+/// index 0 of the grids' index space) that hold a voxel within `padding` face steps of a seed
+/// voxel, a voxel whose value in one of `grids` is above its `above`; each block is whole (index
+/// `8 k - 1/2 .. 8 k + 8 - 1/2` per axis). Inside them the medium emits `radiance` per unit
+/// length, constant (not interpolated, not times the density), on top of `radiance`, and voxels
+/// whose Kt is below `vacuum_below` are kept at `vacuum_below` there (which must be above 0).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct CyclesBounds {
+    /// The grids whose voxels seed the bounds (Cycles: every voxel attribute the shader reads).
+    pub grids: Vec<BoundsGrid>,
+    /// Face-neighbour dilations of the seed voxels (Cycles: 1 for Linear interpolation, 2 for
+    /// Cubic, 0 for Closest).
+    pub padding: u32,
+    /// Radiance per unit length (W m^-3 sr^-1) per band inside the bounds.
+    pub radiance: PerBand,
+}
+
+/// The most `cycles_bounds.padding` (voxels) a scene may ask for.
+pub const MAX_BOUNDS_PADDING: u32 = 64;
+
+/// A grid that seeds [`CyclesBounds`]: its voxels with value above `above` (Cycles: the fluid
+/// domain's Empty Space, `clipping`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct BoundsGrid {
+    /// Grid name in the VDB file (e.g. `density`).
+    pub grid: String,
+    /// Voxels with a value above this seed the bounds.
+    pub above: f64,
 }
 
 /// `media[i].interpolation` of a VDB medium.

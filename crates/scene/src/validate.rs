@@ -202,7 +202,7 @@ pub(crate) fn validate(file: &Path, s: &Scene) -> Result<(), SceneError> {
                     }
                 }
             }
-            Medium::Vdb(VdbMedium { file: f, placement, kt, albedo, emission, radiance, blackbody, vacuum_below, .. }) => {
+            Medium::Vdb(VdbMedium { file: f, placement, kt, albedo, emission, radiance, blackbody, vacuum_below, cycles_bounds, .. }) => {
                 if f.is_empty() {
                     return Err(cx.err(format!("{at}.file"), "empty file name"));
                 }
@@ -235,6 +235,34 @@ pub(crate) fn validate(file: &Path, s: &Scene) -> Result<(), SceneError> {
                 cx.finite(&format!("{at}.vacuum_below"), *vacuum_below)?;
                 if *vacuum_below < 0.0 {
                     return Err(cx.err(format!("{at}.vacuum_below"), "must be at least 0"));
+                }
+                if let Some(cb) = cycles_bounds {
+                    let at = format!("{at}.cycles_bounds");
+                    if cb.grids.is_empty() {
+                        return Err(cx.err(format!("{at}.grids"), "is empty: name the grids whose voxels seed the bounds (Cycles: the attributes the shader reads, e.g. [{\"grid\": \"density\", \"above\": 1e-6}])"));
+                    }
+                    for (k, g) in cb.grids.iter().enumerate() {
+                        if g.grid.is_empty() {
+                            return Err(cx.err(format!("{at}.grids[{k}].grid"), "empty grid name"));
+                        }
+                        cx.finite(&format!("{at}.grids[{k}].above"), g.above)?;
+                        if g.above < 0.0 {
+                            return Err(cx.err(format!("{at}.grids[{k}].above"), format!("must be at least 0 (Cycles' clipping, the domain's Empty Space), got {}", g.above)));
+                        }
+                    }
+                    if cb.padding > MAX_BOUNDS_PADDING {
+                        return Err(cx.err(format!("{at}.padding"), format!("{} is more than {MAX_BOUNDS_PADDING} voxels (Cycles pads by 1 for Linear, 2 for Cubic interpolation)", cb.padding)));
+                    }
+                    cx.per_band(&format!("{at}.radiance"), &cb.radiance, 0.0, f64::INFINITY, "radiance")?;
+                    if cb.radiance.is_zero() {
+                        return Err(cx.err(format!("{at}.radiance"), "is 0 in every band: the bounds would emit nothing; give a radiance or drop cycles_bounds"));
+                    }
+                    if *vacuum_below <= 0.0 {
+                        return Err(cx.err(
+                            format!("{at}"),
+                            "needs vacuum_below above 0: the empty voxels of the bounds are kept at vacuum_below so that they can absorb and emit (E = pi radiance / Ka); set vacuum_below (e.g. 1e-4)",
+                        ));
+                    }
                 }
             }
         }

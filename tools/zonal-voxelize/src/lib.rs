@@ -95,6 +95,7 @@ pub fn build(scene: &LoadedScene) -> anyhow::Result<(Elements, Report)> {
                 voxel_size: m.voxel,
                 emitting_voxels_raised: m.emitting_voxels_raised,
                 emitting_voxels_left_out: m.emitting_voxels_left_out,
+                cycles_bounds_blocks: m.cycles_bounds_blocks,
             })
             .collect(),
         patch_refinement: refinement.clone(),
