@@ -451,10 +451,47 @@ fn fire_exports_as_cycles_draws_it_blackbody_and_radiance() {
     }
 }
 
+/// A constant Emission Strength (2, white) on quick fire's Principled Volume glows over Cycles'
+/// volume bounds: the export is `cycles_bounds` seeded by the grids the shader reads (Density
+/// Attribute 'density' above the domain's Empty Space, Temperature Attribute 'temperature', which
+/// is flame > 0.01), padded by 1 (Linear); zonal's blocks are those Blender's own dense grids give
+/// (`cycles_bounds.py`, the rule of Cycles' VolumeMeshBuilder), and the kept medium's world box
+/// is theirs to 1e-6 m. Measured: about 15 s.
+#[test]
+fn a_constant_volume_emission_exports_over_cycles_volume_bounds() {
+    let Some(exe) = blender() else { return };
+    let d = tempdir("blender-bounds");
+    let p = d.path();
+    blender_ok(&exe, p, None, SHOT, &["--out", "shot", "--fire", "--width", "64", "--height", "36"]);
+    let b = p.join("emission.blend");
+    blender_ok(&exe, p, Some(&p.join("shot/shot.blend")), SET_VOLUME, &["--volume", "emission", "--out", b.to_str().unwrap()]);
+    blender_ok(&exe, p, Some(&b), EXPORT, &["--out", "export/scene.json", "--frame", "2"]);
+    blender_ok(&exe, p, Some(&b), "tools/blender/tests/cycles_bounds.py", &["--out", "bounds.json", "--frame", "2", "--attributes", "density,temperature"]);
+    let truth = read_json(&p.join("bounds.json"));
+    let m = medium(&p.join("export"));
+    let clip = truth["clipping"].as_f64().unwrap();
+    assert_eq!(
+        m["cycles_bounds"],
+        serde_json::json!({"grids": [{"grid": "density", "above": clip}, {"grid": "flame", "above": 0.01}], "padding": 1, "radiance": [2.0, 2.0, 2.0]}),
+        "{m}"
+    );
+    assert!(m.get("radiance").is_none(), "{m}");
+    let s = p.join("export/scene.json");
+    run_ok(p, "zonal-voxelize", &["--scene", s.to_str().unwrap(), "-o", "elements.zel", "--quiet"]);
+    let r = &read_json(&p.join("elements.zel.report.json"))["media"][0];
+    let blocks = truth["blocks"].as_array().unwrap().len() as u64;
+    assert!(blocks > 4, "the bake made almost no smoke: {truth}");
+    assert_eq!(r["cycles_bounds_blocks"].as_u64(), Some(blocks), "{r} vs Blender's {blocks} blocks");
+    for k in 0..2 {
+        let (ours, theirs) = (v3(&r["bounds"][k]), v3(&truth["world_box"][k]));
+        assert!((0..3).all(|i| (ours[i] - theirs[i]).abs() < 1e-6), "kept box {} vs Blender's blocks {}", r["bounds"], truth["world_box"]);
+    }
+}
+
 /// What a fire material cannot give zonal is refused (exit 2, one line naming the domain and the
-/// fix, nothing written): blackbody with an empty Temperature Attribute and a constant Emission
-/// Strength (each makes Cycles' volume bounds glow), a texture driving a density.
-/// Measured: about 10 s.
+/// fix, nothing written): blackbody with an empty Temperature Attribute (it makes Cycles' volume
+/// bounds glow at T0), a constant Emission Strength with a Color Attribute (its vector grid is part
+/// of Cycles' bounds), a texture driving a density. Measured: about 10 s.
 #[test]
 fn fire_materials_zonal_cannot_express_are_refused_with_the_fix() {
     let Some(exe) = blender() else { return };
@@ -464,7 +501,7 @@ fn fire_materials_zonal_cannot_express_are_refused_with_the_fix() {
     let blend = p.join("shot/shot.blend");
     for (kind, want, fix) in [
         ("no-temperature", "Blackbody Intensity 1.0 with Temperature Attribute empty makes Cycles' volume bounds (whole 8^3-voxel blocks around the smoke) glow at 1000.0 K", "set Temperature Attribute to 'temperature'"),
-        ("emission", "Emission Strength: a constant emission ([2.0, 2.0, 2.0]) glows over Cycles' volume bounds", "link an Attribute node 'flame'"),
+        ("emission-colour-attribute", "a constant emission glows over Cycles' volume bounds, and the shader reads the 'color' attribute", "clear it"),
         ("texture", "ShaderNodeVolumeAbsorption 'Volume Absorption': Density is driven by a ShaderNodeTexNoise node", "bake the field into the domain's grids or unlink it"),
     ] {
         let b = p.join(format!("{kind}.blend"));

@@ -251,8 +251,19 @@ class Volume:
         self.ka, self.ks = {}, {}  # Cycles attribute -> per-band factor
         self.rad = {}
         self.blackbody = None
+        # Constant emission (radiance per band): Cycles fills its volume bounds with it.
+        self.bounds_rad = [0.0] * 3
+        self.bounds_what = []
+        # The Cycles attributes the shader reads (PrincipledVolumeNode::attributes, Attribute
+        # nodes): their grids' voxels make Cycles' volume bounds.
+        self.attrs = set()
 
     def add(self, table, attr, factor, what, kind):
+        if attr is None and kind == "emission":
+            if any(abs(x) > 0 for x in factor):
+                self.bounds_rad = [b + f for b, f in zip(self.bounds_rad, factor)]
+                self.bounds_what.append(what)
+            return
         if attr is None:
             if any(abs(x) > 0 for x in factor):
                 fix = "link an Attribute node 'flame' (times a constant) to it, or set it to 0" if kind == "emission" else "link an Attribute node 'density' (times a constant) to it, or set it to 0"
@@ -275,6 +286,7 @@ class Volume:
         if t in ("VOLUME_ABSORPTION", "VOLUME_SCATTER"):
             c = [f32(x) for x in constant_colour(socket(node, "Color"), f"{here}: Color")]
             attr, d = scalar(socket(node, "Density"), self.grids, f"{here}: Density")
+            self.attrs.update([attr] if attr else [])
             d = max(d, 0.0)
             if t == "VOLUME_ABSORPTION":
                 self.add(self.ka, attr, [max(1.0 - x, 0.0) * d for x in c], f"{here}: Density", "absorption")
@@ -291,6 +303,7 @@ class Volume:
         if t == "EMISSION":
             c = [f32(x) for x in constant_colour(socket(node, "Color"), f"{here}: Color")]
             attr, k = scalar(socket(node, "Strength"), self.grids, f"{here}: Strength")
+            self.attrs.update([attr] if attr else [])
             self.add(self.rad, attr, [k * x for x in c], f"{here}: Strength", "emission")
             return
         raise ExportError(f"{here}: zonal exports a volume made of Principled Volume, Volume Absorption, Volume Scatter and Emission nodes joined by Add Shader; replace this node")
@@ -317,6 +330,15 @@ class Volume:
         # Emission: Strength x Color, radiance per unit length, not times density.
         ec = [f32(x) for x in constant_colour(socket(vol, "Emission Color", "Emission"), f"{what}: Emission Color")]
         eattr, es = scalar(socket(vol, "Emission Strength"), self.grids, f"{what}: Emission Strength")
+        self.attrs.update([eattr] if eattr else [])
+        # PrincipledVolumeNode::attributes: the density and colour attributes when Density is
+        # above 0 (or linked), the temperature attribute when Blackbody Intensity is.
+        if rho > 0:
+            self.attrs.update(x for x in (dattr, cattr) if x)
+        tsock = socket(vol, "Blackbody Intensity")
+        if tsock is not None and (tsock.is_linked or tsock.default_value > 0):
+            tattr = attr_name("Temperature Attribute")
+            self.attrs.update([tattr] if tattr else [])
         if es > 0:
             self.add(self.rad, eattr, [es * x for x in ec], f"{what}: Emission Strength", "emission")
         b = constant_value(socket(vol, "Blackbody Intensity"), f"{what}: Blackbody Intensity")
@@ -360,10 +382,46 @@ class Volume:
             fields["radiance"] = {"grid": self.grids.grid(attr), "scale": [num(x) for x in k]}
         if self.blackbody:
             fields["blackbody"] = self.blackbody
+        if any(x > 0 for x in self.bounds_rad):
+            fields["cycles_bounds"] = self.cycles_bounds(what)
         return fields
 
+    def cycles_bounds(self, what):
+        """Cycles' volume bounds of the domain (intern/cycles/scene/volume.cpp, VolumeMeshBuilder):
+        the voxels of every grid the shader reads whose value is above the domain's Empty Space
+        (clipping), dilated by the interpolation's padding, meshed as whole 8^3-voxel blocks."""
+        ds, shown = self.grids.ds, "; ".join(self.bounds_what)
+        sc = bpy.context.scene
+        if sc.render.use_motion_blur or any(getattr(vl, "use_pass_vector", False) for vl in sc.view_layers):
+            raise ExportError(f"{what}: {shown}: a constant emission glows over Cycles' volume bounds, and with motion blur (or a Vector pass) Cycles adds the velocity grid to them, padded by the motion, which zonal cannot read: turn Motion Blur (and the Vector pass) off")
+        clip = float(ds.clipping)
+        seeds = {}
+        for a in sorted(self.attrs):
+            if a in ("density", "flame"):
+                g = self.grids.grid(a)
+                if g is not None:  # no such grid: Cycles has no voxels of it either
+                    seeds[g] = min(seeds.get(g, math.inf), clip)
+            elif a == "temperature":
+                # Blender's temperature: ignition + flame (max - ignition) where flame > 0.01, else 0.
+                g = self.grids.grid("flame")
+                ign, tmax = float(ds.flame_ignition), float(ds.flame_max_temp)
+                if g is not None:
+                    if not (ign > clip and tmax >= ign):
+                        raise ExportError(f"{what}: {shown}: a constant emission glows over Cycles' volume bounds, which the 'temperature' attribute seeds where it is above the Empty Space {clip:g}; with flame ignition {ign:g} and maximum temperature {tmax:g} that is not 'flame > 0.01': set the ignition above the Empty Space and the maximum temperature at least the ignition")
+                    seeds[g] = min(seeds.get(g, math.inf), 0.01)
+            elif a in ("color", "heat", "velocity"):
+                raise ExportError(f"{what}: {shown}: a constant emission glows over Cycles' volume bounds, and the shader reads the '{a}' attribute, whose grid is part of them but not one zonal reads: clear it (e.g. the Principled Volume's Color Attribute), or set the emission to 0")
+        if not seeds:
+            raise ExportError(f"{what}: {shown}: a constant emission glows over Cycles' volume bounds, but the shader reads no grid of the domain, so Cycles builds no bounds and renders nothing there: read Attribute 'density' (the Principled Volume's Density above 0), or set the emission to 0")
+        interp = getattr(self.owner_material.cycles, "volume_interpolation", "LINEAR") if self.owner_material else "LINEAR"
+        padding = {"CLOSEST": 0, "LINEAR": 1, "CUBIC": 2}.get(interp, 1)
+        if self.vacuum_below <= 0:
+            raise ExportError(f"{what}: {shown}: a constant emission glows over Cycles' volume bounds, whose empty voxels zonal keeps at --vacuum-below so that they emit; it is {self.vacuum_below}: give --vacuum-below above 0 (default 1e-4)")
+        return {"grids": [{"grid": g, "above": seeds[g]} for g in sorted(seeds)], "padding": padding,
+                "radiance": [num(x) for x in self.bounds_rad]}
 
-def volume_material(obj, grids):
+
+def volume_material(obj, grids, vacuum_below):
     """The medium's kt, albedo, radiance and blackbody fields from the domain's volume shader."""
     mat = obj.active_material
     if mat is None:
@@ -374,6 +432,7 @@ def volume_material(obj, grids):
     if vol is None:
         raise ExportError(f"{what}: nothing is linked to its Volume output: Cycles renders it empty; link a Principled Volume (quick_smoke makes one) or remove the domain")
     v = Volume(obj.name, grids)
+    v.owner_material, v.vacuum_below = mat, vacuum_below
     v.shader(vol, what)
     return v.medium_fields(what)
 
@@ -558,7 +617,9 @@ class Export:
         origin = to_y_up(m @ corner)
         base = self.unique(f"{safe_name(name)}-{stem}_{frame:04d}", ".vdb")
         self.files[base] = ("copy", vdb)
-        fields = volume_material(obj, Grids(grids, noise, ds))
+        fields = volume_material(obj, Grids(grids, noise, ds), self.args.vacuum_below)
+        if "cycles_bounds" in fields and any(abs(x) > 1e-9 * h for x in t):
+            raise ExportError(f"fluid domain '{name}': {vdb} has its grid transform translated by {t}; Cycles' volume bounds are whole 8^3-voxel blocks from the domain's corner cell, which zonal places at voxel index 0: bake again (Mantaflow's own caches start at 0)")
         medium = {"type": "vdb", "name": name, "file": base,
                   "placement": {"origin": vec(origin), "x_axis": axes[0], "y_axis": axes[1], "z_axis": axes[2]}}
         medium.update(fields)
@@ -572,7 +633,7 @@ class Export:
         # Zones at the simulation's own cells: a Noise cache's upres detail is drawn by the render and
         # the bake at its voxels, the multiply scattered light it barely changes is solved on the base grid.
         self.voxel_sizes.append(h * (ds.noise_scale if noise else 1))
-        extra = "".join(f", {k} = {json.dumps(fields[k])}" for k in ("radiance", "blackbody") if k in fields)
+        extra = "".join(f", {k} = {json.dumps(fields[k])}" for k in ("radiance", "blackbody", "cycles_bounds") if k in fields)
         info(f"fluid domain '{name}': {vdb}, voxel {h:g} m, {res[0]}x{res[1]}x{res[2]} cells{' (Noise upres)' if noise else ''}, Kt = {fields['kt']['scale']} x {fields['kt']['grid']}{extra}")
 
     # -- camera

@@ -15,6 +15,9 @@ box), changed as its name says:
   coloured-smoke  Quick Smoke, its Principled Volume Color set to (0.2, 0.5, 0.9)
   small-light     the smoke box lit by a 0.1 m panel of the same power (strength 250)
   coloured-light  the smoke box with an orange panel (colour (1, 0.45, 0.1), strength 10)
+  emissive-smoke  Quick Smoke, its Principled Volume Emission Strength set to 0.5 (a constant, not
+                  linked) and Emission Color to (1, 0.5, 0.2): Cycles makes the domain's volume
+                  bounds glow (whole 8^3-voxel blocks around the smoke, empty voxels included)
 
 Saves OUT/shot.blend (frame 20 current) and bakes into OUT/cache.
 """
@@ -25,7 +28,7 @@ import sys
 
 import bpy
 
-VARIANTS = ("quick-fire", "hand-fire", "coloured-smoke", "small-light", "coloured-light")
+VARIANTS = ("quick-fire", "hand-fire", "coloured-smoke", "small-light", "coloured-light", "emissive-smoke")
 argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
 p = argparse.ArgumentParser()
 p.add_argument("--variant", required=True, choices=VARIANTS)
@@ -112,6 +115,9 @@ mat = dom.active_material
 vol = mat.node_tree.nodes.get("Principled Volume")
 if a.variant == "coloured-smoke":
     vol.inputs["Color"].default_value = (0.2, 0.5, 0.9, 1.0)
+if a.variant == "emissive-smoke":
+    vol.inputs["Emission Strength"].default_value = 0.5
+    vol.inputs["Emission Color"].default_value = (1.0, 0.5, 0.2, 1.0)
 if a.variant == "hand-fire":
     ds.use_noise = False
     nt = mat.node_tree
