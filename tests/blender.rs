@@ -456,7 +456,8 @@ fn fire_exports_as_cycles_draws_it_blackbody_and_radiance() {
 /// Attribute 'density' above the domain's Empty Space, Temperature Attribute 'temperature', which
 /// is flame > 0.01), padded by 1 (Linear); zonal's blocks are those Blender's own dense grids give
 /// (`cycles_bounds.py`, the rule of Cycles' VolumeMeshBuilder), and the kept medium's world box
-/// is theirs to 1e-6 m. Measured: about 15 s.
+/// is theirs to 1e-6 m. Likewise Blackbody Intensity 1 with an empty Temperature Attribute:
+/// `cycles_bounds.blackbody` at T0 = 1000 K, seeded by the density alone. Measured: about 20 s.
 #[test]
 fn a_constant_volume_emission_exports_over_cycles_volume_bounds() {
     let Some(exe) = blender() else { return };
@@ -476,22 +477,39 @@ fn a_constant_volume_emission_exports_over_cycles_volume_bounds() {
         "{m}"
     );
     assert!(m.get("radiance").is_none(), "{m}");
-    let s = p.join("export/scene.json");
-    run_ok(p, "zonal-voxelize", &["--scene", s.to_str().unwrap(), "-o", "elements.zel", "--quiet"]);
-    let r = &read_json(&p.join("elements.zel.report.json"))["media"][0];
-    let blocks = truth["blocks"].as_array().unwrap().len() as u64;
-    assert!(blocks > 4, "the bake made almost no smoke: {truth}");
-    assert_eq!(r["cycles_bounds_blocks"].as_u64(), Some(blocks), "{r} vs Blender's {blocks} blocks");
-    for k in 0..2 {
-        let (ours, theirs) = (v3(&r["bounds"][k]), v3(&truth["world_box"][k]));
-        assert!((0..3).all(|i| (ours[i] - theirs[i]).abs() < 1e-6), "kept box {} vs Blender's blocks {}", r["bounds"], truth["world_box"]);
-    }
+    let check = |dir: &str, truth: &serde_json::Value| {
+        let s = p.join(dir).join("scene.json");
+        run_ok(p, "zonal-voxelize", &["--scene", s.to_str().unwrap(), "-o", &format!("{dir}.zel"), "--quiet"]);
+        let r = &read_json(&p.join(format!("{dir}.zel.report.json")))["media"][0];
+        let blocks = truth["blocks"].as_array().unwrap().len() as u64;
+        assert!(blocks > 4, "the bake made almost no smoke: {truth}");
+        assert_eq!(r["cycles_bounds_blocks"].as_u64(), Some(blocks), "{dir}: {r} vs Blender's {blocks} blocks");
+        for k in 0..2 {
+            let (ours, theirs) = (v3(&r["bounds"][k]), v3(&truth["world_box"][k]));
+            assert!((0..3).all(|i| (ours[i] - theirs[i]).abs() < 1e-6), "{dir}: kept box {} vs Blender's blocks {}", r["bounds"], truth["world_box"]);
+        }
+    };
+    check("export", &truth);
+    // Blackbody with an empty Temperature Attribute: T0 = 1000 K over the bounds, which only the
+    // density seeds now (the shader reads no temperature).
+    let b = p.join("no-temperature.blend");
+    blender_ok(&exe, p, Some(&p.join("shot/shot.blend")), SET_VOLUME, &["--volume", "no-temperature", "--out", b.to_str().unwrap()]);
+    blender_ok(&exe, p, Some(&b), EXPORT, &["--out", "no-temperature/scene.json", "--frame", "2"]);
+    blender_ok(&exe, p, Some(&b), "tools/blender/tests/cycles_bounds.py", &["--out", "bounds-nt.json", "--frame", "2", "--attributes", "density"]);
+    let m = medium(&p.join("no-temperature"));
+    assert_eq!(
+        m["cycles_bounds"],
+        serde_json::json!({"grids": [{"grid": "density", "above": clip}], "padding": 1, "blackbody": {"temperature": 1000.0, "intensity": 1.0, "tint": [1.0, 1.0, 1.0]}}),
+        "{m}"
+    );
+    assert!(m.get("blackbody").is_none(), "{m}");
+    check("no-temperature", &read_json(&p.join("bounds-nt.json")));
 }
 
 /// What a fire material cannot give zonal is refused (exit 2, one line naming the domain and the
-/// fix, nothing written): blackbody with an empty Temperature Attribute (it makes Cycles' volume
-/// bounds glow at T0), a constant Emission Strength with a Color Attribute (its vector grid is part
-/// of Cycles' bounds), a texture driving a density. Measured: about 10 s.
+/// fix, nothing written): blackbody with the Temperature Attribute 'heat' (no grid zonal maps), a
+/// constant Emission Strength with a Color Attribute (its vector grid is part of Cycles' bounds),
+/// a texture driving a density. Measured: about 10 s.
 #[test]
 fn fire_materials_zonal_cannot_express_are_refused_with_the_fix() {
     let Some(exe) = blender() else { return };
@@ -500,7 +518,7 @@ fn fire_materials_zonal_cannot_express_are_refused_with_the_fix() {
     blender_ok(&exe, p, None, SHOT, &["--out", "shot", "--fire", "--width", "64", "--height", "36"]);
     let blend = p.join("shot/shot.blend");
     for (kind, want, fix) in [
-        ("no-temperature", "Blackbody Intensity 1.0 with Temperature Attribute empty makes Cycles' volume bounds (whole 8^3-voxel blocks around the smoke) glow at 1000.0 K", "set Temperature Attribute to 'temperature'"),
+        ("heat-temperature", "Blackbody Intensity 1.0 with Temperature Attribute 'heat', which is not a grid zonal can map", "set Temperature Attribute to 'temperature'"),
         ("emission-colour-attribute", "a constant emission glows over Cycles' volume bounds, and the shader reads the 'color' attribute", "clear it"),
         ("texture", "ShaderNodeVolumeAbsorption 'Volume Absorption': Density is driven by a ShaderNodeTexNoise node", "bake the field into the domain's grids or unlink it"),
     ] {

@@ -253,6 +253,7 @@ class Volume:
         self.blackbody = None
         # Constant emission (radiance per band): Cycles fills its volume bounds with it.
         self.bounds_rad = [0.0] * 3
+        self.bounds_bb = None  # a constant-temperature blackbody there, likewise
         self.bounds_what = []
         # The Cycles attributes the shader reads (PrincipledVolumeNode::attributes, Attribute
         # nodes): their grids' voxels make Cycles' volume bounds.
@@ -354,9 +355,13 @@ class Volume:
                 temp = {"grid": self.grids.grid(tattr), "offset": 0.0, "scale": num(T), "above": 0.0}
             elif tattr == "temperature":
                 raise ExportError(f"{what}: Blackbody Intensity {b} with Temperature Attribute 'temperature', but the cache has no flame grid (Blender makes 'temperature' from flame): the domain makes no fire, so Cycles' blackbody fills its volume bounds at {T} K; set Blackbody Intensity to 0, or give the flow Fire and bake again")
+            elif not tattr:
+                # No temperature attribute: Cycles' T is T0 everywhere in its volume bounds.
+                self.bounds_bb = {"temperature": num(T), "intensity": num(b), "tint": [num(x) for x in tint]}
+                self.bounds_what.append(f"{what}: Blackbody Intensity {b} (Temperature Attribute empty)")
+                return
             else:
-                shown = f"'{tattr}' (not a grid zonal can map)" if tattr else "empty"
-                raise ExportError(f"{what}: Blackbody Intensity {b} with Temperature Attribute {shown} makes Cycles' volume bounds (whole 8^3-voxel blocks around the smoke) glow at {T} K; zonal emits only from the grids: set Temperature Attribute to 'temperature' (or 'flame'), or Blackbody Intensity to 0")
+                raise ExportError(f"{what}: Blackbody Intensity {b} with Temperature Attribute '{tattr}', which is not a grid zonal can map: set Temperature Attribute to 'temperature' (or 'flame'), empty it (Cycles' volume bounds glow at {T} K then), or set Blackbody Intensity to 0")
             self.blackbody = {"temperature": temp, "intensity": num(b), "tint": [num(x) for x in tint]}
 
     def medium_fields(self, what):
@@ -382,7 +387,7 @@ class Volume:
             fields["radiance"] = {"grid": self.grids.grid(attr), "scale": [num(x) for x in k]}
         if self.blackbody:
             fields["blackbody"] = self.blackbody
-        if any(x > 0 for x in self.bounds_rad):
+        if any(x > 0 for x in self.bounds_rad) or self.bounds_bb:
             fields["cycles_bounds"] = self.cycles_bounds(what)
         return fields
 
@@ -417,8 +422,12 @@ class Volume:
         padding = {"CLOSEST": 0, "LINEAR": 1, "CUBIC": 2}.get(interp, 1)
         if self.vacuum_below <= 0:
             raise ExportError(f"{what}: {shown}: a constant emission glows over Cycles' volume bounds, whose empty voxels zonal keeps at --vacuum-below so that they emit; it is {self.vacuum_below}: give --vacuum-below above 0 (default 1e-4)")
-        return {"grids": [{"grid": g, "above": seeds[g]} for g in sorted(seeds)], "padding": padding,
-                "radiance": [num(x) for x in self.bounds_rad]}
+        out = {"grids": [{"grid": g, "above": seeds[g]} for g in sorted(seeds)], "padding": padding}
+        if any(x > 0 for x in self.bounds_rad):
+            out["radiance"] = [num(x) for x in self.bounds_rad]
+        if self.bounds_bb:
+            out["blackbody"] = self.bounds_bb
+        return out
 
 
 def volume_material(obj, grids, vacuum_below):

@@ -573,7 +573,15 @@ impl<'s> VdbSource<'s> {
                 }
                 let blocks = cycles_blocks(seeds, cb.padding);
                 ms.cycles_bounds_blocks = blocks.len() as u64;
-                Some(CyclesRegion { blocks: blocks.into_iter().collect(), radiance: cb.radiance.resolve(nb) })
+                let mut radiance = cb.radiance.resolve(nb);
+                if let Some(bb) = &cb.blackbody {
+                    // Validation allows a blackbody with three bands only.
+                    let l = blackbody::radiance(bb.temperature, bb.intensity, [0, 1, 2].map(|b| bb.tint.get(b)));
+                    for (r, x) in radiance.iter_mut().zip(l) {
+                        *r += x;
+                    }
+                }
+                Some(CyclesRegion { blocks: blocks.into_iter().collect(), radiance })
             }
         };
         let expand = !(alb.is_constant() && emi.is_constant() && rad.is_constant() && bb.is_none() && bounds.is_none());

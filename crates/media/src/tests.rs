@@ -745,3 +745,26 @@ fn cycles_bounds_that_cannot_emit_are_refused_with_the_fix() {
     let err = build_err(&scene(medium(1e-4, cb, 1.0)).unwrap());
     assert!(err.contains("absorbs nothing") && err.contains("albedo below 1"), "{err}");
 }
+
+#[test]
+fn cycles_bounds_blackbody_emits_cycles_radiance_at_its_temperature() {
+    // A Principled Volume's blackbody with no Temperature Attribute: T0 over the bounds, added to
+    // the constant radiance; the zones emit 4 pi (L + L_bb(T0)) times the blocks' volume.
+    let dir = tempfile::tempdir().unwrap();
+    let file = repo().join("scenes/data/fire_zip_full_f030.vdb");
+    let cb = r#", "cycles_bounds": {"grids": [{"grid": "flame", "above": 0.01}], "padding": 2, "radiance": [0.1, 0.0, 0.0], "blackbody": {"temperature": 1500, "intensity": 0.5, "tint": [1.0, 0.5, 0.25]}}"#;
+    let (e, st) = build_ok(&fire_scene(dir.path(), &file, "density", &format!(r#"{cb}, "interpolation": "trilinear""#), TURN));
+    let mut f = VdbFile::open(&file).unwrap();
+    let g = f.read_float_grid("flame").unwrap();
+    let h = g.map.scale[0];
+    let seeds: Vec<[i32; 3]> = g.items.iter().filter(|it| it.value > 0.01).map(|it| it.index).collect();
+    assert!(g.items.iter().all(|it| it.size == 1));
+    let blocks = dilated_blocks(&seeds, 2).len() as f64;
+    assert_eq!(st.media[0].cycles_bounds_blocks, blocks as u64);
+    let bb = crate::blackbody::radiance(1500.0, 0.5, [1.0, 0.5, 0.25]);
+    let got = zone_power(&e);
+    for b in 0..3 {
+        let want = 4.0 * std::f64::consts::PI * ([0.1, 0.0, 0.0][b] + bb[b]) * blocks * 512.0 * h.powi(3);
+        assert!(rel(got[b], want) < 1e-9, "band {b}: {} vs {want}", got[b]);
+    }
+}

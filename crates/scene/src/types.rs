@@ -477,8 +477,29 @@ pub struct CyclesBounds {
     /// Face-neighbour dilations of the seed voxels (Cycles: 1 for Linear interpolation, 2 for
     /// Cubic, 0 for Closest).
     pub padding: u32,
-    /// Radiance per unit length (W m^-3 sr^-1) per band inside the bounds.
+    /// Radiance per unit length (W m^-3 sr^-1) per band inside the bounds (a constant Emission
+    /// Strength x Emission Color).
+    #[serde(default, skip_serializing_if = "PerBand::is_zero")]
     pub radiance: PerBand,
+    /// Blackbody emission at one temperature inside the bounds (a Principled Volume whose
+    /// Temperature Attribute is empty), added to `radiance`; three bands (linear Rec.709).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub blackbody: Option<BoundsBlackbody>,
+}
+
+/// `cycles_bounds.blackbody`: Cycles' Principled Volume blackbody at a constant temperature,
+/// radiance `sigma 1e-6 / pi * mix(1, T^4, intensity) * colour(T) * tint` (as [`Blackbody`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct BoundsBlackbody {
+    /// The temperature T (K): Cycles' Temperature input.
+    pub temperature: f64,
+    /// Cycles' Blackbody Intensity.
+    #[serde(default = "unit")]
+    pub intensity: f64,
+    /// Cycles' Blackbody Tint per band.
+    #[serde(default = "one")]
+    pub tint: PerBand,
 }
 
 /// The most `cycles_bounds.padding` (voxels) a scene may ask for.

@@ -254,8 +254,23 @@ pub(crate) fn validate(file: &Path, s: &Scene) -> Result<(), SceneError> {
                         return Err(cx.err(format!("{at}.padding"), format!("{} is more than {MAX_BOUNDS_PADDING} voxels (Cycles pads by 1 for Linear, 2 for Cubic interpolation)", cb.padding)));
                     }
                     cx.per_band(&format!("{at}.radiance"), &cb.radiance, 0.0, f64::INFINITY, "radiance")?;
-                    if cb.radiance.is_zero() {
-                        return Err(cx.err(format!("{at}.radiance"), "is 0 in every band: the bounds would emit nothing; give a radiance or drop cycles_bounds"));
+                    if let Some(bb) = &cb.blackbody {
+                        let at = format!("{at}.blackbody");
+                        if cx.bands != 3 {
+                            return Err(cx.err(&at, format!("blackbody colours are linear Rec.709 R, G, B: the scene needs exactly 3 bands (R, G, B), it has {}", cx.bands)));
+                        }
+                        cx.finite(&format!("{at}.temperature"), bb.temperature)?;
+                        if bb.temperature < 0.0 {
+                            return Err(cx.err(format!("{at}.temperature"), format!("must be at least 0 K, got {}", bb.temperature)));
+                        }
+                        cx.finite(&format!("{at}.intensity"), bb.intensity)?;
+                        if !(0.0..=1.0).contains(&bb.intensity) {
+                            return Err(cx.err(format!("{at}.intensity"), format!("must be in [0, 1] (Cycles' Blackbody Intensity), got {}", bb.intensity)));
+                        }
+                        cx.per_band(&format!("{at}.tint"), &bb.tint, 0.0, f64::INFINITY, "tint")?;
+                    }
+                    if cb.radiance.is_zero() && cb.blackbody.is_none() {
+                        return Err(cx.err(format!("{at}.radiance"), "is 0 in every band and there is no blackbody: the bounds would emit nothing; give a radiance (or a blackbody) or drop cycles_bounds"));
                     }
                     if *vacuum_below <= 0.0 {
                         return Err(cx.err(

@@ -5,7 +5,8 @@
 KIND: hand (Emission, Strength = Attribute 'flame' x 20, colour (1, 0.5, 0.25), + Volume
 Absorption, Density = Attribute 'density' x 5, + Volume Scatter, colour 0.5, Density = Attribute
 'density' x 5, Anisotropy 0.3, joined by Add Shader), no-temperature (the Principled Volume's
-Temperature Attribute emptied, Blackbody Intensity 1), emission (its Emission Strength 2, a
+Temperature Attribute emptied, Blackbody Intensity 1), heat-temperature (its Temperature Attribute
+'heat'), emission (its Emission Strength 2, a
 constant), emission-colour-attribute (that and the Principled Volume's Color Attribute 'color'),
 texture (Volume Absorption whose Density is a Noise Texture), colour-attribute (the Principled
 Volume's Color Attribute 'color'). The cache stays (a material change keeps the bake).
@@ -18,7 +19,7 @@ import bpy
 
 argv = sys.argv[sys.argv.index("--") + 1:]
 p = argparse.ArgumentParser()
-p.add_argument("--volume", required=True, choices=["hand", "no-temperature", "emission", "emission-colour-attribute", "texture", "colour-attribute"])
+p.add_argument("--volume", required=True, choices=["hand", "no-temperature", "heat-temperature", "emission", "emission-colour-attribute", "texture", "colour-attribute"])
 p.add_argument("--out", required=True)
 a = p.parse_args(argv)
 mat = bpy.data.objects["Smoke Domain"].active_material
@@ -59,6 +60,9 @@ if a.volume == "hand":
 elif a.volume == "no-temperature":
     vol.inputs["Blackbody Intensity"].default_value = 1.0
     vol.inputs["Temperature Attribute"].default_value = ""
+elif a.volume == "heat-temperature":
+    vol.inputs["Blackbody Intensity"].default_value = 1.0
+    vol.inputs["Temperature Attribute"].default_value = "heat"
 elif a.volume == "emission":
     vol.inputs["Emission Strength"].default_value = 2.0
 elif a.volume == "emission-colour-attribute":
