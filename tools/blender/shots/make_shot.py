@@ -18,6 +18,8 @@ box), changed as its name says:
   emissive-smoke  Quick Smoke, its Principled Volume Emission Strength set to 0.5 (a constant, not
                   linked) and Emission Color to (1, 0.5, 0.2): Cycles makes the domain's volume
                   bounds glow (whole 8^3-voxel blocks around the smoke, empty voxels included)
+  blackbody-smoke Quick Smoke, its Principled Volume Blackbody Intensity 1 at Temperature 1500 K
+                  with the Temperature Attribute emptied: the same bounds glow at 1500 K
 
 Saves OUT/shot.blend (frame 20 current) and bakes into OUT/cache.
 """
@@ -28,7 +30,7 @@ import sys
 
 import bpy
 
-VARIANTS = ("quick-fire", "hand-fire", "coloured-smoke", "small-light", "coloured-light", "emissive-smoke")
+VARIANTS = ("quick-fire", "hand-fire", "coloured-smoke", "small-light", "coloured-light", "emissive-smoke", "blackbody-smoke")
 argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
 p = argparse.ArgumentParser()
 p.add_argument("--variant", required=True, choices=VARIANTS)
@@ -118,6 +120,10 @@ if a.variant == "coloured-smoke":
 if a.variant == "emissive-smoke":
     vol.inputs["Emission Strength"].default_value = 0.5
     vol.inputs["Emission Color"].default_value = (1.0, 0.5, 0.2, 1.0)
+if a.variant == "blackbody-smoke":
+    vol.inputs["Blackbody Intensity"].default_value = 1.0
+    vol.inputs["Temperature"].default_value = 1500.0
+    vol.inputs["Temperature Attribute"].default_value = ""
 if a.variant == "hand-fire":
     ds.use_noise = False
     nt = mat.node_tree
