@@ -509,7 +509,8 @@ fn a_constant_volume_emission_exports_over_cycles_volume_bounds() {
 /// What a fire material cannot give zonal is refused (exit 2, one line naming the domain and the
 /// fix, nothing written): blackbody with the Temperature Attribute 'heat' (no grid zonal maps), a
 /// constant Emission Strength with a Color Attribute (its vector grid is part of Cycles' bounds),
-/// a texture driving a density. Measured: about 10 s.
+/// a texture driving a density, a constant density (the Density Attribute emptied: it fills
+/// Cycles' volume bounds, empty voxels too). Measured: about 12 s.
 #[test]
 fn fire_materials_zonal_cannot_express_are_refused_with_the_fix() {
     let Some(exe) = blender() else { return };
@@ -521,6 +522,7 @@ fn fire_materials_zonal_cannot_express_are_refused_with_the_fix() {
         ("heat-temperature", "Blackbody Intensity 1.0 with Temperature Attribute 'heat', which is not a grid zonal can map", "set Temperature Attribute to 'temperature'"),
         ("emission-colour-attribute", "a constant emission glows over Cycles' volume bounds, and the shader reads the 'color' attribute", "clear it"),
         ("texture", "ShaderNodeVolumeAbsorption 'Volume Absorption': Density is driven by a ShaderNodeTexNoise node", "bake the field into the domain's grids or unlink it"),
+        ("constant-density", "a constant scattering", "link an Attribute node 'density' (times a constant) to it, or set it to 0"),
     ] {
         let b = p.join(format!("{kind}.blend"));
         blender_ok(&exe, p, Some(&blend), SET_VOLUME, &["--volume", kind, "--out", b.to_str().unwrap()]);

@@ -9,7 +9,8 @@ Temperature Attribute emptied, Blackbody Intensity 1), heat-temperature (its Tem
 'heat'), emission (its Emission Strength 2, a
 constant), emission-colour-attribute (that and the Principled Volume's Color Attribute 'color'),
 texture (Volume Absorption whose Density is a Noise Texture), colour-attribute (the Principled
-Volume's Color Attribute 'color'). The cache stays (a material change keeps the bake).
+Volume's Color Attribute 'color'), constant-density (its Density Attribute emptied: a constant
+density over Cycles' volume bounds). The cache stays (a material change keeps the bake).
 """
 import argparse
 import os
@@ -19,7 +20,7 @@ import bpy
 
 argv = sys.argv[sys.argv.index("--") + 1:]
 p = argparse.ArgumentParser()
-p.add_argument("--volume", required=True, choices=["hand", "no-temperature", "heat-temperature", "emission", "emission-colour-attribute", "texture", "colour-attribute"])
+p.add_argument("--volume", required=True, choices=["hand", "no-temperature", "heat-temperature", "emission", "emission-colour-attribute", "texture", "colour-attribute", "constant-density"])
 p.add_argument("--out", required=True)
 a = p.parse_args(argv)
 mat = bpy.data.objects["Smoke Domain"].active_material
@@ -75,6 +76,8 @@ elif a.volume == "texture":
     nt.links.new(ab.outputs[0], out.inputs["Volume"])
 elif a.volume == "colour-attribute":
     vol.inputs["Color Attribute"].default_value = "color"
+elif a.volume == "constant-density":
+    vol.inputs["Density Attribute"].default_value = ""
 bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(a.out), copy=True)
 sys.stdout.flush()
 os._exit(0)
