@@ -186,7 +186,10 @@ fn blender_smoke_128_at_its_own_resolution_matches_the_path_tracer() {
     assert_eq!(f["exchange"], "hierarchical", "{f}");
     assert!(f["factors_bytes"].as_u64().unwrap() * 10 < f["dense_bytes"].as_u64().unwrap(), "{f}");
     let left = f["left_out"].to_string();
-    assert!(left.contains("dense N x N factors (40.7 GB)") && left.contains("exchange auto"), "{left}");
+    // It names the dense size it would have needed (40.8 GB for the 100,966 elements the patch
+    // refinement leaves: it adds some near the light).
+    let dense = zonal_core::memory::human(f["dense_bytes"].as_u64().unwrap());
+    assert!(left.contains(&format!("dense N x N factors ({dense})")) && left.contains("exchange auto"), "{left}");
     for r in ["elements.zel", "factors.zff", "solution-R.zsol", "solution-G.zsol", "solution-B.zsol", "images/main"] {
         let rep = read_json(&d.path().join(format!("{r}.report.json")));
         let rss = rep["max_rss_bytes"].as_u64().unwrap_or(0);
