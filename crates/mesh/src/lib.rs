@@ -160,7 +160,16 @@ impl PatchBuilder {
                 self.vertex(p);
             }
         }
-        let id = |i: u64, j: u64| base + (i + j * (na + 1)) as u32;
+        let grid: Vec<u32> = (0..(na + 1) * (nb + 1)).map(|k| base + k as u32).collect();
+        self.grid_quads(&grid, (na, nb), (u, v), area, normal, surface, back);
+        area
+    }
+
+    /// Pushes the `na x nb` quad patches of a parallelogram with edges `u`, `v` and area `area`
+    /// whose vertex ids are `grid` (`(na + 1) x (nb + 1)`, `i` along u fastest).
+    #[allow(clippy::too_many_arguments)]
+    fn grid_quads(&mut self, grid: &[u32], (na, nb): (u64, u64), (u, v): (DVec3, DVec3), area: f64, normal: DVec3, surface: u32, back: bool) {
+        let id = |i: u64, j: u64| grid[(i + j * (na + 1)) as usize];
         let patch_area = area / (na * nb) as f64;
         let (ha, hb) = (u.length() / na as f64, v.length() / nb as f64);
         self.max_quad_aspect = self.max_quad_aspect.max(ha.max(hb) / ha.min(hb));
@@ -174,7 +183,6 @@ impl PatchBuilder {
                 self.push(quad, patch_area, normal, surface);
             }
         }
-        area
     }
 
     /// Subdivides the parallelogram face with world corners `p` (counter-clockwise seen from the
@@ -205,16 +213,7 @@ impl PatchBuilder {
                 grid[(i + j * (na + 1)) as usize] = id;
             }
         }
-        let id = |i: u64, j: u64| grid[(i + j * (na + 1)) as usize];
-        let patch_area = area / (na * nb) as f64;
-        let (ha, hb) = (u.length() / na as f64, v.length() / nb as f64);
-        self.max_quad_aspect = self.max_quad_aspect.max(ha.max(hb) / ha.min(hb));
-        for j in 0..nb {
-            for i in 0..na {
-                let quad = if back { [id(i, j), id(i, j + 1), id(i + 1, j + 1), id(i + 1, j)] } else { [id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1)] };
-                self.push(quad, patch_area, normal, surface);
-            }
-        }
+        self.grid_quads(&grid, (na, nb), (u, v), area, normal, surface, back);
         area
     }
 

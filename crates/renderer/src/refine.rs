@@ -97,13 +97,18 @@ fn point(c: &[DVec3], (u, v): (f64, f64)) -> DVec3 {
 /// Directions per point in which a piece's view of the scene is compared.
 pub const VIEW_RAYS: u32 = 16;
 
-/// The surface (scene surface index, `u32::MAX` for nothing) that each of [`VIEW_RAYS`] fixed
-/// cosine-distributed directions about `n` meets from `x`, skipping patch `skip`.
-fn view(tracer: &Tracer, surface: &[u32], x: DVec3, n: DVec3, skip: u32) -> [u32; VIEW_RAYS as usize] {
+/// The fixed sample pairs of the [`VIEW_RAYS`] view directions (the same at every point).
+fn view_samples() -> [(f64, f64); VIEW_RAYS as usize] {
     let smp = RowSampler::new(0x7669_6577, 0);
+    std::array::from_fn(|k| (smp.direction(k as u32, 0), smp.direction(k as u32, 1)))
+}
+
+/// The surface (scene surface index, `u32::MAX` for nothing) that each of the fixed
+/// cosine-distributed directions `dirs` about `n` meets from `x`, skipping patch `skip`.
+fn view(tracer: &Tracer, surface: &[u32], dirs: &[(f64, f64); VIEW_RAYS as usize], x: DVec3, n: DVec3, skip: u32) -> [u32; VIEW_RAYS as usize] {
     let mut out = [u32::MAX; VIEW_RAYS as usize];
-    for (k, o) in out.iter_mut().enumerate() {
-        let d = cosine_direction(n, smp.direction(k as u32, 0), smp.direction(k as u32, 1));
+    for (o, &(u1, u2)) in out.iter_mut().zip(dirs) {
+        let d = cosine_direction(n, u1, u2);
         if let Some(h) = tracer.closest_hit_skip(&Ray::new(x, d), 0.0, f64::INFINITY, skip) {
             *o = surface[h.patch as usize];
         }
@@ -159,6 +164,7 @@ pub fn refine_patches(e: &mut Elements, settings: &PatchRefinement) -> PatchRefi
         return done(rep, "work");
     }
     let samples = settings.samples;
+    let dirs = view_samples();
     let eps = 1e-7 * e.bounds().map_or(1.0, |(lo, hi)| (hi - lo).length()).max(f64::MIN_POSITIVE);
     let eval = |i: usize, corners: &[u32; 4], verts: &[[f64; 3]], sc: &mut ProbeScratch, out: &mut [f64]| -> (f64, f64) {
         let c: Vec<DVec3> = corners.iter().filter(|&&v| v != NO_VERTEX).map(|&v| DVec3::from(verts[v as usize])).collect();
@@ -173,7 +179,7 @@ pub fn refine_patches(e: &mut Elements, settings: &PatchRefinement) -> PatchRefi
             lo = lo.min(y);
             hi = hi.max(y);
             sum += y;
-            seen.push(view(&tracer, &e.patch_surface, x + n * eps, n, i as u32));
+            seen.push(view(&tracer, &e.patch_surface, &dirs, x + n * eps, n, i as u32));
         }
         ((hi - lo) * view_change(&seen), sum / 9.0)
     };
